@@ -1,0 +1,788 @@
+"""The optimal aesthetic crop (paper §5): a piecewise quadratic program, solved exactly.
+
+The window is ``(x, y, w)`` with height ``h = R·w`` (``R`` the target aspect, by default
+the frame's ``H/W``). Inside each partition region Ω_ijk (eq. 6) the power point of
+every object, the power line of every line and the size peak of every object are fixed,
+so E_cr (eq. 5) is one convex quadratic and the constraints (eqs. 6, 7 and
+``w ≥ min_scale·w_max``) are linear. The global minimum is the least of the region
+minima.
+
+How the regions are solved
+--------------------------
+Every region's quadratic is assembled at once (it is a sum of per-axis parts), its
+emptiness is decided exactly, and its unconstrained minimum gives a lower bound. Regions
+are visited in order of that bound (the last winner first, in a stream) and the visit
+stops when no bound can beat the best framings found, so the answer stays the global
+optimum. A region whose unconstrained minimum is feasible is solved by it; the others go
+to one reused OSQP object (pattern fixed; ``update(Px, q, l, u)``, then
+``warm_start``). OSQP's iterate names the active constraints, and the KKT system on
+that active set is then solved exactly and checked (primal feasibility and dual signs);
+should the check fail, the active sets are enumerated. OSQP's own polishing is off: it
+prints to stdout even when ``verbose=False`` (osqp/osqp#785), and its acceptance test
+can pass an inaccurate point (osqp/osqp#790).
+
+Symbols: OSQP minimises ``½ zᵀPz + qᵀz`` subject to ``l ≤ Az ≤ u`` with ``z = (x, y, w)``;
+our energy is ``E(z) = zᵀGz + 2bᵀz + k``, so ``P = 2G`` and ``q = 2b``. All coordinates
+are divided by ``s = max(W, H)`` inside the solver for conditioning, and energies are
+reported in input pixels squared.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+from scipy.optimize import nnls
+
+from .elements import Elements, LineKind
+from .types import CropCandidate, CropResult, CropWindow
+
+__all__ = ["CropConfig", "CropSolver", "crop_energy", "optimal_crop", "parse_aspect"]
+
+_BIG = 1e6  # "infinity" in normalised units (the frame is at most 1 × 1)
+_FEAS_TOL = 1e-10  # normalised units: a point this close to a constraint is on it
+_POINT_NAMES = {(0, 0): "top-left", (1, 0): "top-right", (0, 1): "bottom-left", (1, 1): "bottom-right"}
+
+
+def parse_aspect(text: str) -> tuple[float, float]:
+    """Parse ``'A:B'`` (``'16:9'``, ``'4:5'``, ``'1:1'``) into a width, height pair.
+
+    Examples
+    --------
+    >>> parse_aspect("4:5")
+    (4.0, 5.0)
+    """
+    parts = str(text).split(":")
+    try:
+        a, b = (float(p) for p in parts)
+    except ValueError:
+        raise ValueError(f"aspect must look like 16:9, got {text!r}") from None
+    if len(parts) != 2 or not (math.isfinite(a) and math.isfinite(b) and a > 0 and b > 0):
+        raise ValueError(f"aspect must be two positive numbers like 16:9, got {text!r}")
+    return (a, b)
+
+
+@dataclass(frozen=True)
+class CropConfig:
+    """Parameters of the crop operator.
+
+    Parameters
+    ----------
+    min_scale : float or None
+        Smallest window width as a fraction of the widest window of the target aspect
+        that fits the frame. None takes the elements' own ``min_scale``, else 0.5.
+    aspect_wh : tuple of float or None
+        Target aspect as ``(width, height)``, e.g. ``(16, 9)``; None keeps the frame's.
+    top_k : int
+        How many alternative framings to return.
+    distinct_iou : float
+        Two windows whose IoU is at least this are the same framing.
+    weights : tuple of float
+        ``(ω_ob, ω_li, ω_vb, ω_sz)`` of eq. 5; the paper's §7 values by default.
+    size_peaks : tuple of float
+        The area fractions ``F1 < F2 < F3`` of §4.1.
+    """
+
+    min_scale: float | None = None
+    aspect_wh: tuple[float, float] | None = None
+    top_k: int = 2
+    distinct_iou: float = 0.8
+    weights: tuple[float, float, float, float] = (0.1, 0.1, 0.03, 0.01)
+    size_peaks: tuple[float, float, float] = (0.1, 0.56, 0.82)
+
+    def __post_init__(self) -> None:
+        if self.min_scale is not None and not (0.0 < self.min_scale <= 1.0):
+            raise ValueError(f"min_scale must lie in (0, 1], got {self.min_scale}")
+        if self.aspect_wh is not None:
+            if len(self.aspect_wh) != 2 or not all(math.isfinite(v) and v > 0 for v in self.aspect_wh):
+                raise ValueError(f"aspect_wh must be two positive numbers, got {self.aspect_wh}")
+        if not isinstance(self.top_k, int) or self.top_k < 0:
+            raise ValueError(f"top_k must be a non-negative int, got {self.top_k!r}")
+        if not 0.0 < self.distinct_iou <= 1.0:
+            raise ValueError(f"distinct_iou must lie in (0, 1], got {self.distinct_iou}")
+        if len(self.weights) != 4 or not all(math.isfinite(v) and v >= 0 for v in self.weights):
+            raise ValueError(f"weights must be four non-negative numbers, got {self.weights}")
+        f1, f2, f3 = self.size_peaks
+        if not 0.0 < f1 < f2 < f3 <= 1.0:
+            raise ValueError(f"size_peaks must satisfy 0 < F1 < F2 < F3 <= 1, got {self.size_peaks}")
+
+
+# ----------------------------------------------------------------------------------
+# The scene: elements in normalised units, with the weights of eqs. 1–4 folded in.
+# ----------------------------------------------------------------------------------
+@dataclass
+class _Scene:
+    scale: float  # s = max(W, H): pixels per normalised unit
+    width: float  # W / s
+    height: float  # H / s
+    aspect: float  # R: window height over width
+    w_max: float
+    w_min: float
+    bbox: np.ndarray  # (4,) union box of the objects, or ±BIG when none
+    # objects
+    obj_c: np.ndarray  # (n, 2) centroids
+    obj_area: np.ndarray  # (n,)
+    obj_ob: np.ndarray  # (n,) ω_ob σ̄/Σσ̄: weight of each squared power-point distance
+    obj_sz: np.ndarray  # (n,) ω_sz σ̄/Σσ̄
+    w12: np.ndarray  # (n,) size planes (erratum of DESIGN.md)
+    w23: np.ndarray
+    mass: np.ndarray | None  # area-weighted mass centre (eq. 3), None without objects
+    # lines: (value(s), weight) per kind
+    horiz: tuple[np.ndarray, np.ndarray]  # midpoint y
+    vert: tuple[np.ndarray, np.ndarray]  # midpoint x
+    diag_pos: tuple[np.ndarray, np.ndarray]  # midpoints (m, 2), dy/dx > 0
+    diag_neg: tuple[np.ndarray, np.ndarray]
+    # elements that split the x and y axes (objects first, then lines)
+    x_vals: np.ndarray
+    x_wts: np.ndarray
+    y_vals: np.ndarray
+    y_wts: np.ndarray
+    weights: tuple[float, float, float, float]
+    peaks: np.ndarray
+
+    @property
+    def n_objects(self) -> int:
+        return len(self.obj_area)
+
+
+def _scene(elements: Elements, config: CropConfig) -> _Scene:
+    W, H = elements.width, elements.height
+    s = max(W, H)
+    Wn, Hn = W / s, H / s
+    R = (config.aspect_wh[1] / config.aspect_wh[0]) if config.aspect_wh else H / W
+    w_max = min(Wn, Hn / R)
+    min_scale = config.min_scale if config.min_scale is not None else (
+        elements.min_scale if elements.min_scale is not None else 0.5)
+    w_ob, w_li, w_vb, w_sz = config.weights
+    peaks = np.asarray(config.size_peaks, dtype=np.float64)
+
+    objs = elements.objects
+    n = len(objs)
+    obj_c = np.array([o.centroid for o in objs], dtype=np.float64).reshape(n, 2) / s
+    area = np.array([o.area for o in objs], dtype=np.float64) / (s * s)
+    sbar = np.array([o.saliency for o in objs], dtype=np.float64) * area
+    total = sbar.sum()
+    norm = sbar / total if total > 0 else np.zeros(n)
+    if n:
+        boxes = np.array([o.bbox for o in objs], dtype=np.float64) / s
+        bbox = np.array([boxes[:, 0].min(), boxes[:, 1].min(), boxes[:, 2].max(), boxes[:, 3].max()])
+        mass = (area[:, None] * obj_c).sum(0) / area.sum()
+    else:
+        bbox = np.array([_BIG, _BIG, -_BIG, -_BIG])
+        mass = None
+    f1, f2, f3 = peaks
+    w12 = np.sqrt(2.0 * area / (R * (f1 + f2)))
+    w23 = np.sqrt(2.0 * area / (R * (f2 + f3)))
+
+    lines = elements.lines
+    lw = np.array([ln.weight for ln in lines], dtype=np.float64) / s
+    lw_total = lw.sum()
+    lnorm = w_li * lw / lw_total if lw_total > 0 else np.zeros(len(lines))
+    mids = np.array([ln.midpoint for ln in lines], dtype=np.float64).reshape(-1, 2) / s
+    kinds = [ln.kind for ln in lines]
+    sign = np.array([ln.slope_sign for ln in lines])
+
+    def pick(mask, col=None):
+        mask = np.asarray(mask, dtype=bool).reshape(-1)
+        vals = mids[mask] if col is None else mids[mask, col]
+        return vals, lnorm[mask]
+
+    is_h = np.array([k is LineKind.HORIZONTAL for k in kinds], dtype=bool)
+    is_v = np.array([k is LineKind.VERTICAL for k in kinds], dtype=bool)
+    is_d = ~(is_h | is_v) if len(lines) else np.zeros(0, bool)
+    horiz, vert = pick(is_h, 1), pick(is_v, 0)
+    diag_pos, diag_neg = pick(is_d & (sign > 0)), pick(is_d & (sign < 0))
+
+    return _Scene(
+        scale=s, width=Wn, height=Hn, aspect=R, w_max=w_max, w_min=min_scale * w_max, bbox=bbox,
+        obj_c=obj_c, obj_area=area, obj_ob=w_ob * norm, obj_sz=w_sz * norm, w12=w12, w23=w23, mass=mass,
+        horiz=horiz, vert=vert, diag_pos=diag_pos, diag_neg=diag_neg,
+        x_vals=np.concatenate([obj_c[:, 0], vert[0]]), x_wts=np.concatenate([w_ob * norm, vert[1]]),
+        y_vals=np.concatenate([obj_c[:, 1], horiz[0]]), y_wts=np.concatenate([w_ob * norm, horiz[1]]),
+        weights=config.weights, peaks=peaks,
+    )
+
+
+# ----------------------------------------------------------------------------------
+# The energy of any windows (eqs. 1–5), by the partition conventions of §5.2.
+# ----------------------------------------------------------------------------------
+def _energy_terms(sc: _Scene, x, y, w, h) -> dict[str, np.ndarray]:
+    """E_ob, E_li, E_vb, E_sz (each already weighted) for windows in normalised units."""
+    x, y, w, h = (np.asarray(v, dtype=np.float64)[..., None] for v in (x, y, w, h))
+    cx, cy = x + w / 2.0, y + h / 2.0
+    zero = np.zeros(np.broadcast(x, y, w, h).shape[:-1])
+    out = {"ob": zero, "li": zero, "vb": zero, "sz": zero}
+    if sc.n_objects:
+        ox, oy = sc.obj_c[:, 0], sc.obj_c[:, 1]
+        px = x + np.where(ox >= cx, 2.0, 1.0) / 3.0 * w  # right power point on Ω_R
+        py = y + np.where(oy >= cy, 2.0, 1.0) / 3.0 * h
+        out["ob"] = (sc.obj_ob * ((ox - px) ** 2 + (oy - py) ** 2)).sum(-1)
+        out["vb"] = sc.weights[2] * ((sc.mass[0] - cx[..., 0]) ** 2 + (sc.mass[1] - cy[..., 0]) ** 2)
+        f = sc.obj_area / (w * h)
+        f1, f2, f3 = sc.peaks
+        peak = np.where(f <= (f1 + f2) / 2.0, f1, np.where(f <= (f2 + f3) / 2.0, f2, f3))
+        ws = np.sqrt(sc.obj_area / ((h / w) * peak))
+        out["sz"] = (sc.obj_sz * (w - ws) ** 2).sum(-1)
+    li = zero
+    my, c = sc.horiz
+    if my.size:
+        ty = y + np.where(my >= cy, 2.0, 1.0) / 3.0 * h
+        li = li + (c * (my - ty) ** 2).sum(-1)
+    mx, c = sc.vert
+    if mx.size:
+        tx = x + np.where(mx >= cx, 2.0, 1.0) / 3.0 * w
+        li = li + (c * (mx - tx) ** 2).sum(-1)
+    slope = h / w
+    for (m, c), sgn in ((sc.diag_pos, 1.0), (sc.diag_neg, -1.0)):
+        if m.size:
+            # distance to the window diagonal through (x, y) [sgn > 0] or (x, y + h)
+            dx, dy = m[:, 0] - x, m[:, 1] - (y if sgn > 0 else y + h)
+            d = (slope * dx - sgn * dy) / np.sqrt(1.0 + slope**2)
+            li = li + (c * d**2).sum(-1)
+    out["li"] = li
+    return out
+
+
+def crop_energy(elements: Elements, window, *, config: CropConfig | None = None) -> float:
+    """E_cr (eq. 5) of any window, in input pixels squared.
+
+    Parameters
+    ----------
+    elements : Elements
+        The visual elements.
+    window : CropWindow or sequence of float
+        ``CropWindow`` or ``(x, y, w)`` (height from the target aspect) or
+        ``(x, y, w, h)``. A window of another aspect is scored with its own power points,
+        diagonals and area, so a user's own crop can be compared.
+    config : CropConfig, optional
+        Weights, size peaks and target aspect.
+
+    Examples
+    --------
+    >>> from engine.elements import SalientObject
+    >>> el = Elements(300, 200, objects=(SalientObject.from_bbox((90, 57, 110, 77)),))
+    >>> round(crop_energy(el, (0, 0, 300)), 3) > round(crop_energy(el, (0, 0, 300, 200)), 3) - 1
+    True
+    """
+    config = config or CropConfig()
+    sc = _scene(elements, config)
+    if isinstance(window, CropWindow):
+        x, y, w, h = window.x, window.y, window.w, window.h
+    else:
+        vals = [float(v) for v in window]
+        if len(vals) == 3:
+            vals.append(vals[2] * sc.aspect * 1.0)
+        if len(vals) != 4:
+            raise ValueError(f"window must be (x, y, w) or (x, y, w, h), got {window!r}")
+        x, y, w, h = vals
+    if not all(math.isfinite(v) for v in (x, y, w, h)) or w <= 0 or h <= 0:
+        raise ValueError(f"window must be finite with positive size, got {(x, y, w, h)}")
+    s = sc.scale
+    terms = _energy_terms(sc, x / s, y / s, w / s, h / s)
+    return float(sum(terms.values())) * s * s
+
+
+# ----------------------------------------------------------------------------------
+# Region assembly: one convex quadratic per region of eq. 6, all at once.
+# ----------------------------------------------------------------------------------
+_ROWS = 7  # constraint rows of every region QP; see _Regions.bounds
+
+
+@dataclass
+class _Regions:
+    """The non-empty regions of eq. 6, each with its quadratic and constraints."""
+
+    shape: tuple[int, int, int]  # (Nx, Ny, Nw): all regions, empty ones included
+    idx: np.ndarray  # (F, 3) (i, j, k) of the F non-empty regions; arrays below are (F, …)
+    G: np.ndarray  # (F, 3, 3): E(z) = zᵀGz + 2bᵀz + k
+    b: np.ndarray  # (F, 3)
+    k: np.ndarray  # (F,)
+    xp: np.ndarray  # padded sorted planes
+    yp: np.ndarray
+    wp: np.ndarray
+    x_right: np.ndarray  # (Nx, n_x) bool: element on the right power point/line
+    y_bottom: np.ndarray  # (Ny, n_y)
+    peak_idx: np.ndarray  # (Nw, n_obj) int: 0, 1, 2 for F1, F2, F3
+    lower: np.ndarray  # (F,) a lower bound of each region's minimum
+    z_free: np.ndarray  # (F, 3) the unconstrained minimiser
+    l: np.ndarray  # (F, 7) lower bounds of A z, rows as in _a_dense
+    u: np.ndarray  # (F, 7)
+
+
+def _a_dense(R: float) -> np.ndarray:
+    """Constraint rows: window centre x and y (eq. 6), w (eq. 6 and min_scale), left
+    and top edges, right and bottom edges (eq. 7)."""
+    return np.array([[1, 0, 0.5], [0, 1, R / 2], [0, 0, 1], [1, 0, 0], [0, 1, 0], [1, 0, 1], [0, 1, R]], float)
+
+
+def _axis_parts(vals: np.ndarray, wts: np.ndarray, axis: int, R: float):
+    """Quadratic parts of the residuals ``v − t − a·c·w`` along one axis, per interval.
+
+    ``t`` is x (axis 0) or y (axis 1), ``c`` is 1 or R, and ``a`` is 1/3 or 2/3 as the
+    element lies before or after the window centre's interval.
+    """
+    order = np.argsort(vals, kind="stable")
+    planes = np.concatenate([[-_BIG], vals[order], [_BIG]])
+    n = len(vals)
+    rank = np.empty(n, dtype=np.int64)
+    rank[order] = np.arange(n)
+    after = rank[None, :] >= np.arange(n + 1)[:, None]  # (n+1, n): right of / below centre
+    a = np.where(after, 2.0, 1.0) / 3.0 * (1.0 if axis == 0 else R)
+    G = np.zeros((n + 1, 3, 3))
+    b = np.zeros((n + 1, 3))
+    G[:, axis, axis] = wts.sum()
+    G[:, axis, 2] = G[:, 2, axis] = a @ wts
+    G[:, 2, 2] = (a * a) @ wts
+    b[:, axis] = -(wts * vals).sum()
+    b[:, 2] = -(a @ (wts * vals))
+    k = np.full(n + 1, (wts * vals * vals).sum())
+    return planes, after, G, b, k
+
+
+def _axis_feasible_w(planes: np.ndarray, hi_edge: float, box0: float, box1: float,
+                     c: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per centre interval, the w-interval on which some t fits (t = x or y, h = c·w).
+
+    t must satisfy ``0 ≤ t ≤ box0``, ``box1 − c·w ≤ t ≤ extent − c·w`` and
+    ``P_i − c·w/2 ≤ t ≤ P_{i+1} − c·w/2``; for fixed w this is an interval, non-empty
+    iff every lower bound is below every upper bound: nine conditions ``κ·w ≤ ρ``.
+    """
+    n = len(planes) - 1
+    lo_a = np.empty((n, 3))
+    lo_a[:, 0], lo_a[:, 1], lo_a[:, 2] = 0.0, box1, planes[:-1]
+    up_a = np.empty((n, 3))
+    up_a[:, 0], up_a[:, 1], up_a[:, 2] = box0, hi_edge, planes[1:]
+    slope = np.array([0.0, -c, -c / 2])  # w-coefficients of both the lower and upper bounds
+    kappa = slope[:, None] - slope[None, :]  # (lower, upper)
+    rho = up_a[:, None, :] - lo_a[:, :, None]  # (n, lower, upper)
+    pos, neg, flat = kappa > 0, kappa < 0, kappa == 0
+    w_hi = (rho[:, pos] / kappa[pos]).min(-1)
+    w_lo = (rho[:, neg] / kappa[neg]).max(-1)
+    w_lo[(rho[:, flat] < -_FEAS_TOL).any(-1)] = np.inf
+    return w_lo, w_hi
+
+
+def _regions(sc: _Scene) -> _Regions:
+    R = sc.aspect
+    xp, x_right, Gx, bx, kx = _axis_parts(sc.x_vals, sc.x_wts, 0, R)
+    yp, y_bottom, Gy, by, ky = _axis_parts(sc.y_vals, sc.y_wts, 1, R)
+
+    # size term: w-planes w23 < w12 of every object; in interval k an object's peak is
+    # F1 if its w12 <= the interval's lower plane, F2 if its w23 is, F3 otherwise
+    wvals = np.sort(np.concatenate([sc.w12, sc.w23]))
+    wp = np.concatenate([[-_BIG], wvals, [_BIG]])
+    low = wp[:-1, None]
+    peak_idx = np.where(sc.w12[None, :] <= low, 0, np.where(sc.w23[None, :] <= low, 1, 2))
+    ws = np.sqrt(sc.obj_area[None, :] / (R * sc.peaks[peak_idx]))  # (Nw, n)
+    Nw = len(wp) - 1
+    Gw = np.zeros((Nw, 3, 3))
+    bw = np.zeros((Nw, 3))
+    Gw[:, 2, 2] = sc.obj_sz.sum()
+    bw[:, 2] = -(ws @ sc.obj_sz)
+    kw = (ws * ws) @ sc.obj_sz
+
+    # terms fixed in every region: visual balance (eq. 3) and diagonal lines (eq. 2)
+    rows_g, rows_h, rows_c = [], [], []
+    if sc.mass is not None:
+        rows_g += [[-1.0, 0.0, -0.5], [0.0, -1.0, -R / 2]]
+        rows_h += [sc.mass[0], sc.mass[1]]
+        rows_c += [sc.weights[2]] * 2
+    root = math.sqrt(1.0 + R * R)
+    for (mx, my), c in zip(*sc.diag_pos):  # diagonal through (x, y) and (x + w, y + h)
+        rows_g.append([-R / root, 1.0 / root, 0.0])
+        rows_h.append((R * mx - my) / root)
+        rows_c.append(c)
+    for (mx, my), c in zip(*sc.diag_neg):  # diagonal through (x, y + h) and (x + w, y)
+        rows_g.append([-R / root, -1.0 / root, -R / root])
+        rows_h.append((R * mx + my) / root)
+        rows_c.append(c)
+    g = np.asarray(rows_g, dtype=np.float64).reshape(-1, 3)
+    h = np.asarray(rows_h, dtype=np.float64)
+    c = np.asarray(rows_c, dtype=np.float64)
+    G0 = (g.T * c) @ g
+    b0 = (c * h) @ g
+    k0 = float((c * h * h).sum())
+
+    # exact emptiness: the w-range of each region (x and y decouple once w is fixed)
+    x0, y0, x1, y1 = sc.bbox
+    wx_lo, wx_hi = _axis_feasible_w(xp, sc.width, x0, x1, 1.0)
+    wy_lo, wy_hi = _axis_feasible_w(yp, sc.height, y0, y1, R)
+    ww_lo = np.maximum(wp[:-1], sc.w_min)
+    ww_hi = np.minimum(wp[1:], sc.w_max)
+    # intervals of zero width (two elements on one plane) are faces of their neighbours
+    wx_lo[np.diff(xp) <= 0] = np.inf
+    wy_lo[np.diff(yp) <= 0] = np.inf
+    ww_lo[np.diff(wp) <= 0] = np.inf
+    shape = (len(xp) - 1, len(yp) - 1, Nw)
+    w_lo = np.maximum(np.maximum(wx_lo[:, None, None], wy_lo[None, :, None]), ww_lo[None, None, :])
+    w_hi = np.minimum(np.minimum(wx_hi[:, None, None], wy_hi[None, :, None]), ww_hi[None, None, :])
+    idx = np.argwhere(w_lo <= w_hi + _FEAS_TOL)  # (F, 3): only these are assembled
+    I, J, K = idx.T
+    G = G0 + Gx[I] + Gy[J] + Gw[K]
+    b = b0 + bx[I] + by[J] + bw[K]
+    k = k0 + kx[I] + ky[J] + kw[K]
+
+    # l <= A z <= u per region, rows as in _a_dense
+    F = len(idx)
+    l = np.empty((F, _ROWS))
+    u = np.empty((F, _ROWS))
+    l[:, 0], u[:, 0] = xp[I], xp[I + 1]
+    l[:, 1], u[:, 1] = yp[J], yp[J + 1]
+    l[:, 2], u[:, 2] = w_lo[I, J, K], w_hi[I, J, K]
+    l[:, 3], u[:, 3] = 0.0, x0
+    l[:, 4], u[:, 4] = 0.0, y0
+    l[:, 5], u[:, 5] = x1, sc.width
+    l[:, 6], u[:, 6] = y1, sc.height
+
+    # Lower bounds. The unconstrained minimum of a sum of squares is z = −G⁺b,
+    # E = k + bᵀz (G may be singular, e.g. with horizontal lines only, but b lies in
+    # its range). Over the slab l_r <= a_rᵀz <= u_r the minimum is
+    # E + dist(a_rᵀz, [l_r, u_r])² / (a_rᵀG⁺a_r) when a_r is in the range of G, and
+    # E otherwise; each slab holds the region, so the largest is a bound too.
+    Gp = np.linalg.pinv(G, hermitian=True)
+    z_free = -np.einsum("...ij,...j->...i", Gp, b)
+    free = k + np.einsum("...i,...i->...", b, z_free)
+    A = _a_dense(R)
+    az = np.einsum("rj,...j->...r", A, z_free)
+    gap = np.maximum(l - az, 0.0) + np.maximum(az - u, 0.0)
+    GpA = np.einsum("...ij,rj->...ri", Gp, A)  # (…, rows, 3)
+    curv = np.einsum("rj,...rj->...r", A, GpA)
+    in_range = np.abs(np.einsum("...ij,...rj->...ri", G, GpA) - A).max(-1) < 1e-8
+    slab = np.where(in_range & (curv > 1e-15), gap * gap / np.where(curv > 1e-15, curv, 1.0), 0.0)
+    lower = free + slab.max(-1)
+    return _Regions(shape, idx, G, b, k, xp, yp, wp, x_right, y_bottom, peak_idx, lower, z_free, l, u)
+
+
+# ----------------------------------------------------------------------------------
+# One region's QP: OSQP, then the exact optimum on its active set.
+# ----------------------------------------------------------------------------------
+_PX_ROWS = np.array([0, 0, 1, 0, 1, 2])  # P's upper triangle in CSC order
+_PX_COLS = np.array([0, 1, 1, 2, 2, 2])
+
+
+def _active_set_optimum(P, q, A, l, u, lo, hi):
+    """The minimiser on the active set ``lo``/``hi``, if it is feasible and optimal.
+
+    Solves the KKT system ``[P Aₐᵀ; Aₐ 0][z; y] = [−q; bₐ]`` with the active rows as
+    equalities, then certifies the point: it must satisfy every constraint, and the
+    multipliers must have OSQP's signs (``y ≥ 0`` on an upper bound, ``≤ 0`` on a lower
+    one). Where the active rows are dependent (a degenerate vertex where more than three
+    constraints meet) the multipliers are not unique, and NNLS looks for valid ones.
+    """
+    rows = np.flatnonzero(lo | hi)
+    target = np.where(hi[rows], u[rows], l[rows])
+    m = len(rows)
+    K = np.zeros((3 + m, 3 + m))
+    K[:3, :3] = P
+    K[:3, 3:] = A[rows].T
+    K[3:, :3] = A[rows]
+    rhs = np.concatenate([-q, target])
+    try:
+        sol = np.linalg.solve(K, rhs)
+        unique = True
+    except np.linalg.LinAlgError:
+        sol = np.linalg.lstsq(K, rhs, rcond=None)[0]
+        unique = False
+    if not np.abs(K @ sol - rhs).max() <= 1e-9:
+        return None
+    z = sol[:3]
+    Az = A @ z
+    if np.any(Az < l - _FEAS_TOL) or np.any(Az > u + _FEAS_TOL):
+        return None
+    if m == 0:
+        return z
+    y = sol[3:]
+    sign = np.where(lo[rows] & hi[rows], 0.0, np.where(hi[rows], 1.0, -1.0))  # 0: l = u, any sign
+    if unique:
+        return z if np.all(sign * y >= -1e-9) else None
+    # −(Pz + q) must lie in the cone of the active outward normals (both signs where l = u)
+    normals = np.concatenate([A[rows] * np.where(sign == 0, 1.0, sign)[:, None], -A[rows][sign == 0]])
+    grad = P @ z + q
+    resid = nnls(normals.T, -grad)[1]
+    return z if resid <= 1e-8 * (1.0 + np.abs(grad).max()) else None
+
+
+def _refine(P, q, A, l, u, x) -> np.ndarray | None:
+    """Exact optimum on the active set that OSQP's iterate points to."""
+    if x is None or not np.all(np.isfinite(x)):
+        return None
+    Az = A @ x
+    for tol in (1e-7, 1e-5, 1e-4):
+        hi = (u - Az < tol) & (u < _BIG / 2)
+        lo = (Az - l < tol) & (l > -_BIG / 2)
+        z = _active_set_optimum(P, q, A, l, u, lo, hi)
+        if z is not None:
+            return z
+    return None
+
+
+def _enumerate_active_sets(P, q, A, l, u) -> np.ndarray:
+    """Exact optimum by trying active sets of up to three bounds: the last resort."""
+    faces = [(r, 0) for r in range(len(l)) if l[r] > -_BIG / 2] + [(r, 1) for r in range(len(u)) if u[r] < _BIG / 2]
+    for m in range(4):
+        for combo in itertools.combinations(faces, m):
+            lo = np.zeros(len(l), bool)
+            hi = np.zeros(len(l), bool)
+            for r, side in combo:
+                (hi if side else lo)[r] = True
+            z = _active_set_optimum(P, q, A, l, u, lo, hi)
+            if z is not None:
+                return z
+    raise RuntimeError("no active set certifies the crop region QP")  # the emptiness check rules this out
+
+
+# ----------------------------------------------------------------------------------
+# The solver.
+# ----------------------------------------------------------------------------------
+class CropSolver:
+    """The crop operator of §5, kept alive across frames.
+
+    One OSQP object is set up on the first QP and reused: per region only ``P``'s
+    values, ``q``, ``l`` and ``u`` are updated, then it is warm-started from that
+    region's last solution (or the clipped unconstrained minimum). The region that won
+    the last frame is solved first, and regions whose lower bound cannot beat the best
+    framings found are pruned, so the answer stays the global optimum.
+
+    Examples
+    --------
+    >>> from engine.elements import Elements, SalientObject
+    >>> el = Elements(640, 480, objects=(SalientObject.from_bbox((300, 200, 340, 240)),))
+    >>> res = CropSolver().update(el)
+    >>> res.ok, res.window.w >= 320
+    (True, True)
+    """
+
+    def __init__(self, config: CropConfig | None = None) -> None:
+        self.config = config or CropConfig()
+        self._qp: osqp.OSQP | None = None
+        self._qp_aspect: float | None = None
+        self._warm: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+        self._last_key: tuple | None = None
+        self.stats: dict[str, int] = {}
+
+    def reset(self) -> None:
+        """Forget the warm starts and the last winning region."""
+        self._warm.clear()
+        self._last_key = None
+
+    def update(self, elements: Elements, *, config: CropConfig | None = None) -> CropResult:
+        """Find the optimal window for one frame's elements.
+
+        Parameters
+        ----------
+        elements : Elements
+            The frame's visual elements.
+        config : CropConfig, optional
+            Overrides the solver's config for this call (e.g. another ``min_scale``).
+
+        Returns
+        -------
+        result : CropResult
+        """
+        if not isinstance(elements, Elements):
+            raise TypeError(f"elements must be an Elements, got {type(elements).__name__}")
+        cfg = config or self.config
+        sc = _scene(elements, cfg)
+        stats = dict(regions=0, feasible=0, closed_form=0, qp=0, qp_iters=0, enumerated=0, pruned=0)
+        self.stats = stats
+
+        if not elements.objects and not elements.lines:
+            return self._fallback(sc, "no visual elements: the full frame is kept", ok=True)
+        x0, y0, x1, y1 = sc.bbox
+        if elements.objects and (x1 - x0 > sc.w_max + _FEAS_TOL or y1 - y0 > sc.aspect * sc.w_max + _FEAS_TOL):
+            return self._fallback(sc, "the objects do not fit in any window of the target aspect; "
+                                      "the largest window centred on them is given", ok=False)
+
+        reg = _regions(sc)
+        stats["regions"] = int(np.prod(reg.shape))
+        stats["feasible"] = len(reg.idx)
+        queue = np.argsort(reg.lower, kind="stable").tolist()  # positions f in reg's arrays
+        keys = [self._key(reg, f) for f in queue]
+        if self._last_key in keys:  # the last winner first: its energy prunes the most
+            pos = keys.index(self._last_key)
+            queue.insert(0, queue.pop(pos))
+            keys.insert(0, keys.pop(pos))
+
+        A = _a_dense(sc.aspect)
+        found_z, found_e, found_r = [], [], []
+        threshold = math.inf
+        for pos, (r, key) in enumerate(zip(queue, keys)):
+            # queue[1:] is sorted by bound: once one cannot beat the framings found,
+            # none after it can (queue[0] meets threshold = inf)
+            if reg.lower[r] >= threshold * (1 + 1e-12):
+                stats["pruned"] = len(queue) - pos
+                break
+            z = self._nudge(sc, reg, r, self._solve_region(reg, r, key, A))
+            e = float(z @ reg.G[r] @ z + 2.0 * reg.b[r] @ z + reg.k[r])  # region's own
+            found_z.append(z)
+            found_e.append(e)
+            found_r.append(r)
+            if e < threshold:
+                threshold = self._threshold(sc, found_z, found_e, cfg)
+
+        # score every optimum with the exact energy, conventions and all
+        Z = np.array(found_z)
+        terms = _energy_terms(sc, Z[:, 0], Z[:, 1], Z[:, 2], sc.aspect * Z[:, 2])
+        energy = sum(terms.values())
+        ranked = self._distinct(sc, Z, energy, cfg)
+        best = ranked[0]
+        self._last_key = keys[queue.index(found_r[best])]
+        s2 = sc.scale**2
+        alts = tuple(
+            CropCandidate(self._window(sc, Z[i]), float(energy[i]) * s2, self._region(reg, found_r[i]),
+                          self._assignment(sc, reg, found_r[i]))
+            for i in ranked[1:cfg.top_k + 1])
+        return CropResult(
+            window=self._window(sc, Z[best]),
+            energy=float(energy[best]) * s2,
+            region=self._region(reg, found_r[best]),
+            alternatives=alts,
+            assignment=self._assignment(sc, reg, found_r[best]),
+            terms={name: float(v[best]) * s2 for name, v in terms.items()},
+            stats=dict(stats),
+        )
+
+    # -- pieces ----------------------------------------------------------------------
+    @staticmethod
+    def _region(reg: _Regions, f: int) -> tuple[int, int, int]:
+        i, j, k = (int(v) for v in reg.idx[f])
+        return (i, j, k)
+
+    @staticmethod
+    def _key(reg: _Regions, f: int) -> tuple:
+        """A region's identity that survives re-sorting: what it assigns to each element."""
+        i, j, k = reg.idx[f]
+        return (reg.x_right[i].tobytes(), reg.y_bottom[j].tobytes(), reg.peak_idx[k].tobytes())
+
+    def _distinct(self, sc: _Scene, Z: np.ndarray, energy: np.ndarray, cfg: CropConfig) -> list[int]:
+        """Indices of the optima by rising energy, dropping any that repeats a better framing."""
+        order = np.argsort(energy, kind="stable")
+        x0, y0, w = Z[:, 0], Z[:, 1], Z[:, 2]
+        h = sc.aspect * w
+        keep: list[int] = []
+        for i in order:
+            if keep:
+                kk = np.array(keep)
+                ix = np.clip(np.minimum(x0[i] + w[i], x0[kk] + w[kk]) - np.maximum(x0[i], x0[kk]), 0, None)
+                iy = np.clip(np.minimum(y0[i] + h[i], y0[kk] + h[kk]) - np.maximum(y0[i], y0[kk]), 0, None)
+                inter = ix * iy
+                iou = inter / (w[i] * h[i] + w[kk] * h[kk] - inter)
+                if np.any(iou >= cfg.distinct_iou):
+                    continue
+            keep.append(int(i))
+            if len(keep) > cfg.top_k:
+                break
+        return keep
+
+    def _threshold(self, sc: _Scene, found_z, found_e, cfg: CropConfig) -> float:
+        """Energy of the (top_k + 1)-th distinct framing found: nothing above it matters."""
+        if cfg.top_k == 0:
+            return min(found_e)
+        keep = self._distinct(sc, np.array(found_z), np.array(found_e), cfg)
+        return found_e[keep[cfg.top_k]] if len(keep) > cfg.top_k else math.inf
+
+    def _window(self, sc: _Scene, z: np.ndarray) -> CropWindow:
+        s = sc.scale
+        x, y, w = (float(v) for v in z)
+        return CropWindow(x * s, y * s, w * s, sc.aspect * w * s)
+
+    def _assignment(self, sc: _Scene, reg: _Regions, f: int) -> dict:
+        i, j, k = reg.idx[f]
+        n = sc.n_objects
+        xr, yb = reg.x_right[i], reg.y_bottom[j]
+        objects = [{"power_point": _POINT_NAMES[(int(xr[o]), int(yb[o]))],
+                    "size_peak": float(sc.peaks[reg.peak_idx[k, o]])} for o in range(n)]
+        return {"objects": objects,
+                "vertical_lines": ["right third" if v else "left third" for v in xr[n:]],
+                "horizontal_lines": ["lower third" if v else "upper third" for v in yb[n:]]}
+
+    def _fallback(self, sc: _Scene, reason: str, *, ok: bool) -> CropResult:
+        """The widest window of the target aspect, centred on the objects or the frame."""
+        w = sc.w_max
+        h = sc.aspect * w
+        if sc.n_objects:
+            cx, cy = (sc.bbox[0] + sc.bbox[2]) / 2.0, (sc.bbox[1] + sc.bbox[3]) / 2.0
+        else:
+            cx, cy = sc.width / 2.0, sc.height / 2.0
+        x = min(max(cx - w / 2.0, 0.0), sc.width - w)
+        y = min(max(cy - h / 2.0, 0.0), sc.height - h)
+        terms = _energy_terms(sc, x, y, w, h)
+        s2 = sc.scale**2
+        return CropResult(window=self._window(sc, np.array([x, y, w])), energy=float(sum(terms.values())) * s2,
+                          ok=ok, reason=reason, terms={k: float(v) * s2 for k, v in terms.items()},
+                          stats=dict(self.stats))
+
+    def _solve_region(self, reg: _Regions, r: int, key: tuple, A: np.ndarray) -> np.ndarray:
+        l, u = reg.l[r], reg.u[r]
+        zf = reg.z_free[r]
+        Az = A @ zf
+        if np.all(Az >= l - _FEAS_TOL) and np.all(Az <= u + _FEAS_TOL):
+            self.stats["closed_form"] += 1
+            return zf.copy()
+        P = 2.0 * reg.G[r]
+        q = 2.0 * reg.b[r]
+        qp = self._osqp(A)
+        qp.update(Px=P[_PX_ROWS, _PX_COLS], q=q, l=l, u=u)
+        warm = self._warm.get(key)
+        if warm is not None:
+            qp.warm_start(x=warm[0], y=warm[1])
+        else:
+            qp.warm_start(x=np.clip(zf, -1.0, 2.0), y=np.zeros(_ROWS))
+        res = qp.solve(raise_error=False)
+        self.stats["qp"] += 1
+        self.stats["qp_iters"] += int(res.info.iter)
+        z = _refine(P, q, A, l, u, res.x)
+        if z is None:
+            self.stats["enumerated"] += 1
+            z = _enumerate_active_sets(P, q, A, l, u)
+        self._warm[key] = (z.copy(), np.asarray(res.y, dtype=np.float64).copy())
+        return z
+
+    def _osqp(self, A: np.ndarray) -> osqp.OSQP:
+        """The one OSQP object; its pattern never changes, only its values."""
+        aspect = float(A[6, 2])
+        if self._qp is None:
+            P = sp.csc_matrix((np.ones(6), _PX_ROWS, np.array([0, 1, 3, 6])), shape=(3, 3))
+            self._qp = osqp.OSQP()
+            self._qp.setup(P, np.zeros(3), sp.csc_matrix(A), -np.ones(_ROWS), np.ones(_ROWS), verbose=False,
+                           polishing=False, eps_abs=1e-6, eps_rel=1e-6, max_iter=4000, warm_starting=True,
+                           check_termination=5)
+            self._qp_aspect = aspect
+        elif aspect != self._qp_aspect:
+            self._qp.update(Ax=sp.csc_matrix(A).data)
+            self._qp_aspect = aspect
+        return self._qp
+
+    def _nudge(self, sc: _Scene, reg: _Regions, r: int, z: np.ndarray) -> np.ndarray:
+        """Snap onto the feasible set, and step off the open face ``w = w_{k+1}``.
+
+        E_sz jumps across a size plane, and region k's quadratic holds on
+        ``w < w_{k+1}`` only, so an optimum on that face is moved 1e-9 inside, where the
+        energy is the region's own. The frame and the objects always win.
+        """
+        x, y, w = (float(v) for v in z)
+        l, u = reg.l[r], reg.u[r]
+        w = min(max(w, l[2]), u[2])
+        top = reg.wp[reg.idx[r, 2] + 1]
+        R = sc.aspect
+        x0, y0, x1, y1 = sc.bbox
+        for cand in ((top - 1e-9) if w >= top - 1e-12 else w, w):
+            x_lo, x_hi = max(0.0, x1 - cand, l[0] - cand / 2), min(x0, sc.width - cand, u[0] - cand / 2)
+            y_lo, y_hi = max(0.0, y1 - R * cand, l[1] - R * cand / 2), min(y0, sc.height - R * cand, u[1] - R * cand / 2)
+            if x_lo <= x_hi + _FEAS_TOL and y_lo <= y_hi + _FEAS_TOL:
+                w = cand
+                break
+        x = min(max(x, max(0.0, x1 - w, l[0] - w / 2)), min(x0, sc.width - w, u[0] - w / 2))
+        y = min(max(y, max(0.0, y1 - R * w, l[1] - R * w / 2)), min(y0, sc.height - R * w, u[1] - R * w / 2))
+        x = min(max(x, max(0.0, x1 - w)), min(x0, sc.width - w))
+        y = min(max(y, max(0.0, y1 - R * w)), min(y0, sc.height - R * w))
+        return np.array([x, y, w])
+
+
+def optimal_crop(elements: Elements, *, config: CropConfig | None = None) -> CropResult:
+    """One-shot crop: a new :class:`CropSolver` on one frame's elements."""
+    return CropSolver(config).update(elements)

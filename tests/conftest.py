@@ -1,0 +1,1 @@
+"""Shared fixtures. Test data are generated from seeded RNGs (np.random.RandomState)."""

@@ -1,0 +1,345 @@
+"""The crop operator (§5) against independent references: brute force, analytic cases,
+invariances and the partition logic."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from reference_energy import feasible_ranges, reference_energy
+from scipy.optimize import minimize
+
+from engine import CropConfig, CropSolver, Elements, FeatureLine, SalientObject, crop_energy, optimal_crop
+from engine.crop import _regions, _scene
+from engine.synthetic import jitter_elements, random_elements
+
+
+# ----------------------------------------------------------------------------------
+# Brute force
+# ----------------------------------------------------------------------------------
+def _brute_force(el: Elements, R: float, min_scale: float, *, n_w=28, n_xy=22, starts=3) -> float:
+    """Least energy found by a dense (x, y, w) grid over the feasible set, then polished
+    by Nelder–Mead from the best grid points (in a box parametrisation of that set)."""
+    w_lo, w_max, xr, yr = feasible_ranges(el, R, min_scale)
+    ws = np.linspace(w_lo, w_max, n_w)
+    # the size term jumps at w12/w23: sample both sides of every plane in range
+    F1, F2, F3 = 0.1, 0.56, 0.82
+    planes = [math.sqrt(2 * o.area / (R * (a + b))) for o in el.objects for a, b in ((F1, F2), (F2, F3))]
+    extra = [p + d for p in planes for d in (-1e-7, 1e-7) if w_lo <= p + d <= w_max]
+    ws = np.concatenate([ws, extra])
+    t = np.linspace(0.0, 1.0, n_xy)
+    W3, U3, V3 = np.meshgrid(ws, t, t, indexing="ij")
+    xlo, xhi = xr(W3)
+    ylo, yhi = yr(W3)
+    X = xlo + U3 * (xhi - xlo)
+    Y = ylo + V3 * (yhi - ylo)
+    E = reference_energy(el, X, Y, W3, R)
+    best = float(E.min())
+
+    def f(p):
+        tw, u, v = np.clip(p, 0.0, 1.0)
+        w = w_lo + tw * (w_max - w_lo)
+        a, b = xr(w)
+        c, d = yr(w)
+        return float(reference_energy(el, a + u * (b - a), c + v * (d - c), w, R))
+
+    span = max(w_max - w_lo, 1e-12)
+    for flat in np.argsort(E, axis=None)[:starts]:
+        i, j, k = np.unravel_index(flat, E.shape)
+        p0 = np.array([(ws[i] - w_lo) / span, t[j], t[k]])
+        res = minimize(f, p0, method="Nelder-Mead",
+                       options=dict(xatol=1e-9, fatol=1e-12, maxiter=600, initial_simplex=None))
+        best = min(best, float(res.fun))
+    return best
+
+
+def _assert_feasible(el: Elements, win, R: float, min_scale: float, tol=1e-6):
+    W, H = el.width, el.height
+    assert win.x >= -tol and win.y >= -tol, win
+    assert win.x + win.w <= W + tol and win.y + win.h <= H + tol, win
+    assert win.h == pytest.approx(R * win.w, rel=1e-12)
+    assert win.w >= min_scale * min(W, H / R) - tol
+    for o in el.objects:
+        x0, y0, x1, y1 = o.bbox
+        assert win.x <= x0 + tol and win.y <= y0 + tol and win.x + win.w >= x1 - tol and win.y + win.h >= y1 - tol
+
+
+def _check_case(el: Elements, config: CropConfig, ms: float, gaps: list):
+    R = (config.aspect_wh[1] / config.aspect_wh[0]) if config.aspect_wh else el.height / el.width
+    res = CropSolver(config).update(el)
+    assert res.ok, res.reason
+    _assert_feasible(el, res.window, R, ms)
+    ref = float(reference_energy(el, res.window.x, res.window.y, res.window.w, R))
+    assert res.energy == pytest.approx(ref, rel=1e-7, abs=1e-9)
+    brute = _brute_force(el, R, ms)
+    scale = max(el.width, el.height) ** 2
+    assert brute >= res.energy * (1 - 1e-4) - 1e-12 * scale, (brute, res.energy, el.to_dict())
+    gaps.append((brute - res.energy) / max(res.energy, 1e-12))
+    # alternatives: feasible, exact, ranked, distinct
+    energies = [res.energy]
+    wins = [res.window]
+    for alt in res.alternatives:
+        _assert_feasible(el, alt.window, R, ms)
+        assert alt.energy == pytest.approx(float(reference_energy(el, alt.window.x, alt.window.y, alt.window.w, R)),
+                                           rel=1e-7, abs=1e-9)
+        assert all(alt.window.iou(w) < config.distinct_iou for w in wins)
+        energies.append(alt.energy)
+        wins.append(alt.window)
+    assert energies == sorted(energies)
+
+
+@pytest.mark.parametrize("shape_group", ["landscape", "portrait", "square"])
+def test_operator_never_beaten_by_brute_force(shape_group):
+    """300 seeded random element sets (100 per frame shape): 1–4 objects as boxes and
+    polygons with saliency 0.3–1, 0–3 lines of every kind, min_scale 0.3–0.7."""
+    sizes = {"landscape": [(640, 480), (800, 450)], "portrait": [(480, 640), (450, 800)],
+             "square": [(500, 500)]}[shape_group]
+    rng = np.random.RandomState({"landscape": 2376609660, "portrait": 7, "square": 11}[shape_group])
+    gaps: list[float] = []
+    kinds = {"horizontal": 0, "vertical": 0, "diagonal": 0}
+    shapes = {"bbox": 0, "polygon": 0}
+    for case in range(100):
+        el = random_elements(rng, size_wh=sizes[case % len(sizes)])
+        for ln in el.lines:
+            kinds[ln.kind.value] += 1
+        for o in el.objects:
+            shapes[o.shape] += 1
+        _check_case(el, CropConfig(), el.min_scale, gaps)
+    # the generator really covered every kind of element
+    assert min(kinds.values()) > 10 and min(shapes.values()) > 30, (kinds, shapes)
+    # and the search is a real search: it gets close to the optimum in most cases
+    assert np.mean(np.array(gaps) < 1e-2) > 0.9, np.quantile(gaps, [0.5, 0.9])
+
+
+@pytest.mark.parametrize("aspect", [(1, 1), (4, 5), (16, 9)])
+def test_target_aspect_never_beaten_by_brute_force(aspect):
+    rng = np.random.RandomState(101 + aspect[0])
+    gaps: list[float] = []
+    done = 0
+    while done < 20:
+        el = random_elements(rng)
+        cfg = CropConfig(aspect_wh=aspect)
+        R = aspect[1] / aspect[0]
+        w_lo, w_max, _, _ = feasible_ranges(el, R, el.min_scale)
+        if w_lo > w_max:  # the objects do not fit this aspect: covered elsewhere
+            continue
+        _check_case(el, cfg, el.min_scale, gaps)
+        done += 1
+
+
+def test_flag_min_scale_overrides_file():
+    el = random_elements(np.random.RandomState(5), n_objects=1, n_lines=0, min_scale=0.9)
+    gaps: list[float] = []
+    _check_case(el, CropConfig(min_scale=0.3), 0.3, gaps)
+    res = optimal_crop(el)
+    assert res.window.w >= 0.9 * min(el.width, el.height / (el.height / el.width)) - 1e-6
+
+
+# ----------------------------------------------------------------------------------
+# Analytic cases
+# ----------------------------------------------------------------------------------
+def test_single_object_lands_on_a_power_point_when_free():
+    """One small object and nothing else: a window exists that puts it exactly on a
+    power point with the object's ideal size; the optimum must find energy close to 0."""
+    W, H = 900, 600
+    o = SalientObject.from_bbox((440, 290, 460, 310))  # A = 400, F1 = 0.1 -> w*h = 4000
+    el = Elements(W, H, objects=(o,), min_scale=0.05)
+    res = optimal_crop(el)
+    # the size term wants w = sqrt(400 / (R * 0.1)) = 77.5 px; placing the object on a
+    # power point of that window and the mass centre... the balance term pulls to the
+    # centre, so the optimum trades them: check against the closed form of that trade
+    R = H / W
+    w_s = math.sqrt(400 / (R * 0.1))
+    # with cx fixed, E(x, y, w) = .1 (|c - x - w/3|^2 + ...) + .03 |c - x - w/2|^2 + .01 (w - w_s)^2
+    # minimised over x, y for fixed w: each axis gives .1*.03/(.13) * (w/6)^2 (resp. (R w / 6)^2)
+    k = 0.1 * 0.03 / 0.13
+    ew = lambda w: k * (w / 6) ** 2 * (1 + R * R) + 0.01 * (w - w_s) ** 2  # noqa: E731
+    wopt = 0.01 * w_s / (0.01 + k * (1 + R * R) / 36)
+    assert res.window.w == pytest.approx(wopt, rel=1e-6)
+    assert res.energy == pytest.approx(ew(wopt), rel=1e-6)
+
+
+def test_horizontal_line_goes_to_a_thirds_line():
+    """A lone horizon: the window can put it on a thirds line exactly (energy 0)."""
+    el = Elements(600, 400, lines=(FeatureLine.from_points((0, 150), (600, 150)),), min_scale=0.5)
+    res = optimal_crop(el)
+    y3 = (res.window.y + res.window.h / 3, res.window.y + 2 * res.window.h / 3)
+    assert min(abs(150 - y) for y in y3) < 1e-6
+    assert res.energy == pytest.approx(0.0, abs=1e-9)
+
+
+def test_diagonal_line_goes_to_its_diagonal():
+    el = Elements(800, 600, lines=(FeatureLine.from_points((100, 100), (500, 400)),), min_scale=0.5)
+    res = optimal_crop(el)
+    assert res.energy == pytest.approx(0.0, abs=1e-9)
+    # the line's midpoint lies on the window's main diagonal
+    x, y, w, h = res.window.x, res.window.y, res.window.w, res.window.h
+    mx, my = 300, 250
+    assert (mx - x) * h - (my - y) * w == pytest.approx(0.0, abs=1e-6)
+
+
+# ----------------------------------------------------------------------------------
+# Degenerate cases
+# ----------------------------------------------------------------------------------
+def test_no_elements_gives_full_frame_with_reason():
+    res = optimal_crop(Elements(640, 480))
+    assert (res.window.x, res.window.y, res.window.w, res.window.h) == (0, 0, 640, 480)
+    assert res.reason and "no visual elements" in res.reason
+
+
+def test_no_elements_other_aspect_is_largest_centred_window():
+    res = optimal_crop(Elements(640, 480), config=CropConfig(aspect_wh=(1, 1)))
+    assert (res.window.x, res.window.y, res.window.w, res.window.h) == (80, 0, 480, 480)
+
+
+def test_objects_too_large_for_min_scale_give_smallest_feasible_window():
+    """The bbox needs a window wider than min_scale allows for: the smallest feasible
+    window is the one at the bbox's width, and nothing infeasible comes back."""
+    el = Elements(640, 480, objects=(SalientObject.from_bbox((20, 30, 600, 450)),), min_scale=0.3)
+    res = optimal_crop(el)
+    assert res.ok
+    _assert_feasible(el, res.window, 0.75, 0.3)
+    assert res.window.w >= 580 - 1e-9
+    brute = _brute_force(el, 0.75, 0.3)
+    assert brute >= res.energy * (1 - 1e-4)
+
+
+def test_objects_that_fit_no_window_of_the_aspect():
+    el = Elements(640, 480, objects=(SalientObject.from_bbox((10, 100, 630, 200)),))
+    res = optimal_crop(el, config=CropConfig(aspect_wh=(1, 1)))
+    assert not res.ok and "do not fit" in res.reason
+    assert res.window.w == res.window.h == 480
+    assert 0 <= res.window.x and res.window.x + res.window.w <= 640
+
+
+def test_whole_frame_object_gives_whole_frame():
+    el = Elements(640, 480, objects=(SalientObject.from_bbox((0, 0, 640, 480)),))
+    res = optimal_crop(el)
+    assert res.window.x == pytest.approx(0, abs=1e-9) and res.window.w == pytest.approx(640, abs=1e-9)
+
+
+# ----------------------------------------------------------------------------------
+# Invariances and the streaming solver
+# ----------------------------------------------------------------------------------
+def _mirror(el: Elements) -> Elements:
+    W = el.width
+    objs = []
+    for o in el.objects:
+        if o.shape == "polygon":
+            p = o.polygon.copy()
+            p[:, 0] = W - p[:, 0]
+            objs.append(SalientObject.from_polygon(p[::-1], o.saliency))
+        else:
+            x0, y0, x1, y1 = o.bbox
+            objs.append(SalientObject.from_bbox((W - x1, y0, W - x0, y1), o.saliency))
+    lines = [FeatureLine.from_points((W - ln.p0[0], ln.p0[1]), (W - ln.p1[0], ln.p1[1]), ln.saliency)
+             for ln in el.lines]
+    return Elements(W, el.height, objects=tuple(objs), lines=tuple(lines), min_scale=el.min_scale)
+
+
+def test_mirroring_the_frame_mirrors_the_optimum():
+    rng = np.random.RandomState(3)
+    for _ in range(40):
+        el = random_elements(rng)
+        a, b = optimal_crop(el), optimal_crop(_mirror(el))
+        assert b.energy == pytest.approx(a.energy, rel=1e-6, abs=1e-9)
+        # the mirrored window scores the same energy on the mirrored elements
+        mw = (el.width - a.window.x - a.window.w, a.window.y, a.window.w)
+        assert crop_energy(_mirror(el), mw) == pytest.approx(a.energy, rel=1e-6, abs=1e-9)
+
+
+def test_warm_stream_matches_fresh_solver_and_cuts_iterations():
+    """A stream of element sets, each moved a few pixels: the reused solver (warm starts,
+    last region first, pruning) returns the same optimum as a fresh one every frame, and
+    its QPs take fewer OSQP iterations."""
+    rng = np.random.RandomState(17)
+    for _ in range(5):
+        el = random_elements(rng, n_objects=4, n_lines=2)
+        warm = CropSolver(CropConfig(top_k=0))
+        warm.update(el)
+        warm_iters, cold_iters, warm_qps, cold_qps = 0, 0, 0, 0
+        for _ in range(15):
+            el = jitter_elements(el, rng, pixels=2.0)
+            a = warm.update(el)
+            warm_iters += a.stats["qp_iters"]
+            warm_qps += a.stats["qp"]
+            b = CropSolver(CropConfig(top_k=0)).update(el)
+            cold_iters += b.stats["qp_iters"]
+            cold_qps += b.stats["qp"]
+            assert a.energy == pytest.approx(b.energy, rel=1e-9, abs=1e-12)
+        if warm_qps and cold_qps:
+            assert warm_iters / warm_qps < cold_iters / cold_qps
+
+
+def test_user_window_scored_like_the_reference():
+    rng = np.random.RandomState(23)
+    for _ in range(30):
+        el = random_elements(rng)
+        R = el.height / el.width
+        w = rng.uniform(0.3, 1.0) * el.width
+        x = rng.uniform(0, el.width - w)
+        y = rng.uniform(0, el.height - R * w)
+        assert crop_energy(el, (x, y, w)) == pytest.approx(float(reference_energy(el, x, y, w, R)), rel=1e-9)
+
+
+def test_energy_rejects_bad_windows():
+    el = random_elements(np.random.RandomState(1))
+    for bad in [(0, 0, -5), (0, 0, float("nan")), (1, 2)]:
+        with pytest.raises(ValueError):
+            crop_energy(el, bad)
+
+
+# ----------------------------------------------------------------------------------
+# Partition logic (eq. 6), property-based
+# ----------------------------------------------------------------------------------
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**31 - 1), t=st.tuples(*[st.floats(0, 1)] * 3),
+       aspect=st.sampled_from([None, (1, 1), (4, 5), (16, 9)]))
+def test_every_feasible_window_lies_in_an_assembled_region_with_its_energy(seed, t, aspect):
+    """Take any feasible window: the region of eq. 6 that holds it must be among the
+    non-empty regions, its quadratic must equal the reference energy there, and its
+    lower bound must not exceed it."""
+    rng = np.random.RandomState(seed)
+    el = random_elements(rng)
+    cfg = CropConfig(aspect_wh=aspect)
+    sc = _scene(el, cfg)
+    R = sc.aspect
+    w_lo, w_max, xr, yr = feasible_ranges(el, R, el.min_scale)
+    if w_lo > w_max:
+        return
+    w = w_lo + t[0] * (w_max - w_lo)
+    (a, b), (c, d) = xr(w), yr(w)
+    x, y = a + t[1] * (b - a), c + t[2] * (d - c)
+    reg = _regions(sc)
+    s = sc.scale
+    z = np.array([x, y, w]) / s
+    i = np.searchsorted(reg.xp, z[0] + z[2] / 2, side="right") - 1
+    j = np.searchsorted(reg.yp, z[1] + R * z[2] / 2, side="right") - 1
+    k = np.searchsorted(reg.wp, z[2], side="right") - 1
+    hits = np.flatnonzero((reg.idx == [i, j, k]).all(1))
+    if len(hits) == 0:
+        # only possible when the window sits exactly on a plane of a zero-width interval
+        pytest.fail(f"feasible window {(x, y, w)} in region {(i, j, k)} that was judged empty")
+    f = hits[0]
+    e = float(z @ reg.G[f] @ z + 2 * reg.b[f] @ z + reg.k[f]) * s * s
+    ref = float(reference_energy(el, x, y, w, R))
+    assert e == pytest.approx(ref, rel=1e-9, abs=1e-9)
+    assert reg.lower[f] * s * s <= e + 1e-9 * max(1.0, abs(e))
+
+
+@settings(max_examples=200, deadline=None)
+@given(vals=st.lists(st.floats(0, 1), min_size=1, max_size=8), c=st.floats(-0.1, 1.1))
+def test_axis_assignment_matches_the_nearest_rule(vals, c):
+    """In the x-interval holding a centre c, an element is on the right power point
+    exactly when it is right of c (ties go either way: both distances are equal)."""
+    from engine.crop import _axis_parts
+
+    v = np.array(vals)
+    planes, after, *_ = _axis_parts(v, np.ones_like(v), 0, 0.75)
+    i = np.searchsorted(planes, c, side="right") - 1
+    for e in range(len(v)):
+        if v[e] != c:
+            assert after[i, e] == (v[e] > c)
