@@ -1,0 +1,1 @@
+"""Adapters: the command line, files, drawing; they use the engine, never the reverse."""

@@ -1,0 +1,198 @@
+"""The ``recompose`` command line.
+
+Contracts (names and JSON fields are stable; fields may be added, ``"schema"`` is
+bumped only for a breaking change):
+
+``recompose crop --elements FILE.json [FILE.json ...] [--min-scale S] [--aspect A:B] [--top-k K]``
+    One JSON object per input file, one per line, on stdout.
+``recompose demo [--frames DIR] [--out DIR]``
+    The main job on ``sample_frames/``: pictures in ``out/``.
+
+Exit codes: 0 when every input worked, 2 when any input was bad (each bad input gets
+one line on stderr; the good ones still print), 1 for an internal error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+from engine import CropConfig, CropResult, CropSolver, Elements, parse_aspect
+
+from .files import InputError, json_line, read_elements
+
+SCHEMA = 1
+EXIT_OK, EXIT_INTERNAL, EXIT_BAD_INPUT = 0, 1, 2
+_PROG = "recompose"
+
+
+def _err(message: str) -> None:
+    print(f"{_PROG}: {message}", file=sys.stderr, flush=True)
+
+
+# ----------------------------------------------------------------------------------
+# argument types: argparse turns their ValueError into "invalid ... value" and exit 2
+# ----------------------------------------------------------------------------------
+def _min_scale(text: str) -> float:
+    v = float(text)
+    if not 0.0 < v <= 1.0:
+        raise argparse.ArgumentTypeError(f"must lie in (0, 1], got {text}")
+    return v
+
+
+def _aspect(text: str) -> tuple[float, float]:
+    try:
+        return parse_aspect(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+
+
+def _top_k(text: str) -> int:
+    v = int(text)
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
+    return v
+
+
+def _crop_config(args) -> CropConfig:
+    return CropConfig(min_scale=args.min_scale, aspect_wh=args.aspect, top_k=args.top_k)
+
+
+def _add_crop_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--min-scale", type=_min_scale, default=None, metavar="S",
+                   help="smallest window width as a fraction of the widest window that fits "
+                        "(overrides the file's min_scale; default 0.5)")
+    p.add_argument("--aspect", type=_aspect, default=None, metavar="A:B",
+                   help="target aspect ratio of the window, e.g. 1:1, 4:5, 16:9 (default: the frame's)")
+    p.add_argument("--top-k", type=_top_k, default=2, metavar="K",
+                   help="number of alternative framings to report (default 2)")
+
+
+def crop_record(source: str, elements: Elements, result: CropResult, crop_ms: float) -> dict:
+    """The crop JSON object of one input (the ``recompose crop`` contract)."""
+    rec = {
+        "schema": SCHEMA,
+        "source": source,
+        "input": {"width": elements.width, "height": elements.height},
+        "crop": result.to_dict(),
+        "alternatives": [a.to_dict() for a in result.alternatives],
+        "timings_ms": {"crop": crop_ms},
+        "ok": result.ok,
+        "reason": result.reason,
+        "region": None if result.region is None else {"index": list(result.region), **result.assignment},
+        "terms": result.terms,
+    }
+    return rec
+
+
+def _timed_crop(solver: CropSolver, elements: Elements) -> tuple[CropResult, float]:
+    t0 = time.perf_counter()
+    result = solver.update(elements)
+    return result, (time.perf_counter() - t0) * 1e3
+
+
+# ----------------------------------------------------------------------------------
+# commands
+# ----------------------------------------------------------------------------------
+def cmd_crop(args) -> int:
+    if not args.elements:
+        _err("crop: give --elements FILE.json [FILE.json ...]")
+        return EXIT_BAD_INPUT
+    solver = CropSolver(_crop_config(args))
+    status = EXIT_OK
+    for path in args.elements:
+        try:
+            elements = read_elements(path)
+        except InputError as e:
+            _err(str(e))
+            status = EXIT_BAD_INPUT
+            continue
+        result, ms = _timed_crop(solver, elements)
+        solver.reset()  # files are unrelated frames: no warm start across them
+        print(json_line(crop_record(str(path), elements, result, ms)), flush=True)
+    return status
+
+
+def _default_frames_dir() -> Path:
+    here = Path("sample_frames")
+    if here.is_dir():
+        return here
+    return Path(__file__).resolve().parents[1] / "sample_frames"
+
+
+def cmd_demo(args) -> int:
+    from .demo import run_demo
+
+    frames = Path(args.frames) if args.frames else _default_frames_dir()
+    if not frames.is_dir():
+        _err(f"demo: {frames}: no such folder of sample frames")
+        return EXIT_BAD_INPUT
+    return run_demo(frames, Path(args.out), config=_crop_config(args), log=print, err=_err)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog=_PROG,
+        description="Aesthetic photo composition by optimal crop-and-warp: crop proposals, "
+                    "composition hints and recomposition.")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    p = sub.add_parser("crop", help="optimal crop window for elements files",
+                       description="Find the optimal crop window (paper §5) for each elements file. "
+                                   "Prints one JSON object per file, one per line.")
+    p.add_argument("--elements", nargs="+", metavar="FILE.json", required=True,
+                   help="elements files: {width, height, min_scale?, objects: [...], lines: [...]}")
+    _add_crop_options(p)
+    p.set_defaults(func=cmd_crop)
+
+    p = sub.add_parser("demo", help="run the main job on sample_frames/ and write pictures to out/",
+                       description="Crop every elements file in the sample folder and draw the frame, "
+                                   "its elements, the chosen crop with its thirds grid and the two best "
+                                   "alternatives.")
+    p.add_argument("--frames", default=None, metavar="DIR", help="folder of samples (default: sample_frames/)")
+    p.add_argument("--out", default="out", metavar="DIR", help="where the pictures go (default: out/)")
+    _add_crop_options(p)
+    p.set_defaults(func=cmd_demo)
+    return parser
+
+
+def _version() -> str:
+    try:
+        from importlib.metadata import version
+
+        return version("recompose")
+    except Exception:  # not installed: running from a checkout
+        return "0+unknown"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help(sys.stderr)
+        return EXIT_BAD_INPUT
+    try:
+        return args.func(args)
+    except KeyboardInterrupt:
+        _err("interrupted")
+        return 130
+    except BrokenPipeError:
+        # the reader went away (e.g. `| head`): stop quietly
+        try:
+            sys.stdout = open(os.devnull, "w")
+        except OSError:
+            pass
+        return EXIT_OK
+    except Exception as e:  # a bug of ours, not the user's: one line, traceback on request
+        if os.environ.get("RECOMPOSE_DEBUG"):
+            raise
+        _err(f"internal error: {e.__class__.__name__}: {e} (set RECOMPOSE_DEBUG=1 for the traceback)")
+        return EXIT_INTERNAL
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,165 @@
+"""The command line as a contract: names, JSON fields, exit codes and error lines."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from reference_energy import reference_energy
+
+from adapters.cli import main
+from engine import Elements
+
+REPO = Path(__file__).resolve().parents[1]
+SAMPLES = REPO / "sample_frames"
+
+GOOD = {"width": 640, "height": 480, "min_scale": 0.5,
+        "objects": [{"bbox": [300, 200, 360, 260], "saliency": 0.9},
+                    {"polygon": [[100, 100], [160, 110], [130, 170]]}],
+        "lines": [{"p0": [0, 300], "p1": [640, 310], "saliency": 0.7}]}
+
+
+def _write(tmp_path: Path, name: str, content) -> Path:
+    p = tmp_path / name
+    p.write_text(content if isinstance(content, str) else json.dumps(content))
+    return p
+
+
+def _run(argv, capsys):
+    code = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, [json.loads(line) for line in out.splitlines() if line.strip()], err
+
+
+def test_crop_prints_the_contract(tmp_path, capsys):
+    f = _write(tmp_path, "good.json", GOOD)
+    code, recs, err = _run(["crop", "--elements", f], capsys)
+    assert code == 0 and err == ""
+    (rec,) = recs
+    assert rec["schema"] == 1 and rec["source"] == str(f)
+    assert rec["input"] == {"width": 640, "height": 480}
+    crop = rec["crop"]
+    assert set(crop) >= {"x", "y", "w", "h", "energy"}
+    assert crop["h"] == pytest.approx(crop["w"] * 0.75)
+    el = Elements.from_dict(GOOD)
+    assert crop["energy"] == pytest.approx(float(reference_energy(el, crop["x"], crop["y"], crop["w"], 0.75)), rel=1e-7)
+    assert len(rec["alternatives"]) <= 2
+    for alt in rec["alternatives"]:
+        assert set(alt) >= {"x", "y", "w", "h", "energy"} and alt["energy"] >= crop["energy"]
+    assert rec["timings_ms"]["crop"] > 0
+
+
+def test_crop_options(tmp_path, capsys):
+    f = _write(tmp_path, "good.json", GOOD)
+    _, (sq,), _ = _run(["crop", "--elements", f, "--aspect", "1:1", "--top-k", "0"], capsys)
+    assert sq["crop"]["h"] == pytest.approx(sq["crop"]["w"]) and sq["alternatives"] == []
+    _, (wide,), _ = _run(["crop", "--elements", f, "--aspect", "16:9"], capsys)
+    assert wide["crop"]["h"] == pytest.approx(wide["crop"]["w"] * 9 / 16)
+    _, (big,), _ = _run(["crop", "--elements", f, "--min-scale", "0.95"], capsys)
+    assert big["crop"]["w"] >= 0.95 * 640 - 1e-6
+    _, (small,), _ = _run(["crop", "--elements", f, "--min-scale", "0.3"], capsys)
+    assert small["crop"]["energy"] <= big["crop"]["energy"] + 1e-9  # a larger feasible set
+
+
+BAD_FILES = [
+    ("missing_width.json", {k: v for k, v in GOOD.items() if k != "width"}, "width"),
+    ("wrong_type.json", {**GOOD, "height": "480"}, "height"),
+    ("degenerate_polygon.json", {**GOOD, "objects": [{"polygon": [[0, 0], [10, 10], [20, 20]]}]}, "objects[0].polygon"),
+    ("outside.json", {**GOOD, "objects": [{"bbox": [600, 400, 700, 470]}]}, "objects[0]"),
+    ("line_outside.json", {**GOOD, "lines": [{"p0": [0, 10], "p1": [900, 10]}]}, "lines[0].p1"),
+    ("nan.json", json.dumps(GOOD).replace("0.9", "NaN"), "saliency"),
+    ("infinite.json", json.dumps(GOOD).replace("300, 200", "Infinity, 200"), "bbox"),
+    ("bad_saliency.json", {**GOOD, "objects": [{"bbox": [1, 1, 5, 5], "saliency": 3}]}, "saliency"),
+    ("not_json.json", "{width: 640", "not valid JSON"),
+    ("empty.json", "", "empty"),
+    ("list.json", [1, 2], "top level"),
+]
+
+
+@pytest.mark.parametrize("name, content, field", BAD_FILES)
+def test_bad_file_one_line_exit_2_and_the_good_still_print(tmp_path, capsys, name, content, field):
+    good1 = _write(tmp_path, "a_good.json", GOOD)
+    bad = _write(tmp_path, name, content)
+    good2 = _write(tmp_path, "z_good.json", GOOD)
+    code, recs, err = _run(["crop", "--elements", good1, bad, good2], capsys)
+    assert code == 2
+    assert [r["source"] for r in recs] == [str(good1), str(good2)]
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and str(bad) in lines[0] and field in lines[0], err
+    assert "Traceback" not in err
+
+
+def test_missing_file_and_directory(tmp_path, capsys):
+    code, recs, err = _run(["crop", "--elements", tmp_path / "nope.json", tmp_path], capsys)
+    assert code == 2 and recs == []
+    assert "no such file" in err and "is a directory" in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("argv", [
+    ["crop", "--elements", "x.json", "--min-scale", "0"],
+    ["crop", "--elements", "x.json", "--min-scale", "abc"],
+    ["crop", "--elements", "x.json", "--aspect", "16x9"],
+    ["crop", "--elements", "x.json", "--aspect", "0:1"],
+    ["crop", "--elements", "x.json", "--top-k", "-1"],
+    ["crop"],
+    [],
+])
+def test_bad_arguments_exit_2_without_traceback(argv):
+    proc = subprocess.run([sys.executable, "-m", "adapters.cli", *argv], capture_output=True, text=True,
+                          cwd=REPO, timeout=60)
+    assert proc.returncode == 2, proc.stderr
+    assert "Traceback" not in proc.stderr and proc.stderr.strip()
+
+
+def test_demo_writes_pictures_and_keeps_going_past_a_bad_file(tmp_path, capsys):
+    frames = tmp_path / "frames"
+    frames.mkdir()
+    for stem in ("synthetic_seascape", "astronaut"):
+        shutil.copy(SAMPLES / f"{stem}.json", frames)
+        shutil.copy(SAMPLES / f"{stem}.png", frames)
+    _write(frames, "no_picture.json", GOOD)  # drawn on a blank canvas
+    _write(frames, "broken.json", "{")
+    out = tmp_path / "out"
+    code = main(["demo", "--frames", str(frames), "--out", str(out)])
+    _, err = capsys.readouterr()
+    assert code == 2 and "broken.json" in err and "Traceback" not in err
+    for stem, size in (("synthetic_seascape", (800, 450)), ("astronaut", (512, 512)), ("no_picture", (640, 480))):
+        img = cv2.imread(str(out / f"{stem}_crop.png"))
+        assert img is not None
+        # overlay and the cropped frame side by side, 8 px apart
+        assert img.shape[0] == size[1] and img.shape[1] == 2 * size[0] + 8
+    recs = [json.loads(s) for s in (out / "crop.jsonl").read_text().splitlines()]
+    assert len(recs) == 3
+
+
+def test_demo_overlay_marks_the_chosen_crop(tmp_path, capsys):
+    """The green crop rectangle is drawn where the JSON says the window is."""
+    frames = tmp_path / "frames"
+    frames.mkdir()
+    _write(frames, "f.json", GOOD)
+    out = tmp_path / "out"
+    assert main(["demo", "--frames", str(frames), "--out", str(out)]) == 0
+    rec = json.loads((out / "crop.jsonl").read_text())
+    img = cv2.imread(str(out / "f_crop.png"))[:, :640]
+    green = (img[..., 1] > 180) & (img[..., 0] < 120) & (img[..., 2] < 120)
+    ys, xs = np.nonzero(green)
+    c = rec["crop"]
+    assert abs(xs.min() - c["x"]) <= 3 and abs(xs.max() - (c["x"] + c["w"])) <= 3
+    assert abs(ys.min() - c["y"]) <= 3 and abs(ys.max() - (c["y"] + c["h"])) <= 3
+
+
+def test_sample_frames_elements_are_valid():
+    from adapters.files import read_elements
+
+    files = sorted(SAMPLES.glob("*.json"))
+    assert len(files) >= 5
+    for f in files:
+        el = read_elements(f)
+        img = cv2.imread(str(f.with_suffix(".png")))
+        assert img is not None and img.shape[:2] == (el.height, el.width), f
