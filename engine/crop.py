@@ -443,16 +443,23 @@ def _regions(sc: _Scene) -> _Regions:
     # its range). Over the slab l_r <= a_rᵀz <= u_r the minimum is
     # E + dist(a_rᵀz, [l_r, u_r])² / (a_rᵀG⁺a_r) when a_r is in the range of G, and
     # E otherwise; each slab holds the region, so the largest is a bound too.
-    Gp = np.linalg.pinv(G, hermitian=True)
+    A = _a_dense(R)
+    try:  # with objects every region's G is positive definite
+        Gp = np.linalg.inv(G)
+        in_range = True
+    except np.linalg.LinAlgError:
+        Gp = np.linalg.pinv(G, hermitian=True)
+        in_range = None
     z_free = -np.einsum("...ij,...j->...i", Gp, b)
     free = k + np.einsum("...i,...i->...", b, z_free)
-    A = _a_dense(R)
-    az = np.einsum("rj,...j->...r", A, z_free)
+    az = z_free @ A.T
     gap = np.maximum(l - az, 0.0) + np.maximum(az - u, 0.0)
-    GpA = np.einsum("...ij,rj->...ri", Gp, A)  # (…, rows, 3)
-    curv = np.einsum("rj,...rj->...r", A, GpA)
-    in_range = np.abs(np.einsum("...ij,...rj->...ri", G, GpA) - A).max(-1) < 1e-8
-    slab = np.where(in_range & (curv > 1e-15), gap * gap / np.where(curv > 1e-15, curv, 1.0), 0.0)
+    GpA = Gp @ A.T  # (F, 3, rows)
+    curv = np.einsum("rj,...jr->...r", A, GpA)
+    if in_range is None:
+        in_range = np.abs(G @ GpA - A.T).max(-2) < 1e-8
+    ok = in_range & (curv > 1e-15)
+    slab = np.where(ok, gap * gap / np.where(ok, curv, 1.0), 0.0)
     lower = free + slab.max(-1)
     return _Regions(shape, idx, G, b, k, xp, yp, wp, x_right, y_bottom, peak_idx, lower, z_free, l, u)
 
@@ -511,7 +518,7 @@ def _refine(P, q, A, l, u, x) -> np.ndarray | None:
     if x is None or not np.all(np.isfinite(x)):
         return None
     Az = A @ x
-    for tol in (1e-7, 1e-5, 1e-4):
+    for tol in (1e-5, 1e-7, 1e-4):
         hi = (u - Az < tol) & (u < _BIG / 2)
         lo = (Az - l < tol) & (l > -_BIG / 2)
         z = _active_set_optimum(P, q, A, l, u, lo, hi)
