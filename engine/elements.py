@@ -80,9 +80,12 @@ def line_kind(p0: tuple[float, float], p1: tuple[float, float]) -> LineKind:
     dx = abs(float(p1[0]) - float(p0[0]))
     dy = abs(float(p1[1]) - float(p0[1]))
     angle = math.degrees(math.atan2(dy, dx))  # angle to the x-axis, in [0, 90]
-    if angle < KIND_TOLERANCE_DEG:
+    # a segment built at exactly 15° comes out of atan2 a hair under or over it:
+    # exactly 15° (to either axis) is diagonal, so only clearly smaller angles count
+    limit = KIND_TOLERANCE_DEG - 1e-9
+    if angle < limit:
         return LineKind.HORIZONTAL
-    if 90.0 - angle < KIND_TOLERANCE_DEG:
+    if 90.0 - angle < limit:
         return LineKind.VERTICAL
     return LineKind.DIAGONAL
 
@@ -107,6 +110,12 @@ def _points(value: Any, where: str, *, min_points: int) -> np.ndarray:
     if len(pts) < min_points:
         raise ElementsError(where, f"needs at least {min_points} points, got {len(pts)}")
     return np.asarray(pts, dtype=np.float64).reshape(-1, 2)
+
+
+def _point(value: Any, where: str) -> np.ndarray:
+    if not isinstance(value, (list, tuple, np.ndarray)) or len(value) != 2:
+        raise ElementsError(where, "expected a point [x, y]")
+    return np.array([_finite_number(value[0], f"{where}[0]"), _finite_number(value[1], f"{where}[1]")])
 
 
 def _saliency(value: Any, where: str) -> float:
@@ -192,6 +201,8 @@ class SalientObject:
         >>> o.area, o.centroid
         (800.0, (20.0, 40.0))
         """
+        if not isinstance(xyxy, (list, tuple, np.ndarray)) or len(xyxy) != 4:
+            raise ElementsError("bbox", "expected [x0, y0, x1, y1]")
         x0, y0, x1, y1 = (_finite_number(v, f"bbox[{i}]") for i, v in enumerate(xyxy))
         if not (x1 > x0 and y1 > y0):
             raise ElementsError("bbox", f"needs x0 < x1 and y0 < y1, got {[x0, y0, x1, y1]}")
@@ -249,10 +260,12 @@ class SalientObject:
             raise ElementsError("mask", "is empty")
         r0, r1, c0, c1 = rows.min(), rows.max() + 1, cols.min(), cols.max() + 1
         ox, oy = int(origin_xy[0]) + int(c0), int(origin_xy[1]) + int(r0)
+        # moments of the trimmed mask, so that reading its JSON form gives the same bits
+        rows, cols = rows - r0, cols - c0
         return cls(
             shape="mask",
             area=float(rows.size),
-            centroid=(float(cols.mean()) + 0.5 + int(origin_xy[0]), float(rows.mean()) + 0.5 + int(origin_xy[1])),
+            centroid=(float(cols.mean()) + 0.5 + ox, float(rows.mean()) + 0.5 + oy),
             bbox=(float(ox), float(oy), float(ox + c1 - c0), float(oy + r1 - r0)),
             saliency=_saliency(saliency, "saliency"),
             mask=np.ascontiguousarray(m[r0:r1, c0:c1]),
@@ -302,8 +315,8 @@ class SalientObject:
                 m = d["mask"]
                 if not isinstance(m, dict) or not {"origin", "size", "rle"} <= m.keys():
                     raise ElementsError("mask", "expected {'origin': [x, y], 'size': [w, h], 'rle': [...]}")
-                size = _points([m["size"]], "mask.size", min_points=1)[0]
-                origin = _points([m["origin"]], "mask.origin", min_points=1)[0]
+                size = _point(m["size"], "mask.size")
+                origin = _point(m["origin"], "mask.origin")
                 if size.min() < 1 or not np.all(size == np.round(size)) or not np.all(origin == np.round(origin)):
                     raise ElementsError("mask", "size and origin must be integers, size >= 1")
                 mask = _mask_from_rle(m["rle"], (int(size[0]), int(size[1])), "mask")
@@ -336,8 +349,8 @@ class FeatureLine:
 
     @classmethod
     def from_points(cls, p0, p1, saliency: float = 1.0, *, extra: dict | None = None) -> "FeatureLine":
-        a = _points([p0], "p0", min_points=1)[0]
-        b = _points([p1], "p1", min_points=1)[0]
+        a = _point(p0, "p0")
+        b = _point(p1, "p1")
         if np.hypot(*(b - a)) <= 1e-9:
             raise ElementsError("p1", "equals p0 (a line needs length)")
         return cls((float(a[0]), float(a[1])), (float(b[0]), float(b[1])), _saliency(saliency, "saliency"),

@@ -135,12 +135,6 @@ def test_json_round_trip_mask_objects(seed):
     assert Elements.from_dict(_json_trip(d1)).to_dict() == d1
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-    "bug: SalientObject.from_mask computes the centroid as mean(cols) + 0.5 + origin on the "
-    "untrimmed mask, and the reader recomputes it from the trimmed mask and shifted origin, so "
-    "the last bit can differ: mask [[0,1,0,1,1]] gives x = 3.1666666666666665, after a JSON "
-    "round trip 3.166666666666667; the hand-written {'origin': [5, 6], 'size': [3, 2], 'rle': "
-    "[1, 2, 2, 1]} reads as x = 7.166666666666667, is written trimmed and reads back as 7.166666666666666"))
 def test_json_round_trip_mask_centroid_exact():
     cases = [(np.array([[0, 1, 0, 1, 1]], bool), (0, 0)),
              (np.array([[0, 1, 1], [0, 0, 1]], bool), (5, 6))]  # the mask of test_hand_written_schema
@@ -373,12 +367,6 @@ def test_line_kind_symmetries(seed):
         assert line_kind((y0, x0), (y1, x1)) is swap[k]
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-    "bug: the 15° boundary is decided by rounding. line_kind compares atan2(|dy|, |dx|) < 15 and "
-    "90 - angle < 15 with no tolerance, so a segment built at exactly 15° with cos/sin, e.g. "
-    "(0, 0) -> (200 cos 15°, 200 sin 15°), is 'horizontal' (atan2 gives 14.999999999999998°) "
-    "while the same at 165° is 'diagonal', and -75° is 'vertical' while 75° is 'diagonal'. "
-    "Hough lines come in 1° steps, so exact 15°/75° lines are common"))
 @pytest.mark.parametrize("angle", [15.0, 75.0])
 def test_line_kind_exactly_15_degrees_is_diagonal(angle):
     got = {}
@@ -441,10 +429,6 @@ def _line(**ln):
 
 _NAN = json.loads("NaN")
 _INF = json.loads("Infinity")
-BUG_POINT_PATH = pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-    "bug: a line end point (and mask size/origin) is checked as a one-point list, so the field "
-    "gains a spurious [0]: NaN in p0's x gives 'lines[0].p0[0][0]' (expected 'lines[0].p0[0]'), "
-    "p0 = [1, 2, 3] gives 'lines[0].p0[0]' (expected 'lines[0].p0')"))
 
 
 @pytest.mark.parametrize("doc, expectation", [
@@ -524,13 +508,13 @@ BUG_POINT_PATH = pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
     (_line(p0=[10, 10]), raises_field("lines[0].p1")),
     (_doc(lines=[[0, 0, 10, 10]]), raises_field("lines[0]")),
     pytest.param(_line(p0=[_NAN, 10], p1=[100, 10]), raises_field("lines[0].p0", "lines[0].p0[0]"),
-                 marks=BUG_POINT_PATH, id="line-p0-nan"),
+                 id="line-p0-nan"),
     pytest.param(_line(p0=[0, 10], p1=[100, _INF]), raises_field("lines[0].p1", "lines[0].p1[1]"),
-                 marks=BUG_POINT_PATH, id="line-p1-inf"),
+                 id="line-p1-inf"),
     pytest.param(_line(p0=[1, 2, 3], p1=[100, 10]), raises_field("lines[0].p0"),
-                 marks=BUG_POINT_PATH, id="line-p0-three-coordinates"),
+                 id="line-p0-three-coordinates"),
     pytest.param(_line(p0="1,2", p1=[100, 10]), raises_field("lines[0].p0"),
-                 marks=BUG_POINT_PATH, id="line-p0-string"),
+                 id="line-p0-string"),
     # masks
     (_obj(mask={"origin": [0, 0], "size": [2, 2], "rle": [1, 2]}), raises_field("objects[0].mask.rle")),  # 3 != 4
     (_obj(mask={"origin": [0, 0], "size": [2, 2], "rle": [1, 2, 2]}), raises_field("objects[0].mask.rle")),  # 5 != 4
@@ -543,7 +527,7 @@ BUG_POINT_PATH = pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
      raises_field("objects[0].mask", "objects[0].mask.origin")),
     pytest.param(_obj(mask={"origin": [0, 0], "size": [_NAN, 2], "rle": [0, 4]}),
                  raises_field("objects[0].mask", "objects[0].mask.size", "objects[0].mask.size[0]"),
-                 marks=BUG_POINT_PATH, id="mask-size-nan"),
+                 id="mask-size-nan"),
 ])
 def test_from_dict_bad_input_names_field(doc, expectation):
     with expectation:
@@ -554,11 +538,7 @@ def test_from_dict_bad_input_names_field(doc, expectation):
 @pytest.mark.parametrize("make, expectation", [
     (lambda: SalientObject.from_bbox((1, 2, 3, 4)), nullcontext()),
     (lambda: SalientObject.from_bbox((3, 2, 1, 4)), raises_field("bbox")),
-    pytest.param(lambda: SalientObject.from_bbox((1, 2, 3)), raises_field("bbox"),
-                 marks=pytest.mark.xfail(strict=True, raises=ValueError, reason=(
-                     "bug: from_bbox unpacks before checking: 3 values raise a plain ValueError "
-                     "('not enough values to unpack'), not ElementsError('bbox')")),
-                 id="bbox-three-values"),
+    pytest.param(lambda: SalientObject.from_bbox((1, 2, 3)), raises_field("bbox"), id="bbox-three-values"),
     (lambda: SalientObject.from_bbox((1, 2, 3, 4), saliency=True), raises_field("saliency")),
     (lambda: SalientObject.from_polygon([(0, 0), (1, 1), (2, 2)]), raises_field("polygon")),
     (lambda: SalientObject.from_polygon(np.zeros((2, 2))), raises_field("polygon")),
@@ -567,7 +547,7 @@ def test_from_dict_bad_input_names_field(doc, expectation):
     (lambda: FeatureLine.from_points((5, 5), (5, 5)), raises_field("p1")),
     (lambda: FeatureLine.from_points((0, 0), (5, 5), saliency=1.5), raises_field("saliency")),
     pytest.param(lambda: FeatureLine.from_points((math.nan, 0), (5, 5)), raises_field("p0", "p0[0]"),
-                 marks=BUG_POINT_PATH, id="point-nan"),
+                 id="point-nan"),
     (lambda: Elements(640, 480, objects=[1]), raises_field("objects[0]")),
     (lambda: Elements(640, 480, lines=[SalientObject.from_bbox((1, 2, 3, 4))]), raises_field("lines[0]")),
     (lambda: Elements(640, 480, objects=[SalientObject.from_bbox((1, 2, 3, 4)),
