@@ -85,6 +85,10 @@ class CropConfig:
         ``(ω_ob, ω_li, ω_vb, ω_sz)`` of eq. 5; the paper's §7 values by default.
     size_peaks : tuple of float
         The area fractions ``F1 < F2 < F3`` of §4.1.
+    shortcuts : bool
+        Answer a region without OSQP when an exact, certified answer is at hand: its
+        minimum with no or one active constraint (closed form), or, in a stream, the
+        active set it had last frame. False sends every region to OSQP.
     """
 
     min_scale: float | None = None
@@ -93,6 +97,7 @@ class CropConfig:
     distinct_iou: float = 0.8
     weights: tuple[float, float, float, float] = (0.1, 0.1, 0.03, 0.01)
     size_peaks: tuple[float, float, float] = (0.1, 0.56, 0.82)
+    shortcuts: bool = True
 
     def __post_init__(self) -> None:
         if self.min_scale is not None and not (0.0 < self.min_scale <= 1.0):
@@ -311,6 +316,8 @@ class _Regions:
     z_free: np.ndarray  # (F, 3) the unconstrained minimiser
     l: np.ndarray  # (F, 7) lower bounds of A z, rows as in _a_dense
     u: np.ndarray  # (F, 7)
+    exact: np.ndarray  # (F,) bool: the bound is the region's minimum, attained at z_exact
+    z_exact: np.ndarray  # (F, 3)
 
 
 def _a_dense(R: float) -> np.ndarray:
@@ -461,7 +468,22 @@ def _regions(sc: _Scene) -> _Regions:
     ok = in_range & (curv > 1e-15)
     slab = np.where(ok, gap * gap / np.where(ok, curv, 1.0), 0.0)
     lower = free + slab.max(-1)
-    return _Regions(shape, idx, G, b, k, xp, yp, wp, x_right, y_bottom, peak_idx, lower, z_free, l, u)
+
+    # The bound is the exact minimum where its point is feasible: the unconstrained
+    # minimiser, or its projection onto one violated row's bound (KKT with that row
+    # active; its multiplier has the right sign because the row was violated).
+    tol = _FEAS_TOL
+    free_ok = (gap <= tol).all(-1)
+    viol = az - np.clip(az, l, u)
+    Z1 = z_free[:, None, :] - np.swapaxes(GpA, 1, 2) * (viol / np.where(ok, curv, 1.0))[..., None]  # (F, rows, 3)
+    AZ1 = Z1 @ A.T  # (F, rows, rows)
+    feas1 = ok & (gap > tol) & ((AZ1 >= l[:, None, :] - tol) & (AZ1 <= u[:, None, :] + tol)).all(-1)
+    exact = free_ok | feas1.any(-1)
+    pick = np.argmax(feas1, axis=-1)
+    z_exact = np.where(free_ok[:, None], z_free, Z1[np.arange(len(idx)), pick])
+    lower = np.where(feas1.any(-1) & ~free_ok, free + np.take_along_axis(slab, pick[:, None], -1)[:, 0], lower)
+    return _Regions(shape, idx, G, b, k, xp, yp, wp, x_right, y_bottom, peak_idx, lower, z_free, l, u,
+                    exact, z_exact)
 
 
 # ----------------------------------------------------------------------------------
@@ -594,7 +616,8 @@ class CropSolver:
             raise TypeError(f"elements must be an Elements, got {type(elements).__name__}")
         cfg = config or self.config
         sc = _scene(elements, cfg)
-        stats = dict(regions=0, feasible=0, closed_form=0, qp=0, qp_iters=0, enumerated=0, pruned=0)
+        stats = dict(regions=0, feasible=0, closed_form=0, reused_active_set=0, qp=0, qp_iters=0, enumerated=0,
+                     pruned=0)
         self.stats = stats
 
         if not elements.objects and not elements.lines:
@@ -623,7 +646,7 @@ class CropSolver:
             if reg.lower[r] >= threshold * (1 + 1e-12):
                 stats["pruned"] = len(queue) - pos
                 break
-            z = self._nudge(sc, reg, r, self._solve_region(reg, r, key, A))
+            z = self._nudge(sc, reg, r, self._solve_region(reg, r, key, A, cfg.shortcuts))
             e = float(z @ reg.G[r] @ z + 2.0 * reg.b[r] @ z + reg.k[r])  # region's own
             found_z.append(z)
             found_e.append(e)
@@ -723,18 +746,23 @@ class CropSolver:
                           ok=ok, reason=reason, terms={k: float(v) * s2 for k, v in terms.items()},
                           stats=dict(self.stats))
 
-    def _solve_region(self, reg: _Regions, r: int, key: tuple, A: np.ndarray) -> np.ndarray:
+    def _solve_region(self, reg: _Regions, r: int, key: tuple, A: np.ndarray, shortcuts: bool) -> np.ndarray:
         l, u = reg.l[r], reg.u[r]
-        zf = reg.z_free[r]
-        Az = A @ zf
-        if np.all(Az >= l - _FEAS_TOL) and np.all(Az <= u + _FEAS_TOL):
+        if shortcuts and reg.exact[r]:
             self.stats["closed_form"] += 1
-            return zf.copy()
+            return reg.z_exact[r].copy()
         P = 2.0 * reg.G[r]
         q = 2.0 * reg.b[r]
+        warm = self._warm.get(key)
+        if shortcuts and warm is not None:
+            # the active set this region had last frame, solved exactly and certified
+            z = _active_set_optimum(P, q, A, l, u, warm[2], warm[3])
+            if z is not None:
+                self.stats["reused_active_set"] += 1
+                return z
+        zf = reg.z_free[r]
         qp = self._osqp(A)
         qp.update(Px=P[_PX_ROWS, _PX_COLS], q=q, l=l, u=u)
-        warm = self._warm.get(key)
         if warm is not None:
             qp.warm_start(x=warm[0], y=warm[1])
         else:
@@ -746,7 +774,9 @@ class CropSolver:
         if z is None:
             self.stats["enumerated"] += 1
             z = _enumerate_active_sets(P, q, A, l, u)
-        self._warm[key] = (z.copy(), np.asarray(res.y, dtype=np.float64).copy())
+        Az = A @ z
+        self._warm[key] = (z.copy(), np.asarray(res.y, dtype=np.float64).copy(),
+                           (Az - l < 1e-9) & (l > -_BIG / 2), (u - Az < 1e-9) & (u < _BIG / 2))
         return z
 
     def _osqp(self, A: np.ndarray) -> osqp.OSQP:

@@ -107,7 +107,7 @@ def test_operator_never_beaten_by_brute_force(shape_group):
             kinds[ln.kind.value] += 1
         for o in el.objects:
             shapes[o.shape] += 1
-        _check_case(el, CropConfig(), el.min_scale, gaps)
+        _check_case(el, CropConfig(shortcuts=case % 2 == 0), el.min_scale, gaps)
     # the generator really covered every kind of element
     assert min(kinds.values()) > 10 and min(shapes.values()) > 30, (kinds, shapes)
     # and the search is a real search: it gets close to the optimum in most cases
@@ -251,27 +251,45 @@ def test_mirroring_the_frame_mirrors_the_optimum():
         assert crop_energy(_mirror(el), mw) == pytest.approx(a.energy, rel=1e-6, abs=1e-9)
 
 
-def test_warm_stream_matches_fresh_solver_and_cuts_iterations():
+def test_warm_stream_matches_fresh_solver():
     """A stream of element sets, each moved a few pixels: the reused solver (warm starts,
-    last region first, pruning) returns the same optimum as a fresh one every frame, and
-    its QPs take fewer OSQP iterations."""
+    last region first, pruning, reused active sets) returns the same optimum as a fresh
+    one every frame, and so does a solver that sends every region to OSQP."""
     rng = np.random.RandomState(17)
-    for _ in range(5):
+    for _ in range(6):
         el = random_elements(rng, n_objects=4, n_lines=2)
-        warm = CropSolver(CropConfig(top_k=0))
+        warm = CropSolver(CropConfig(top_k=2))
         warm.update(el)
-        warm_iters, cold_iters, warm_qps, cold_qps = 0, 0, 0, 0
         for _ in range(15):
             el = jitter_elements(el, rng, pixels=2.0)
             a = warm.update(el)
+            b = CropSolver(CropConfig(top_k=2)).update(el)
+            c = CropSolver(CropConfig(top_k=2, shortcuts=False)).update(el)
+            assert a.energy == pytest.approx(b.energy, rel=1e-9, abs=1e-12)
+            assert c.energy == pytest.approx(b.energy, rel=1e-9, abs=1e-12)
+            assert [x.energy for x in a.alternatives] == pytest.approx([x.energy for x in b.alternatives], rel=1e-9)
+            assert c.stats["closed_form"] == 0 and c.stats["reused_active_set"] == 0
+
+
+def test_osqp_warm_start_cuts_iterations():
+    """With every region sent to OSQP, the one reused solver warm-started from each
+    region's last solution needs fewer iterations per QP than fresh solvers do."""
+    rng = np.random.RandomState(29)
+    warm_iters = cold_iters = warm_qps = cold_qps = 0
+    for _ in range(5):
+        el = random_elements(rng, n_objects=4, n_lines=1)
+        warm = CropSolver(CropConfig(top_k=0, shortcuts=False))
+        warm.update(el)
+        for _ in range(15):
+            el = jitter_elements(el, rng, pixels=1.0)
+            a = warm.update(el)
+            b = CropSolver(CropConfig(top_k=0, shortcuts=False)).update(el)
             warm_iters += a.stats["qp_iters"]
             warm_qps += a.stats["qp"]
-            b = CropSolver(CropConfig(top_k=0)).update(el)
             cold_iters += b.stats["qp_iters"]
             cold_qps += b.stats["qp"]
-            assert a.energy == pytest.approx(b.energy, rel=1e-9, abs=1e-12)
-        if warm_qps and cold_qps:
-            assert warm_iters / warm_qps < cold_iters / cold_qps
+    assert warm_qps > 20 and cold_qps > 20
+    assert warm_iters / warm_qps < 0.75 * cold_iters / cold_qps, (warm_iters / warm_qps, cold_iters / cold_qps)
 
 
 def test_user_window_scored_like_the_reference():
