@@ -4,7 +4,11 @@ Contracts (names and JSON fields are stable; fields may be added, ``"schema"`` i
 bumped only for a breaking change):
 
 ``recompose crop --elements FILE.json [FILE.json ...] [--min-scale S] [--aspect A:B] [--top-k K]``
-    One JSON object per input file, one per line, on stdout.
+``recompose crop --image IMAGE [IMAGE ...] [--saliency ...] [...]``
+    One JSON object per input file, one per line, on stdout (with ``--image`` the
+    detected ``"elements"`` are added).
+``recompose elements IMAGE [IMAGE ...] [--saliency gbvs|spectral|finegrained|onnx:PATH] [--save-saliency DIR]``
+    The visual elements of each picture, in the schema ``crop --elements`` reads.
 ``recompose demo [--frames DIR] [--out DIR]``
     The main job on ``sample_frames/``: pictures in ``out/``.
 
@@ -22,7 +26,7 @@ from pathlib import Path
 
 from engine import CropConfig, CropResult, CropSolver, Elements, parse_aspect
 
-from .files import InputError, json_line, read_elements
+from .files import InputError, json_line, read_elements, read_image, write_image
 
 SCHEMA = 1
 EXIT_OK, EXIT_INTERNAL, EXIT_BAD_INPUT = 0, 1, 2
@@ -71,6 +75,13 @@ def _add_crop_options(p: argparse.ArgumentParser) -> None:
                    help="number of alternative framings to report (default 2)")
 
 
+def _add_detect_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--saliency", default="gbvs", metavar="gbvs|spectral|finegrained|onnx[:PATH]",
+                   help="saliency backend (default gbvs; onnx alone is the model shipped with recompose)")
+    p.add_argument("--faces", action=argparse.BooleanOptionalAction, default=True,
+                   help="detect faces and count them as salient objects (default on)")
+
+
 def crop_record(source: str, elements: Elements, result: CropResult, crop_ms: float) -> dict:
     """The crop JSON object of one input (the ``recompose crop`` contract)."""
     rec = {
@@ -97,11 +108,88 @@ def _timed_crop(solver: CropSolver, elements: Elements) -> tuple[CropResult, flo
 # ----------------------------------------------------------------------------------
 # commands
 # ----------------------------------------------------------------------------------
+def _detector(args):
+    """The element stage the flags ask for; None (and a message) if the backend fails."""
+    from engine.detect import DetectConfig, ElementDetector
+    from engine.saliency.registry import make_saliency
+
+    try:
+        backend = make_saliency(args.saliency)
+    except (ValueError, OSError) as e:
+        _err(f"--saliency {args.saliency}: {e}")
+        return None
+    return ElementDetector(backend, DetectConfig(faces=args.faces))
+
+
+def elements_record(source: str, det) -> dict:
+    """The ``recompose elements`` object: the elements schema plus what found them."""
+    rec = {"schema": SCHEMA, "source": source, **det.elements.to_dict()}
+    rec["reason"] = det.reason
+    rec["faces"] = det.faces
+    rec["timings_ms"] = det.timings_ms
+    return rec
+
+
+def _save_saliency(directory: str, source: str, det, size_wh) -> None:
+    import cv2
+    import numpy as np
+
+    grey = cv2.resize(det.saliency, size_wh, interpolation=cv2.INTER_LINEAR)
+    write_image(Path(directory) / f"{Path(source).stem}.png", np.round(np.clip(grey, 0, 1) * 255).astype(np.uint8))
+
+
+def _detect_images(args, paths):
+    """Yield (path, frame, detection) for each readable picture; report the others."""
+    detector = _detector(args)
+    if detector is None:
+        return
+    for path in paths:
+        try:
+            frame = read_image(path)
+        except InputError as e:
+            _err(str(e))
+            args._status = EXIT_BAD_INPUT
+            continue
+        det = detector.detect(frame)
+        if getattr(args, "save_saliency", None):
+            try:
+                _save_saliency(args.save_saliency, str(path), det, (frame.shape[1], frame.shape[0]))
+            except OSError as e:
+                _err(f"--save-saliency {args.save_saliency}: cannot write ({e.strerror or e})")
+                args._status = EXIT_BAD_INPUT
+        yield path, frame, det
+
+
+def cmd_elements(args) -> int:
+    args._status = EXIT_OK
+    ran = False
+    for path, _frame, det in _detect_images(args, args.images):
+        ran = True
+        print(json_line(elements_record(str(path), det)), flush=True)
+    if not ran and args._status == EXIT_OK:
+        return EXIT_BAD_INPUT  # the backend could not be built
+    return args._status
+
+
 def cmd_crop(args) -> int:
-    if not args.elements:
-        _err("crop: give --elements FILE.json [FILE.json ...]")
+    if bool(args.elements) == bool(args.image):
+        _err("crop: give either --elements FILE.json [...] or --image IMAGE [...]")
         return EXIT_BAD_INPUT
     solver = CropSolver(_crop_config(args))
+    if args.image:
+        args._status = EXIT_OK
+        ran = False
+        for path, _frame, det in _detect_images(args, args.image):
+            ran = True
+            result, ms = _timed_crop(solver, det.elements)
+            solver.reset()
+            rec = crop_record(str(path), det.elements, result, ms)
+            rec["elements"] = det.elements.to_dict()
+            rec["timings_ms"] = {**det.timings_ms, "crop": ms}
+            if det.reason and not result.reason:
+                rec["reason"] = det.reason
+            print(json_line(rec), flush=True)
+        return args._status if ran or args._status != EXIT_OK else EXIT_BAD_INPUT
     status = EXIT_OK
     for path in args.elements:
         try:
@@ -144,10 +232,23 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("crop", help="optimal crop window for elements files",
                        description="Find the optimal crop window (paper §5) for each elements file. "
                                    "Prints one JSON object per file, one per line.")
-    p.add_argument("--elements", nargs="+", metavar="FILE.json", required=True,
+    p.add_argument("--elements", nargs="+", metavar="FILE.json", default=None,
                    help="elements files: {width, height, min_scale?, objects: [...], lines: [...]}")
+    p.add_argument("--image", nargs="+", metavar="IMAGE", default=None,
+                   help="pictures: detect their elements first, then crop")
     _add_crop_options(p)
+    _add_detect_options(p)
     p.set_defaults(func=cmd_crop)
+
+    p = sub.add_parser("elements", help="visual elements (objects, faces, lines) of pictures",
+                       description="Find the salient objects, faces and feature lines of each picture (paper "
+                                   "§4.2). Prints one JSON object per picture, one per line, in the schema "
+                                   "`recompose crop --elements` reads.")
+    p.add_argument("images", nargs="+", metavar="IMAGE")
+    _add_detect_options(p)
+    p.add_argument("--save-saliency", metavar="DIR", default=None,
+                   help="write each saliency map to DIR/<image stem>.png (8-bit grey, input size)")
+    p.set_defaults(func=cmd_elements)
 
     p = sub.add_parser("demo", help="run the main job on sample_frames/ and write pictures to out/",
                        description="Crop every elements file in the sample folder and draw the frame, "

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import sys
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -14,7 +15,7 @@ import numpy as np
 
 from engine import Elements, ElementsError
 
-__all__ = ["InputError", "read_elements", "write_image", "json_line"]
+__all__ = ["InputError", "read_elements", "read_image", "write_image", "json_line"]
 
 
 class InputError(Exception):
@@ -46,6 +47,67 @@ def read_elements(path: str | os.PathLike) -> Elements:
         return Elements.from_dict(data)
     except ElementsError as e:
         raise InputError(p, f"{e.field}: {e.message}") from None
+
+
+class _QuietStderr:
+    """Catch what C libraries (libpng, libjpeg) print on fd 2 while decoding."""
+
+    def __enter__(self):
+        self.text = ""
+        try:
+            sys.stderr.flush()
+            self._saved = os.dup(2)
+            self._tmp = tempfile.TemporaryFile()
+            os.dup2(self._tmp.fileno(), 2)
+        except OSError:
+            self._saved = None
+        return self
+
+    def __exit__(self, *exc):
+        if self._saved is not None:
+            os.dup2(self._saved, 2)
+            os.close(self._saved)
+            self._tmp.seek(0)
+            self.text = self._tmp.read().decode("utf-8", "replace").strip()
+            self._tmp.close()
+        return False
+
+
+_SIGNATURES = (b"\x89PNG", b"\xff\xd8", b"GIF8", b"BM", b"II*\x00", b"MM\x00*", b"RIFF", b"P1", b"P2", b"P3",
+               b"P4", b"P5", b"P6", b"\x00\x00\x00\x0cjP")
+
+
+def read_image(path: str | os.PathLike) -> np.ndarray:
+    """Read a picture as (H, W, 3) uint8 BGR with its EXIF orientation applied.
+
+    Grey, palette, RGBA and 16-bit files are converted; unreadable, truncated, empty and
+    non-image files raise :class:`InputError` with a one-line reason.
+    """
+    p = Path(path)
+    try:
+        data = p.read_bytes()
+    except FileNotFoundError:
+        raise InputError(p, "no such file") from None
+    except IsADirectoryError:
+        raise InputError(p, "is a directory, expected a picture") from None
+    except OSError as e:
+        raise InputError(p, f"cannot be read ({e.strerror or e})") from None
+    if not data:
+        raise InputError(p, "is empty (0 bytes)")
+    if not data.startswith(_SIGNATURES):
+        raise InputError(p, "is not a picture OpenCV can read (PNG, JPEG, TIFF, BMP, WebP, PNM, JPEG 2000)")
+    buf = np.frombuffer(data, np.uint8)
+    with _QuietStderr() as quiet:
+        # ANYDEPTH keeps 16 bits; COLOR makes 3 channels and applies the EXIF orientation
+        img = cv2.imdecode(buf, cv2.IMREAD_COLOR | cv2.IMREAD_ANYDEPTH)
+    if img is None:
+        detail = quiet.text.splitlines()[-1] if quiet.text else "the decoder gave up"
+        raise InputError(p, f"cannot be decoded: truncated or corrupt ({detail})")
+    if quiet.text and any(w in quiet.text.lower() for w in ("premature", "corrupt", "truncat", "error")):
+        raise InputError(p, f"is truncated or corrupt ({quiet.text.splitlines()[-1]})")
+    from engine._validate import as_bgr8
+
+    return as_bgr8(img, name=str(p))
 
 
 def _clean(value: Any) -> Any:

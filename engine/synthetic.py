@@ -94,3 +94,105 @@ def jitter_elements(elements: Elements, rng: np.random.RandomState, *, pixels: f
         d = shift(np.array([-min(xs), -min(ys)]), np.array([W - max(xs), H - max(ys)]))
         lines.append(FeatureLine.from_points(np.add(ln.p0, d), np.add(ln.p1, d), ln.saliency))
     return Elements(W, H, objects=tuple(objects), lines=tuple(lines), min_scale=elements.min_scale)
+
+
+# ----------------------------------------------------------------------------------
+# Generated pictures with known truth: a textured subject over sky, ground and horizon.
+# ----------------------------------------------------------------------------------
+from dataclasses import dataclass  # noqa: E402
+
+
+@dataclass(frozen=True)
+class SceneTruth:
+    """Where things really are in a generated scene."""
+
+    subject_bbox: tuple[float, float, float, float]
+    subject_mask: np.ndarray
+    horizon_y: float  # at the frame's centre column
+    horizon_angle_deg: float  # positive: the right end lower (image y down)
+
+
+def _texture(rng: np.random.RandomState, h: int, w: int, base: np.ndarray, amp: float) -> np.ndarray:
+    """A coloured pattern: stripes, checks or blotches around ``base``."""
+    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+    kind = rng.randint(3)
+    period = rng.uniform(5, 14)
+    if kind == 0:
+        t = np.sin((xx * math.cos(rng.uniform(0, np.pi)) + yy * math.sin(rng.uniform(0, np.pi))) / period * 2 * np.pi)
+    elif kind == 1:
+        t = np.sign(np.sin(xx / period * np.pi) * np.sin(yy / period * np.pi))
+    else:
+        t = rng.normal(0, 1, (max(2, h // 8), max(2, w // 8))).astype(np.float32)
+        import cv2
+
+        t = cv2.resize(t, (w, h), interpolation=cv2.INTER_CUBIC)
+        t = t / (np.abs(t).max() + 1e-6)
+    return base[None, None, :] + amp * t[..., None] * rng.uniform(0.5, 1.0, 3)[None, None, :]
+
+
+def make_scene(rng: np.random.RandomState, *, size_wh: tuple[int, int] | None = None):
+    """A generated photograph: sky over ground with a (tilted) horizon and one subject.
+
+    Sizes, positions, tilts, contrasts, noise and frame shapes vary with ``rng``.
+
+    Returns
+    -------
+    frame : ndarray of shape (H, W, 3), uint8
+        BGR picture.
+    truth : SceneTruth
+
+    Examples
+    --------
+    >>> frame, truth = make_scene(np.random.RandomState(0), size_wh=(320, 240))
+    >>> frame.shape, frame.dtype.name
+    ((240, 320, 3), 'uint8')
+    """
+    import cv2
+
+    W, H = size_wh if size_wh is not None else FRAME_SIZES[rng.randint(len(FRAME_SIZES))]
+    horizon_y = rng.uniform(0.28, 0.72) * H
+    angle = rng.uniform(-6.0, 6.0)
+    slope = math.tan(math.radians(angle))
+    yy, xx = np.mgrid[0:H, 0:W].astype(np.float32)
+    below = yy > horizon_y + (xx - W / 2) * slope
+
+    sky_top = np.array([rng.uniform(170, 250), rng.uniform(120, 200), rng.uniform(60, 140)], np.float32)
+    sky_bottom = np.clip(sky_top + rng.uniform(10, 50), 0, 255)
+    t = (yy / H)[..., None]
+    sky = sky_top * (1 - t) + sky_bottom * t
+    contrast = rng.uniform(0.35, 0.8)  # how much darker the ground is
+    ground_base = np.array([rng.uniform(40, 120), rng.uniform(80, 160), rng.uniform(50, 130)], np.float32)
+    ground_base = ground_base * (1 - contrast) / 0.6 * 0.8 + 10
+    ground = _texture(rng, H, W, np.clip(ground_base, 10, 200), rng.uniform(4, 14))
+    img = np.where(below[..., None], ground, sky)
+
+    # the subject: an ellipse, a rectangle or a rounded blob, textured, in a colour that
+    # stands out from what is around it
+    # a subject, not a speck: each side 12–40% of the frame's short side, at most 3:1
+    sw = rng.uniform(0.12, 0.4) * min(W, H)
+    sh = float(np.clip(sw * math.exp(rng.uniform(-1.1, 1.1)), 0.12 * min(W, H), 0.4 * min(W, H)))
+    cx = rng.uniform(0.15 * W + sw / 2, 0.85 * W - sw / 2) if 0.7 * W > sw else W / 2
+    cy = rng.uniform(0.15 * H + sh / 2, 0.85 * H - sh / 2) if 0.7 * H > sh else H / 2
+    mask = np.zeros((H, W), np.uint8)
+    shape = rng.randint(3)
+    if shape == 0:
+        cv2.ellipse(mask, (int(cx), int(cy)), (int(sw / 2), int(sh / 2)), rng.uniform(0, 180), 0, 360, 1, -1)
+    elif shape == 1:
+        cv2.rectangle(mask, (int(cx - sw / 2), int(cy - sh / 2)), (int(cx + sw / 2), int(cy + sh / 2)), 1, -1)
+    else:
+        angles = np.sort(rng.uniform(0, 2 * np.pi, 7))
+        angles[::2] = np.linspace(0, 2 * np.pi, 4, endpoint=False) + rng.uniform(0, 0.5)  # no slivers
+        radii = rng.uniform(0.75, 1.0, 7)
+        pts = np.stack([cx + sw / 2 * radii * np.cos(angles), cy + sh / 2 * radii * np.sin(angles)], -1)
+        cv2.fillPoly(mask, [cv2.convexHull(pts.astype(np.int32))], 1)
+    hue = rng.randint(4)
+    colour = np.array([[40, 40, 220], [30, 200, 240], [200, 60, 200], [235, 235, 235]][hue], np.float32)
+    colour = colour * rng.uniform(0.75, 1.0)
+    subject = _texture(rng, H, W, colour, rng.uniform(10, 35))
+    img = np.where(mask[..., None] > 0, subject, img)
+    sigma = rng.uniform(0.0, 8.0)
+    img = img + rng.normal(0, sigma, img.shape).astype(np.float32)
+    frame = np.clip(img, 0, 255).astype(np.uint8)
+    ys, xs = np.nonzero(mask)
+    bbox = (float(xs.min()), float(ys.min()), float(xs.max() + 1), float(ys.max() + 1))
+    return frame, SceneTruth(bbox, mask.astype(bool), float(horizon_y), float(angle))

@@ -1,0 +1,534 @@
+"""Visual elements from pixels (paper §4.2): salient objects, faces and feature lines.
+
+Objects: the saliency map is thresholded, the frame is segmented at reduced resolution
+(Felzenszwalb's graph segmentation, opencv-contrib ``ximgproc``), segments whose mean
+saliency clears the seed threshold start an object, and each object grows greedily over
+adjacent segments that clear the growth threshold. Tiny objects are dropped. An
+elongated object also gives a fitted feature line, as §4.2 asks (after Liu et al.).
+
+Faces: OpenCV's frontal-face cascade; a face inside an object raises that object's
+saliency, a face elsewhere becomes an object of its own.
+
+Lines: FastLineDetector segments; short fragments are dropped and collinear ones
+merged. A line's saliency combines the mean saliency along it with its edge strength
+(the contrast across it), so a horizon between a bright sky and dark ground comes out
+strong even where the saliency map is low.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import cv2
+import numpy as np
+
+from ._validate import as_bgr8
+from .elements import Elements, FeatureLine, SalientObject
+
+__all__ = ["DetectConfig", "DetectResult", "ElementDetector", "detect_elements", "detect_lines", "find_objects"]
+
+SaliencyFn = Callable[[np.ndarray], np.ndarray]
+
+
+@dataclass(frozen=True)
+class DetectConfig:
+    """Parameters of the element stage.
+
+    Parameters
+    ----------
+    max_side : int
+        Frames are analysed on a copy whose long side is at most this (coordinates are
+        reported in the input's pixels).
+    segment_side : int
+        Long side of the copy that is segmented.
+    seed_threshold, grow_threshold : float
+        Relative to the map's maximum: a segment whose mean saliency reaches
+        ``seed_threshold`` starts an object; one reaching ``grow_threshold`` joins an
+        adjacent object.
+    min_object_area : float
+        Objects under this fraction of the frame are dropped.
+    max_objects, max_lines : int
+        At most this many of each, the most salient first.
+    elongation : float
+        An object whose principal axes differ by this ratio also gives a line.
+    faces : bool
+        Run the face detector.
+    min_line_length : float
+        Lines shorter than this fraction of the frame's long side are dropped.
+    """
+
+    max_side: int = 1024
+    segment_side: int = 160
+    seg_sigma: float = 0.6
+    seg_k: float = 400.0
+    seg_min_size: int = 40
+    seed_threshold: float = 0.55
+    grow_threshold: float = 0.4
+    seed_fraction: float = 0.1
+    grow_fraction: float = 0.3
+    min_object_area: float = 0.003
+    opening: float = 0.015
+    max_objects: int = 4
+    elongation: float = 3.0
+    faces: bool = True
+    face_side: int = 480
+    lines: bool = True
+    line_side: int = 640
+    min_line_length: float = 0.15
+    max_lines: int = 3
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.grow_threshold <= self.seed_threshold <= 1.0:
+            raise ValueError(f"need 0 < grow_threshold <= seed_threshold <= 1, got "
+                             f"{self.grow_threshold}, {self.seed_threshold}")
+        for name in ("max_side", "segment_side", "face_side", "line_side"):
+            if getattr(self, name) < 16:
+                raise ValueError(f"{name} must be >= 16, got {getattr(self, name)}")
+        if self.max_objects < 0 or self.max_lines < 0:
+            raise ValueError("max_objects and max_lines must be >= 0")
+
+
+@dataclass(frozen=True)
+class DetectResult:
+    """Elements found in one frame, with the saliency map and the stage timings."""
+
+    elements: Elements
+    saliency: np.ndarray  # (H, W) float32 in [0, 1] at the analysed size
+    scale: float  # analysed pixels per input pixel
+    reason: str | None = None
+    faces: int = 0
+    timings_ms: dict = field(default_factory=dict)
+
+
+def _resize_long(img: np.ndarray, side: int, interpolation=cv2.INTER_AREA) -> tuple[np.ndarray, float]:
+    h, w = img.shape[:2]
+    s = min(1.0, side / max(h, w))
+    if s >= 1.0:
+        return img, 1.0
+    return cv2.resize(img, (max(1, round(w * s)), max(1, round(h * s))), interpolation=interpolation), s
+
+
+# ----------------------------------------------------------------------------------
+# Objects
+# ----------------------------------------------------------------------------------
+def find_objects(frame: np.ndarray, saliency: np.ndarray, *, config: DetectConfig | None = None,
+                 segmenter=None) -> list[tuple[np.ndarray, float]]:
+    """Salient objects as masks: segmentation plus greedy growth over salient segments.
+
+    Parameters
+    ----------
+    frame : ndarray of shape (H, W, 3), uint8
+    saliency : ndarray of shape (H, W), float
+        In [0, 1]; resized to the frame if needed.
+
+    Returns
+    -------
+    objects : list of (mask, saliency)
+        Boolean masks at the frame's size and their mean saliency, most salient first.
+    """
+    cfg = config or DetectConfig()
+    H, W = frame.shape[:2]
+    small, s = _resize_long(frame, cfg.segment_side)
+    h, w = small.shape[:2]
+    sal = cv2.resize(saliency.astype(np.float32), (w, h), interpolation=cv2.INTER_AREA)
+    peak = float(sal.max())
+    if not peak > 1e-6 or float(sal.min()) > 0.98 * peak:
+        return []
+    sal = sal / peak
+    if segmenter is None:
+        segmenter = cv2.ximgproc.segmentation.createGraphSegmentation(cfg.seg_sigma, cfg.seg_k, cfg.seg_min_size)
+    labels = segmenter.processImage(small)
+    n = int(labels.max()) + 1
+    flat = labels.ravel()
+    count = np.bincount(flat, minlength=n).astype(np.float64)
+    mean = np.bincount(flat, weights=sal.ravel(), minlength=n) / np.maximum(count, 1)
+
+    # region adjacency: pairs of different labels side by side
+    pairs = np.concatenate([
+        np.stack([labels[:, :-1].ravel(), labels[:, 1:].ravel()], 1),
+        np.stack([labels[:-1, :].ravel(), labels[1:, :].ravel()], 1)])
+    pairs = pairs[pairs[:, 0] != pairs[:, 1]]
+    adj = np.zeros((n, n), bool)
+    adj[pairs[:, 0], pairs[:, 1]] = True
+    adj |= adj.T
+
+    # "Patches with high saliency" (§4.2) are the pixels over the seed threshold. GBVS
+    # often lights an object up along its outline or at its ends rather than all over,
+    # so a segment counts by the share of it that such patches cover as well as by its
+    # mean: a seed is covered enough, growth takes segments salient on the whole or
+    # covered more (the halo around an object covers little of a large background).
+    hot = np.bincount(flat, weights=(sal.ravel() >= cfg.seed_threshold), minlength=n) / np.maximum(count, 1)
+    can_grow = (mean >= cfg.grow_threshold) | (hot >= cfg.grow_fraction)
+    is_seed = hot >= cfg.seed_fraction
+    owner = np.full(n, -1)
+    objects = []
+    for seed in np.argsort(-mean):
+        if not is_seed[seed]:
+            continue
+        if owner[seed] >= 0:
+            continue
+        k = len(objects)
+        owner[seed] = k
+        frontier = [seed]
+        while frontier:  # greedy growth over adjacent salient segments
+            nxt = np.flatnonzero(adj[frontier].any(0) & can_grow & (owner < 0))
+            owner[nxt] = k
+            frontier = nxt.tolist()
+        objects.append(k)
+
+    out = []
+    min_area = cfg.min_object_area * h * w
+    # an opening cuts thin salient strips (GBVS lights up long edges such as a horizon,
+    # and growth would chain along them) off compact objects
+    r = max(1, int(round(cfg.opening * min(h, w))))
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+    for k in objects:
+        segs = np.flatnonzero(owner == k)
+        if count[segs].sum() < min_area:
+            continue
+        m = cv2.morphologyEx(np.isin(labels, segs).astype(np.uint8), cv2.MORPH_OPEN, kernel)
+        n_cc, cc = cv2.connectedComponents(m, connectivity=8)
+        for c in range(1, n_cc):
+            part = (cc == c).astype(np.uint8)
+            if part.sum() < min_area:
+                continue
+            # fill holes: the outer contour's interior
+            contours, _ = cv2.findContours(part, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+            filled = np.zeros_like(part)
+            cv2.drawContours(filled, contours, -1, 1, -1)
+            mean_sal = float((sal * filled).sum() / max(1, filled.sum()))
+            big = cv2.resize(filled, (W, H), interpolation=cv2.INTER_NEAREST).astype(bool)
+            out.append((big, mean_sal))
+    out.sort(key=lambda t: -t[1] * t[0].sum())
+    return out
+
+
+def _mask_to_object(mask: np.ndarray, saliency: float, inv_scale: float) -> SalientObject | None:
+    m = mask.astype(np.uint8)
+    contours, _ = cv2.findContours(m, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    if not contours:
+        return None
+    c = max(contours, key=cv2.contourArea)
+    eps = 0.004 * cv2.arcLength(c, True)
+    poly = cv2.approxPolyDP(c, eps, True).reshape(-1, 2).astype(np.float64)
+    if len(poly) < 3 or cv2.contourArea(poly.astype(np.float32)) < 1.0:
+        return None
+    # contour points are pixel centres; the outline of the pixels lies half a pixel out
+    poly = poly + 0.5
+    try:
+        return SalientObject.from_polygon(poly * inv_scale, float(np.clip(saliency, 0.0, 1.0)))
+    except ValueError:
+        return None
+
+
+def _elongated_line(obj: SalientObject, mask: np.ndarray, inv_scale: float, ratio: float,
+                    size_wh: tuple[float, float]) -> FeatureLine | None:
+    ys, xs = np.nonzero(mask)
+    if len(xs) < 10:
+        return None
+    pts = np.stack([xs, ys], 1).astype(np.float64) + 0.5
+    mu = pts.mean(0)
+    cov = np.cov((pts - mu).T)
+    evals, evecs = np.linalg.eigh(cov)
+    if evals[0] <= 1e-9 or math.sqrt(evals[1] / evals[0]) < ratio:
+        return None
+    d = evecs[:, 1]
+    proj = (pts - mu) @ d
+    a, b = mu + proj.min() * d, mu + proj.max() * d
+    W, H = size_wh
+    p0 = np.clip(a * inv_scale, 0, [W, H])
+    p1 = np.clip(b * inv_scale, 0, [W, H])
+    try:
+        return FeatureLine.from_points(p0, p1, obj.saliency, extra={"from_object": True})
+    except ValueError:
+        return None
+
+
+# ----------------------------------------------------------------------------------
+# Lines
+# ----------------------------------------------------------------------------------
+def _merge_collinear(segs: np.ndarray, *, angle_tol_deg: float, dist_tol: float, gap_tol: float) -> np.ndarray:
+    """Merge segments (N, 4) that lie on one line and overlap or nearly touch."""
+    if len(segs) == 0:
+        return segs
+    lengths = np.hypot(segs[:, 2] - segs[:, 0], segs[:, 3] - segs[:, 1])
+    order = np.argsort(-lengths)
+    merged: list[list[float]] = []  # x0, y0, x1, y1
+    for i in order:
+        x0, y0, x1, y1 = segs[i]
+        placed = False
+        for m in merged:
+            mx0, my0, mx1, my1 = m
+            d = np.array([mx1 - mx0, my1 - my0])
+            L = np.hypot(*d)
+            d = d / L
+            e = np.array([x1 - x0, y1 - y0])
+            el = np.hypot(*e)
+            cosang = abs(float(d @ e) / el)
+            if cosang < math.cos(math.radians(angle_tol_deg)):
+                continue
+            nrm = np.array([-d[1], d[0]])
+            if max(abs((x0 - mx0) * nrm[0] + (y0 - my0) * nrm[1]),
+                   abs((x1 - mx0) * nrm[0] + (y1 - my0) * nrm[1])) > dist_tol:
+                continue
+            t0 = (x0 - mx0) * d[0] + (y0 - my0) * d[1]
+            t1 = (x1 - mx0) * d[0] + (y1 - my0) * d[1]
+            lo, hi = min(t0, t1), max(t0, t1)
+            if lo > L + gap_tol or hi < -gap_tol:
+                continue
+            a, b = min(0.0, lo), max(L, hi)
+            m[:] = [mx0 + a * d[0], my0 + a * d[1], mx0 + b * d[0], my0 + b * d[1]]
+            placed = True
+            break
+        if not placed:
+            merged.append([float(x0), float(y0), float(x1), float(y1)])
+    return np.array(merged, dtype=np.float64).reshape(-1, 4)
+
+
+def _edge_strength(gray: np.ndarray, seg: np.ndarray, offset: float = 3.0, samples: int = 64) -> float:
+    """Mean absolute contrast between the two sides of a segment, in [0, 1]."""
+    x0, y0, x1, y1 = seg
+    t = np.linspace(0.05, 0.95, samples)
+    px = x0 + t * (x1 - x0)
+    py = y0 + t * (y1 - y0)
+    L = math.hypot(x1 - x0, y1 - y0)
+    nx, ny = -(y1 - y0) / L, (x1 - x0) / L
+    h, w = gray.shape
+    a = cv2.remap(gray, (px + offset * nx).astype(np.float32)[None], (py + offset * ny).astype(np.float32)[None],
+                  cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    b = cv2.remap(gray, (px - offset * nx).astype(np.float32)[None], (py - offset * ny).astype(np.float32)[None],
+                  cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    return float(np.abs(a.astype(np.float32) - b.astype(np.float32)).mean() / 255.0)
+
+
+def _sample_along(img: np.ndarray, seg: np.ndarray, samples: int = 64) -> float:
+    x0, y0, x1, y1 = seg
+    t = np.linspace(0.0, 1.0, samples)
+    px = (x0 + t * (x1 - x0)).astype(np.float32)[None]
+    py = (y0 + t * (y1 - y0)).astype(np.float32)[None]
+    return float(cv2.remap(img, px, py, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).mean())
+
+
+def detect_lines(gray: np.ndarray, saliency: np.ndarray | None = None, *, min_length: float = 0.15,
+                 max_lines: int = 3, detector=None) -> list[tuple[np.ndarray, float]]:
+    """Feature lines: detected segments, fragments dropped, collinear pieces merged.
+
+    Parameters
+    ----------
+    gray : ndarray of shape (H, W), uint8
+    saliency : ndarray of shape (H, W), float, optional
+        In [0, 1]; when given, a line's saliency mixes the mean saliency along it with
+        its edge strength.
+    min_length : float
+        Fraction of the long side under which a merged line is dropped.
+
+    Returns
+    -------
+    lines : list of (segment, saliency)
+        ``segment`` is ``[x0, y0, x1, y1]`` in ``gray``'s pixels; most salient first.
+
+    Examples
+    --------
+    >>> g = np.zeros((120, 160), np.uint8); g[70:] = 200
+    >>> (seg, s), = detect_lines(g)
+    >>> abs(seg[1] - 70) < 2 and abs(seg[3] - 70) < 2 and s > 0.5
+    True
+    """
+    H, W = gray.shape
+    if detector is None:
+        detector = cv2.ximgproc.createFastLineDetector(length_threshold=max(8, int(0.03 * max(H, W))))
+    raw = detector.detect(gray)
+    if raw is None or len(raw) == 0:
+        return []
+    segs = raw.reshape(-1, 4).astype(np.float64)
+    lengths = np.hypot(segs[:, 2] - segs[:, 0], segs[:, 3] - segs[:, 1])
+    keep_short = lengths >= 0.03 * max(H, W)
+    segs, lengths = segs[keep_short], lengths[keep_short]
+    segs = segs[np.argsort(-lengths)[:120]]  # texture makes many fragments: merge the longest
+    merged = _merge_collinear(segs, angle_tol_deg=2.5, dist_tol=max(2.0, 0.006 * max(H, W)),
+                              gap_tol=0.06 * max(H, W))
+    lengths = np.hypot(merged[:, 2] - merged[:, 0], merged[:, 3] - merged[:, 1])
+    keep = merged[lengths >= min_length * max(H, W)]
+    out = []
+    sal = None if saliency is None else cv2.resize(saliency.astype(np.float32), (W, H), interpolation=cv2.INTER_AREA)
+    for seg in keep:
+        edge = min(1.0, _edge_strength(gray, seg) / 0.2)
+        along = 0.0 if sal is None else _sample_along(sal, seg)
+        s = 1.0 - (1.0 - along) * (1.0 - edge)
+        out.append((seg, float(np.clip(s, 0.0, 1.0))))
+    out.sort(key=lambda t: -t[1] * math.hypot(t[0][2] - t[0][0], t[0][3] - t[0][1]))
+    return out[:max_lines]
+
+
+# ----------------------------------------------------------------------------------
+# Faces
+# ----------------------------------------------------------------------------------
+_CASCADE = None
+
+
+def _face_cascade():
+    global _CASCADE
+    if _CASCADE is None:
+        path = cv2.data.haarcascades + "haarcascade_frontalface_default.xml"
+        c = cv2.CascadeClassifier(path)
+        if c.empty():
+            raise RuntimeError(f"cannot load OpenCV's face cascade from {path}")
+        _CASCADE = c
+    return _CASCADE
+
+
+def detect_faces(gray: np.ndarray) -> np.ndarray:
+    """Frontal faces as ``xyxy`` boxes (N, 4) in ``gray``'s pixels."""
+    h, w = gray.shape
+    min_side = max(20, int(0.06 * min(h, w)))
+    faces = _face_cascade().detectMultiScale(cv2.equalizeHist(gray), scaleFactor=1.15, minNeighbors=6,
+                                             minSize=(min_side, min_side))
+    if len(faces) == 0:
+        return np.zeros((0, 4))
+    f = np.asarray(faces, dtype=np.float64)
+    return np.stack([f[:, 0], f[:, 1], f[:, 0] + f[:, 2], f[:, 1] + f[:, 3]], 1)
+
+
+# ----------------------------------------------------------------------------------
+# The whole stage
+# ----------------------------------------------------------------------------------
+class ElementDetector:
+    """Saliency, objects, faces and lines of one frame.
+
+    Parameters
+    ----------
+    saliency : callable, optional
+        Frame (H, W, 3) uint8 BGR -> map (H, W) float in [0, 1]. GBVS by default.
+    config : DetectConfig, optional
+
+    Examples
+    --------
+    >>> frame = np.full((120, 160, 3), 40, np.uint8); frame[40:80, 60:100] = (40, 40, 230)
+    >>> res = ElementDetector().detect(frame)
+    >>> len(res.elements.objects) >= 1
+    True
+    """
+
+    def __init__(self, saliency: SaliencyFn | None = None, config: DetectConfig | None = None) -> None:
+        self.config = config or DetectConfig()
+        if saliency is None:
+            from .saliency import GBVS
+
+            saliency = GBVS()
+        self.saliency = saliency
+        c = self.config
+        self._segmenter = cv2.ximgproc.segmentation.createGraphSegmentation(c.seg_sigma, c.seg_k, c.seg_min_size)
+        self._fld = None
+        self._fld_side = None
+
+    def detect(self, frame: np.ndarray, *, saliency_map: np.ndarray | None = None) -> DetectResult:
+        """Find the elements of one frame.
+
+        Parameters
+        ----------
+        frame : ndarray
+            (H, W, 3) BGR, grey, BGRA; uint8, uint16 or float in [0, 1].
+        saliency_map : ndarray of shape (h, w), optional
+            A map to use instead of running the saliency backend.
+        """
+        cfg = self.config
+        t_all = time.perf_counter()
+        img = as_bgr8(frame)
+        H0, W0 = img.shape[:2]
+        timings = {}
+        work, s = _resize_long(img, cfg.max_side)
+        inv = 1.0 / s
+        h, w = work.shape[:2]
+        if min(h, w) < 8:
+            return self._empty(W0, H0, work, s, "the frame is too small to analyse (under 8 px)", timings)
+        gray = cv2.cvtColor(work, cv2.COLOR_BGR2GRAY)
+        if int(work.max()) - int(work.min()) < 4:
+            return self._empty(W0, H0, work, s, "the frame is uniform: nothing stands out", timings)
+
+        t0 = time.perf_counter()
+        if saliency_map is None:
+            sal = np.asarray(self.saliency(work), dtype=np.float32)
+        else:
+            sal = np.asarray(saliency_map, dtype=np.float32)
+            if sal.ndim != 2 or not np.all(np.isfinite(sal)):
+                raise ValueError(f"saliency_map must be a finite (h, w) array, got shape {sal.shape}")
+        if sal.shape != (h, w):
+            sal = cv2.resize(sal, (w, h), interpolation=cv2.INTER_LINEAR)
+        sal = np.clip(sal, 0.0, 1.0)
+        timings["saliency"] = (time.perf_counter() - t0) * 1e3
+
+        t0 = time.perf_counter()
+        masks = find_objects(work, sal, config=cfg, segmenter=self._segmenter)
+        objects: list[SalientObject] = []
+        obj_masks: list[np.ndarray] = []
+        for m, ms in masks:
+            o = _mask_to_object(m, ms, inv)
+            if o is not None:
+                objects.append(o)
+                obj_masks.append(m)
+        timings["objects"] = (time.perf_counter() - t0) * 1e3
+
+        n_faces = 0
+        if cfg.faces:
+            t0 = time.perf_counter()
+            fg, fs = _resize_long(gray, cfg.face_side)
+            for box in detect_faces(fg) / fs:
+                n_faces += 1
+                cx, cy = (box[0] + box[2]) / 2, (box[1] + box[3]) / 2
+                hit = [k for k, m in enumerate(obj_masks) if m[min(h - 1, int(cy)), min(w - 1, int(cx))]]
+                if hit:  # the face is part of that object: it matters more
+                    k = hit[0]
+                    o = objects[k]
+                    objects[k] = SalientObject.from_polygon(o.polygon, max(o.saliency, 0.95),
+                                                            extra={**o.extra, "face": True})
+                else:
+                    box = np.clip(box, 0, [w, h, w, h]) * inv
+                    objects.insert(0, SalientObject.from_bbox(box, 1.0, extra={"face": True}))
+                    obj_masks.insert(0, np.zeros((h, w), bool))
+            timings["faces"] = (time.perf_counter() - t0) * 1e3
+
+        # the most salient objects, by area-weighted saliency
+        order = sorted(range(len(objects)), key=lambda k: -objects[k].weight)[: cfg.max_objects]
+        objects = [objects[k] for k in order]
+        obj_masks = [obj_masks[k] for k in order]
+
+        lines: list[FeatureLine] = []
+        if cfg.lines:
+            t0 = time.perf_counter()
+            lg, ls = _resize_long(gray, cfg.line_side)
+            if self._fld is None or self._fld_side != max(lg.shape):
+                self._fld = cv2.ximgproc.createFastLineDetector(length_threshold=max(8, int(0.03 * max(lg.shape))))
+                self._fld_side = max(lg.shape)
+            for seg, sl in detect_lines(lg, sal, min_length=cfg.min_line_length, max_lines=cfg.max_lines,
+                                        detector=self._fld):
+                p = np.clip(seg / (ls * s), 0, [W0, H0, W0, H0])
+                try:
+                    lines.append(FeatureLine.from_points(p[:2], p[2:], sl))
+                except ValueError:
+                    continue
+            for o, m in zip(objects, obj_masks):
+                if m.any():
+                    ln = _elongated_line(o, m, inv, cfg.elongation, (W0, H0))
+                    if ln is not None:
+                        lines.append(ln)
+            timings["lines"] = (time.perf_counter() - t0) * 1e3
+
+        elements = Elements(W0, H0, objects=tuple(objects), lines=tuple(lines))
+        timings["elements"] = (time.perf_counter() - t_all) * 1e3
+        reason = None if (objects or lines) else "nothing salient was found"
+        return DetectResult(elements, sal, s, reason, n_faces, timings)
+
+    __call__ = detect
+
+    def _empty(self, W0, H0, work, s, reason, timings) -> DetectResult:
+        sal = np.zeros(work.shape[:2], np.float32)
+        return DetectResult(Elements(W0, H0), sal, s, reason, 0, timings)
+
+
+def detect_elements(frame: np.ndarray, *, saliency: SaliencyFn | None = None,
+                    config: DetectConfig | None = None) -> DetectResult:
+    """One-shot element detection (see :class:`ElementDetector`)."""
+    return ElementDetector(saliency, config).detect(frame)
