@@ -74,7 +74,7 @@ class DetectConfig:
     max_objects: int = 4
     elongation: float = 3.0
     faces: bool = True
-    face_side: int = 480
+    face_side: int = 320
     lines: bool = True
     line_side: int = 640
     min_line_length: float = 0.15
@@ -348,7 +348,8 @@ def detect_lines(gray: np.ndarray, saliency: np.ndarray | None = None, *, min_le
     keep_short = lengths >= 0.03 * max(H, W)
     segs, lengths = segs[keep_short], lengths[keep_short]
     segs = segs[np.argsort(-lengths)[:120]]  # texture makes many fragments: merge the longest
-    merged = _merge_collinear(segs, angle_tol_deg=2.5, dist_tol=max(2.0, 0.006 * max(H, W)),
+    # the two edges of a thin bar lie a few pixels apart: one feature line
+    merged = _merge_collinear(segs, angle_tol_deg=2.5, dist_tol=max(2.0, 0.02 * max(H, W)),
                               gap_tol=0.06 * max(H, W))
     lengths = np.hypot(merged[:, 2] - merged[:, 0], merged[:, 3] - merged[:, 1])
     keep = merged[lengths >= min_length * max(H, W)]
@@ -380,12 +381,10 @@ def _face_cascade():
     return _CASCADE
 
 
-def detect_faces(gray: np.ndarray) -> np.ndarray:
-    """Frontal faces as ``xyxy`` boxes (N, 4) in ``gray``'s pixels."""
-    h, w = gray.shape
-    min_side = max(20, int(0.06 * min(h, w)))
-    faces = _face_cascade().detectMultiScale(cv2.equalizeHist(gray), scaleFactor=1.15, minNeighbors=6,
-                                             minSize=(min_side, min_side))
+def detect_faces(gray: np.ndarray, *, min_side: int = 28) -> np.ndarray:
+    """Frontal faces as ``xyxy`` boxes (N, 4) in ``gray``'s pixels, at least ``min_side`` px."""
+    # no histogram equalisation: on textured scenes it multiplies the cascade's work tenfold
+    faces = _face_cascade().detectMultiScale(gray, scaleFactor=1.3, minNeighbors=4, minSize=(min_side, min_side))
     if len(faces) == 0:
         return np.zeros((0, 4))
     f = np.asarray(faces, dtype=np.float64)

@@ -163,3 +163,124 @@ def test_sample_frames_elements_are_valid():
         el = read_elements(f)
         img = cv2.imread(str(f.with_suffix(".png")))
         assert img is not None and img.shape[:2] == (el.height, el.width), f
+
+
+# ----------------------------------------------------------------------------------
+# pictures: recompose elements, recompose crop --image
+# ----------------------------------------------------------------------------------
+def _exif_rotated_jpeg(img: np.ndarray, orientation: int) -> bytes:
+    """A JPEG whose EXIF says to rotate it (orientation 6: 90° clockwise)."""
+    import struct
+
+    ok, buf = cv2.imencode(".jpg", img)
+    jpg = buf.tobytes()
+    tiff = b"II*\x00" + struct.pack("<I", 8) + struct.pack("<H", 1) + \
+        struct.pack("<HHII", 0x0112, 3, 1, orientation) + struct.pack("<I", 0)
+    app1 = b"Exif\x00\x00" + tiff
+    return jpg[:2] + b"\xff\xe1" + struct.pack(">H", len(app1) + 2) + app1 + jpg[2:]
+
+
+def test_elements_output_feeds_back_into_crop(tmp_path, capsys):
+    img = SAMPLES / "synthetic_seascape.png"
+    code, (rec,), err = _run(["elements", img, "--saliency", "gbvs", "--save-saliency", tmp_path / "sal"], capsys)
+    assert code == 0, err
+    assert rec["schema"] == 1 and rec["source"] == str(img)
+    assert (rec["width"], rec["height"]) == (800, 450)
+    assert rec["objects"] and all({"polygon", "bbox", "centroid", "area", "saliency"} <= o.keys() for o in rec["objects"])
+    assert all({"p0", "p1", "saliency", "kind"} <= ln.keys() for ln in rec["lines"])
+    # the horizon of the generated seascape lies at y = 262
+    horiz = [ln for ln in rec["lines"] if ln["kind"] == "horizontal"]
+    assert horiz and any(abs((ln["p0"][1] + ln["p1"][1]) / 2 - 262) < 6 for ln in horiz)
+    sal = cv2.imread(str(tmp_path / "sal" / "synthetic_seascape.png"), cv2.IMREAD_UNCHANGED)
+    assert sal.shape == (450, 800) and sal.dtype == np.uint8 and sal.max() == 255
+    saved = _write(tmp_path, "el.json", rec)
+    code, (crop,), _ = _run(["crop", "--elements", saved], capsys)
+    assert code == 0
+    code, (direct,), _ = _run(["crop", "--image", img], capsys)
+    assert code == 0
+    assert direct["crop"] == pytest.approx(crop["crop"], rel=1e-6)
+    assert direct["elements"]["objects"] == rec["objects"]
+    assert {"saliency", "objects", "lines", "crop"} <= direct["timings_ms"].keys()
+
+
+def test_elements_backends_and_faces_flag(capsys):
+    img = SAMPLES / "astronaut.png"
+    for backend in ("spectral", "finegrained"):
+        code, (rec,), _ = _run(["elements", img, "--saliency", backend, "--no-faces"], capsys)
+        assert code == 0 and rec["faces"] == 0
+    code, (rec,), _ = _run(["elements", img], capsys)
+    assert code == 0 and rec["faces"] >= 1
+    code, recs, err = _run(["elements", img, "--saliency", "nope"], capsys)
+    assert code == 2 and recs == [] and "saliency" in err and "Traceback" not in err
+
+
+def test_bad_pictures_one_line_each_and_the_good_still_print(tmp_path, capsys):
+    good = SAMPLES / "synthetic_road.png"
+    data = (SAMPLES / "astronaut.png").read_bytes()
+    bad = {
+        "empty.png": b"",
+        "text.jpg": b"this is not a picture",
+        "truncated.png": data[: len(data) // 3],
+    }
+    paths = []
+    for name, content in bad.items():
+        p = tmp_path / name
+        p.write_bytes(content)
+        paths.append(p)
+    code, recs, err = _run(["elements", good, *paths, tmp_path / "missing.png", good], capsys)
+    assert code == 2 and len(recs) == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 4 and "Traceback" not in err and "libpng" not in err.split(":", 1)[0]
+    for name in [*bad, "missing.png"]:
+        assert sum(name in line for line in lines) == 1
+
+
+def test_odd_pictures_give_sensible_results(tmp_path, capsys):
+    frame = cv2.imread(str(SAMPLES / "synthetic_road.png"))
+    grey = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+    cases = {
+        "one.png": np.zeros((1, 1, 3), np.uint8),
+        "two.png": np.full((2, 2), 200, np.uint8),
+        "black.png": np.zeros((120, 160, 3), np.uint8),
+        "white.png": np.full((120, 160, 3), 255, np.uint8),
+        "grey16.png": grey.astype(np.uint16) * 257,
+        "rgba.png": np.dstack([frame, np.full(grey.shape, 255, np.uint8)]),
+    }
+    for name, img in cases.items():
+        cv2.imwrite(str(tmp_path / name), img)
+    pal = tmp_path / "palette.png"
+    pal.write_bytes(_palette_png(grey))
+    code, recs, err = _run(["crop", "--image", *sorted(tmp_path.iterdir())], capsys)
+    assert code == 0, err
+    by = {Path(r["source"]).name: r for r in recs}
+    for name in ("one.png", "two.png", "black.png", "white.png"):
+        r = by[name]
+        assert r["elements"]["objects"] == [] and r["reason"]
+        assert (r["crop"]["w"], r["crop"]["h"]) == (r["input"]["width"], r["input"]["height"])
+    assert by["grey16.png"]["elements"]["lines"] and by["rgba.png"]["elements"]["lines"]
+    assert by["palette.png"]["input"] == {"width": 640, "height": 480}
+
+
+def _palette_png(grey: np.ndarray) -> bytes:
+    """An 8-bit palette PNG (colour type 3), written by hand."""
+    import struct
+    import zlib
+
+    h, w = grey.shape
+    q = (grey // 16).astype(np.uint8)
+    raw = b"".join(b"\x00" + q[r].tobytes() for r in range(h))
+
+    def chunk(kind, data):
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
+
+    palette = b"".join(bytes([16 * i, 16 * i, 16 * i]) for i in range(16))
+    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 3, 0, 0, 0))
+            + chunk(b"PLTE", palette) + chunk(b"IDAT", zlib.compress(raw)) + chunk(b"IEND", b""))
+
+
+def test_exif_orientation_is_applied(tmp_path, capsys):
+    img = cv2.imread(str(SAMPLES / "synthetic_road.png"))  # 640 x 480
+    p = tmp_path / "rotated.jpg"
+    p.write_bytes(_exif_rotated_jpeg(img, 6))
+    code, (rec,), _ = _run(["elements", p, "--no-faces"], capsys)
+    assert code == 0 and (rec["width"], rec["height"]) == (480, 640)

@@ -1,0 +1,142 @@
+"""The element stage (§4.2) on generated scenes with known truth, and on bad frames."""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from engine import LineKind
+from engine.detect import DetectConfig, ElementDetector, _merge_collinear, detect_lines
+from engine.saliency.registry import make_saliency
+from engine.synthetic import make_scene
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "tools"))
+from eval_elements import box_iou, horizon_error  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def detector():
+    return ElementDetector(make_saliency("gbvs"))
+
+
+def test_generated_scenes_meet_the_accuracy_targets(detector):
+    """Subject by box IoU >= 0.6 and horizon within 2% of the height and 2 degrees, each
+    in >= 90% of 100 generated scenes (sizes, positions, tilts, contrasts, noise and
+    frame shapes all vary)."""
+    rng = np.random.RandomState(4242)
+    subject = horizon = 0
+    n = 100
+    for _ in range(n):
+        frame, truth = make_scene(rng)
+        res = detector.detect(frame)
+        objs = res.elements.objects
+        subject += bool(objs) and box_iou(objs[0].bbox, truth.subject_bbox) >= 0.6
+        h = horizon_error(res.elements, truth, frame.shape[1], frame.shape[0])
+        horizon += h is not None and h[0] <= 0.02 and h[1] <= 2.0
+    assert subject >= 0.9 * n, subject
+    assert horizon >= 0.9 * n, horizon
+
+
+def test_bright_sky_dark_ground_horizon_is_strong():
+    frame = np.zeros((240, 320, 3), np.uint8)
+    frame[:150] = (235, 200, 150)
+    frame[150:] = (30, 45, 40)
+    res = ElementDetector(make_saliency("spectral"), DetectConfig(faces=False)).detect(frame)
+    horiz = [ln for ln in res.elements.lines if ln.kind is LineKind.HORIZONTAL]
+    assert horiz and abs(horiz[0].midpoint[1] - 150) < 2 and horiz[0].saliency >= 0.8
+    assert horiz[0].length > 0.9 * 320
+
+
+def test_collinear_fragments_merge_and_short_ones_drop():
+    segs = np.array([[10, 50, 100, 50], [110, 50.5, 200, 51], [205, 51, 300, 51.5],  # one line, gaps
+                     [50, 100, 53, 140]])  # a short vertical fragment
+    merged = _merge_collinear(segs, angle_tol_deg=2.5, dist_tol=2.0, gap_tol=15)
+    longest = merged[np.argmax(np.hypot(merged[:, 2] - merged[:, 0], merged[:, 3] - merged[:, 1]))]
+    assert min(longest[0], longest[2]) == pytest.approx(10, abs=1) and max(longest[0], longest[2]) == pytest.approx(300, abs=1)
+    g = np.zeros((200, 320), np.uint8)
+    g[:, :] = 40
+    cv2.line(g, (10, 60), (140, 60), 220, 3)
+    cv2.line(g, (150, 60), (300, 60), 220, 3)  # same line after a 10 px gap
+    cv2.line(g, (40, 120), (40, 135), 220, 3)  # 15 px: a fragment
+    lines = detect_lines(g, min_length=0.15)
+    assert len(lines) == 1
+    (x0, y0, x1, y1), _ = lines[0]
+    assert min(x0, x1) < 20 and max(x0, x1) > 290 and abs((y0 + y1) / 2 - 60) < 3
+
+
+def test_elongated_object_gives_a_line():
+    frame = np.full((240, 320, 3), 50, np.uint8)
+    pts = np.array([[60, 200], [70, 210], [260, 40], [250, 30]], np.int32)
+    cv2.fillPoly(frame, [pts], (40, 40, 240))
+    res = ElementDetector(make_saliency("gbvs"), DetectConfig(faces=False)).detect(frame)
+    from_obj = [ln for ln in res.elements.lines if ln.extra.get("from_object")]
+    assert from_obj, res.elements.to_dict()
+    ln = from_obj[0]
+    angle = math.degrees(math.atan2(ln.p1[1] - ln.p0[1], ln.p1[0] - ln.p0[0])) % 180
+    assert abs(angle - 138.4) < 6 and ln.kind is LineKind.DIAGONAL and ln.length > 150
+
+
+def test_face_boosts_the_object_that_holds_it(detector):
+    frame = cv2.imread(str(REPO / "sample_frames" / "astronaut.png"))
+    res = detector.detect(frame)
+    assert res.faces >= 1
+    face_box = (160, 20, 300, 190)  # Eileen Collins's head in the 512 x 512 portrait
+    hit = [o for o in res.elements.objects if o.extra.get("face")]
+    assert hit and max(box_iou(o.bbox, face_box) for o in hit) > 0.05
+    assert all(o.saliency >= 0.95 for o in hit)
+    assert ElementDetector(make_saliency("gbvs"), DetectConfig(faces=False)).detect(frame).faces == 0
+
+
+@pytest.mark.parametrize("value", [0, 255])
+def test_uniform_frames_give_no_elements_and_a_reason(detector, value):
+    res = detector.detect(np.full((240, 320, 3), value, np.uint8))
+    assert res.elements.objects == () and res.elements.lines == ()
+    assert "uniform" in res.reason
+
+
+@pytest.mark.parametrize("shape", [(1, 1, 3), (2, 2, 3), (5, 40, 3)])
+def test_tiny_frames_give_a_sensible_result(detector, shape):
+    res = detector.detect(np.random.RandomState(0).randint(0, 255, shape).astype(np.uint8))
+    assert res.elements.width == shape[1] and res.elements.height == shape[0]
+    assert res.elements.objects == () and "too small" in res.reason
+
+
+def test_grey_rgba_and_16_bit_frames_are_read_like_bgr(detector):
+    frame, _ = make_scene(np.random.RandomState(8), size_wh=(320, 240))
+    grey = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+    ref = detector.detect(np.repeat(grey[..., None], 3, 2)).elements.to_dict()
+    assert detector.detect(grey).elements.to_dict() == ref
+    assert detector.detect((grey.astype(np.uint16) * 257)).elements.to_dict() == ref
+    bgra = np.dstack([frame, np.full(grey.shape, 255, np.uint8)])
+    assert detector.detect(bgra).elements.to_dict() == detector.detect(frame).elements.to_dict()
+
+
+def test_float_frame_with_nan_is_a_clear_error(detector):
+    f = np.zeros((40, 50, 3), np.float32)
+    f[3, 4, 1] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        detector.detect(f)
+
+
+def test_huge_frame_is_analysed_downscaled_and_reported_in_its_own_pixels(detector):
+    frame, truth = make_scene(np.random.RandomState(31), size_wh=(800, 450))
+    big = cv2.resize(frame, (4000, 2250), interpolation=cv2.INTER_NEAREST)
+    res = detector.detect(big)
+    assert res.scale == pytest.approx(1024 / 4000)
+    assert res.elements.width == 4000 and res.elements.height == 2250
+    small = detector.detect(frame).elements
+    assert res.elements.objects and small.objects
+    bb = np.array(res.elements.objects[0].bbox) / 5.0
+    assert box_iou(tuple(bb), truth.subject_bbox) > 0.5
+    assert box_iou(tuple(bb), small.objects[0].bbox) > 0.7
+
+
+def test_detection_is_deterministic(detector):
+    frame, _ = make_scene(np.random.RandomState(77))
+    assert detector.detect(frame).elements.to_dict() == detector.detect(frame).elements.to_dict()
