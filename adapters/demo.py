@@ -13,7 +13,7 @@ from engine import CropConfig, CropSolver
 
 from .cli import EXIT_BAD_INPUT, EXIT_OK, crop_record
 from .draw import blank_canvas, draw_crop_overlay
-from .files import InputError, json_line, read_elements, write_image
+from .files import InputError, json_line, read_elements, read_image, write_image
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".webp", ".bmp", ".tif", ".tiff")
 
@@ -42,25 +42,37 @@ def _side_by_side(left: np.ndarray, right: np.ndarray, gap: int = 8) -> np.ndarr
     return np.hstack([pad(left), np.full((h, gap, 3), 24, np.uint8), pad(right)])
 
 
-def run_demo(frames: Path, out: Path, *, config: CropConfig | None = None,
-             log: Callable[[str], None] = print, err: Callable[[str], None] = print) -> int:
-    """Crop every elements file in ``frames`` and write an overlay per frame to ``out``.
+def _heat(saliency: np.ndarray, size_wh: tuple[int, int]) -> np.ndarray:
+    grey = cv2.resize(np.clip(saliency, 0, 1), size_wh, interpolation=cv2.INTER_LINEAR)
+    return cv2.applyColorMap(np.round(grey * 255).astype(np.uint8), cv2.COLORMAP_INFERNO)
 
-    Each picture shows the frame with its elements, the chosen crop (green, with its
-    thirds grid, power points and diagonals) and the two best alternatives (dashed),
-    and beside it the cropped frame resampled to the input size (I_S of the paper).
-    ``out/crop.jsonl`` holds the crop JSON of every frame.
+
+def run_demo(frames: Path, out: Path, *, config: CropConfig | None = None, saliency: str = "gbvs",
+             log: Callable[[str], None] = print, err: Callable[[str], None] = print) -> int:
+    """The main job on every sample: pictures a person can look at, in ``out``.
+
+    - ``<name>_crop.png`` for each elements file: the frame with its elements, the
+      chosen crop (green, with its thirds grid, power points and diagonals) and the two
+      best alternatives (dashed), beside the cropped frame resampled to the input size
+      (I_S of the paper).
+    - ``<name>_detected.png`` for each picture: the elements recompose finds itself and
+      the crop they give, beside the saliency map.
+    - ``crop.jsonl``: the crop JSON of every frame, as ``recompose crop`` prints it.
     """
+    from engine.detect import ElementDetector
+    from engine.saliency.registry import make_saliency
+
     files = sorted(frames.glob("*.json"))
-    if not files:
-        err(f"demo: {frames}: no elements files (*.json)")
+    pictures = sorted(p for p in frames.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+    if not files and not pictures:
+        err(f"demo: {frames}: no elements files (*.json) or pictures")
         return EXIT_BAD_INPUT
     out.mkdir(parents=True, exist_ok=True)
     config = config or CropConfig()
     solver = CropSolver(config)
     status = EXIT_OK
     records = []
-    log(f"recompose demo: {len(files)} frames from {frames}/ -> {out}/")
+    log(f"recompose demo: {len(files)} elements files and {len(pictures)} pictures from {frames}/ -> {out}/")
     for path in files:
         try:
             elements = read_elements(path)
@@ -85,6 +97,27 @@ def run_demo(frames: Path, out: Path, *, config: CropConfig | None = None,
         log(f"  {path.name:<28} crop x={win.x:7.1f} y={win.y:7.1f} w={win.w:7.1f} h={win.h:7.1f}  "
             f"E={result.energy:10.1f}  {len(result.alternatives)} alternatives  {ms:6.2f} ms  "
             f"-> {target}{note}  [{picture_name}]")
-    (out / "crop.jsonl").write_text("".join(json_line(r) + "\n" for r in records), encoding="utf-8")
-    log(f"  crop JSON of every frame -> {out / 'crop.jsonl'}")
+
+    detector = ElementDetector(make_saliency(saliency)) if pictures else None
+    for path in pictures:
+        try:
+            frame = read_image(path)
+        except InputError as e:
+            err(str(e))
+            status = EXIT_BAD_INPUT
+            continue
+        det = detector.detect(frame)
+        result = solver.update(det.elements)
+        solver.reset()
+        H, W = frame.shape[:2]
+        overlay = draw_crop_overlay(frame, result, det.elements, alternatives=2)
+        target = out / f"{path.stem}_detected.png"
+        write_image(target, _side_by_side(overlay, _heat(det.saliency, (W, H))))
+        t = det.timings_ms
+        log(f"  {path.name:<28} found {len(det.elements.objects)} objects ({det.faces} faces), "
+            f"{len(det.elements.lines)} lines in {t.get('elements', 0):5.1f} ms "
+            f"(saliency {t.get('saliency', 0):4.1f} ms) -> {target}")
+    if records:
+        (out / "crop.jsonl").write_text("".join(json_line(r) + "\n" for r in records), encoding="utf-8")
+        log(f"  crop JSON of every elements file -> {out / 'crop.jsonl'}")
     return status
