@@ -1,0 +1,676 @@
+"""The optimal aesthetic warp (paper §6): one sparse solve over a triangle mesh.
+
+Unknowns are the vertex positions of M_U and each triangle's scales (s_t^x, s_t^y).
+The energy (eq. 11) is E_co (eq. 8) + λ·E_sc (eq. 9) + μ·E_sm (eq. 10); feature lines
+stay straight (eq. 12) and conflicting elements keep their relative positions (eq. 14)
+as heavily weighted soft constraints; the boundary positions, the boundary triangles'
+scales and the object triangles' scales G_t = β·I (eq. 13) are hard constraints. The
+hard constraints only fix variables, so they are eliminated and what remains is one
+sparse symmetric positive definite system, factorised once (and kept, for a stream).
+
+Normalisation of the weights
+----------------------------
+The paper's weights (ω = 0.1/0.1/0.03, λ = 1, μ = 0.5) mix squared pixels with
+area-weighted Jacobian errors, so their balance depends on the picture size. Here
+
+- distances of the composition term are divided by D = max(W_U, H_U): E_co is a
+  fraction of the frame squared, whatever the resolution;
+- the triangle weight σ̄(t) is its saliency times its share of the frame's area
+  (Σ_t σ̄(t) ≤ 1), so E_sc and E_sm are area-averaged, dimensionless Jacobian errors;
+- E_co is multiplied by ``gain`` (default 60). Moving an element by a fraction δ of
+  the frame bends the background's Jacobians by about δ/0.3 over half the frame, an
+  E_sc of about 5·δ²; with ω_ob = 0.1 the composition term pays 0.1·δ² per unit of
+  gain, so a gain of 60 lets an element travel ~85 % of the way before the
+  deformation costs as much as what is left. The acceptance figures in the tests
+  (median remaining distance ≤ 40 %) are measured at this default;
+- the soft constraints (12) and (14) weigh ``hard_weight`` (default 100) times the
+  gain, on residuals also divided by D.
+
+Fold-overs
+----------
+After every solve the output triangles' signed areas are checked. If any triangle is
+inverted or degenerate the solve is repaired and repeated: stiffer deformation (λ and
+μ × 4), then a shorter step toward the targets (gain ÷ 2), then (when the output is
+squeezed) the adaptive simplification of §6.4; as a last resort the uniform scaling
+of the frame, which can never fold, is returned. Only a valid mesh leaves this module,
+and ``WarpResult.repairs`` says what was done.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from .elements import Elements, FeatureLine, LineKind, SalientObject
+from .mesh import Mesh, MeshConfig, build_mesh, locate, mesh_edges, triangle_areas
+from .types import CropWindow
+
+__all__ = ["WarpConfig", "WarpResult", "WarpSolver", "elements_in_window", "warp_elements"]
+
+_PEAKS = (0.1, 0.56, 0.82)
+
+
+@dataclass(frozen=True)
+class WarpConfig:
+    """Parameters of the warp operator (see the module notes on normalisation).
+
+    Parameters
+    ----------
+    edge_length : float
+        Average mesh edge length in I_S pixels (15–35 in the paper).
+    weights : tuple of float
+        ``(ω_ob, ω_li, ω_vb)`` of eq. 8.
+    lam, mu : float
+        λ and μ of eq. 11.
+    gain : float
+        Multiplier of the (normalised) composition term.
+    hard_weight : float
+        Weight of the soft constraints (12) and (14), relative to the gain.
+    background_saliency : float
+        Saliency of triangles outside every object when no saliency map is given.
+    simplify : bool or None
+        Adaptive mesh simplification (§6.4); None turns it on when the output is
+        squeezed in either direction.
+    simplify_threshold : float
+        Edges of M_U shorter than this fraction of ``edge_length`` are collapsed.
+    min_area_ratio : float
+        An output triangle whose area falls under this fraction of its uniformly
+        scaled area counts as degenerate.
+    object_stiffness : float
+        Weight of the scaling term (9) inside objects relative to the background, so
+        that object triangles really follow G_t = β·I and keep their shape.
+    """
+
+    edge_length: float = 28.0
+    weights: tuple[float, float, float] = (0.1, 0.1, 0.03)
+    lam: float = 1.0
+    mu: float = 0.5
+    gain: float = 60.0
+    hard_weight: float = 100.0
+    background_saliency: float = 0.1
+    simplify: bool | None = None
+    simplify_threshold: float = 0.4
+    min_area_ratio: float = 0.02
+    object_stiffness: float = 200.0
+    canny: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("lam", "mu", "gain", "hard_weight"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be positive, got {v}")
+        if not 0.0 <= self.background_saliency <= 1.0:
+            raise ValueError(f"background_saliency must lie in [0, 1], got {self.background_saliency}")
+        if not 0.0 < self.simplify_threshold < 1.0:
+            raise ValueError(f"simplify_threshold must lie in (0, 1), got {self.simplify_threshold}")
+        MeshConfig(edge_length=self.edge_length)  # validates it
+
+
+@dataclass(frozen=True, eq=False)
+class WarpResult:
+    """The warped mesh: M_S in I_S pixels, M_U in output pixels, same triangles."""
+
+    source_size_wh: tuple[int, int]
+    size_wh: tuple[int, int]
+    source_vertices: np.ndarray
+    target_vertices: np.ndarray
+    triangles: np.ndarray
+    energy_before: float
+    energy: float
+    foldovers: int
+    repairs: tuple[str, ...]
+    beta: float
+    object_of: np.ndarray
+    line_edges: list
+    stats: dict = field(default_factory=dict)
+
+    def mesh_dict(self) -> dict:
+        return {"source_vertices": self.source_vertices.tolist(), "target_vertices": self.target_vertices.tolist(),
+                "triangles": self.triangles.tolist()}
+
+    def to_dict(self, *, with_mesh: bool = True) -> dict:
+        out = {"width": self.size_wh[0], "height": self.size_wh[1], "energy_before": self.energy_before,
+               "energy": self.energy, "foldovers": self.foldovers, "repairs": list(self.repairs),
+               "beta": self.beta, "vertices": len(self.source_vertices), "triangles": len(self.triangles)}
+        if with_mesh:
+            out["mesh"] = self.mesh_dict()
+        return out
+
+
+# ----------------------------------------------------------------------------------
+# Elements in I_S
+# ----------------------------------------------------------------------------------
+def elements_in_window(elements: Elements, window: CropWindow, size_wh: tuple[int, int]) -> Elements:
+    """The elements of the input frame, in the pixels of I_S (the window resampled).
+
+    Objects are clipped to the window; lines are clipped too, and dropped if nothing
+    (or under 2 px) of them is left.
+    """
+    W, H = size_wh
+    kx, ky = W / window.w, H / window.h
+
+    def tx(p):
+        p = np.asarray(p, dtype=np.float64)
+        return np.stack([(p[..., 0] - window.x) * kx, (p[..., 1] - window.y) * ky], -1)
+
+    objects = []
+    for o in elements.objects:
+        if o.polygon is not None:
+            poly = np.clip(tx(o.polygon), 0, [W, H])
+        else:
+            x0, y0, x1, y1 = o.bbox
+            poly = np.clip(tx(np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])), 0, [W, H])
+        try:
+            objects.append(SalientObject.from_polygon(poly, o.saliency, extra=dict(o.extra)))
+        except ValueError:
+            continue
+    lines = []
+    for ln in elements.lines:
+        a, b = tx(ln.p0), tx(ln.p1)
+        from .mesh import _clip_segment
+
+        c = _clip_segment(a, b, W, H)
+        if c is None or np.hypot(*(c[1] - c[0])) < 2.0:
+            continue
+        lines.append(FeatureLine.from_points(c[0], c[1], ln.saliency, extra=dict(ln.extra)))
+    return Elements(W, H, objects=tuple(objects), lines=tuple(lines))
+
+
+# ----------------------------------------------------------------------------------
+# The linear system
+# ----------------------------------------------------------------------------------
+class _Rows:
+    """Weighted residual rows r = a·z − c, assembled as a sparse least-squares system."""
+
+    def __init__(self, n_vars: int) -> None:
+        self.n = n_vars
+        self.r, self.c, self.v = [], [], []
+        self.rhs, self.w = [], []
+        self.count = 0
+
+    def add(self, cols, vals, target, weight) -> None:
+        """Add rows: cols/vals of shape (R, K), target and weight of shape (R,)."""
+        cols = np.asarray(cols, dtype=np.int64)
+        vals = np.asarray(vals, dtype=np.float64)
+        R = cols.shape[0]
+        if R == 0:
+            return
+        rows = self.count + np.repeat(np.arange(R), cols.shape[1])
+        self.r.append(rows)
+        self.c.append(cols.ravel())
+        self.v.append(vals.ravel())
+        self.rhs.append(np.broadcast_to(np.asarray(target, dtype=np.float64), (R,)))
+        self.w.append(np.broadcast_to(np.asarray(weight, dtype=np.float64), (R,)))
+        self.count += R
+
+    def matrix(self):
+        A = sp.csr_matrix((np.concatenate(self.v), (np.concatenate(self.r), np.concatenate(self.c))),
+                          shape=(self.count, self.n))
+        return A, np.concatenate(self.rhs), np.concatenate(self.w)
+
+
+@dataclass
+class _Problem:
+    """What one solve needs; the matrix parts are kept for reuse."""
+
+    mesh: Mesh
+    n_vars: int
+    fixed: np.ndarray  # bool (n_vars,)
+    fixed_values: np.ndarray  # (n_vars,)
+    A: sp.csr_matrix
+    c: np.ndarray
+    w: np.ndarray
+    groups: dict  # name -> slice of rows, for the energy split
+
+
+def _tri_inverse_edges(V: np.ndarray, T: np.ndarray) -> np.ndarray:
+    """Per triangle, the inverse of [p1 − p0, p2 − p0] (2 × 2)."""
+    p0, p1, p2 = (V[T[:, k]] for k in range(3))
+    E = np.stack([p1 - p0, p2 - p0], axis=-1)  # (T, 2, 2), columns are edges
+    return np.linalg.inv(E)
+
+
+def _nearest_third(v: float, extent: float) -> float:
+    return 1.0 / 3.0 if v < extent / 2.0 else 2.0 / 3.0
+
+
+def _element_anchor(mesh: Mesh, points: np.ndarray):
+    tri, bary = locate(mesh.vertices, mesh.triangles, points)
+    return mesh.triangles[tri], bary  # (P, 3) vertex ids and weights
+
+
+class WarpSolver:
+    """The warp operator of §6, kept across frames.
+
+    ``update`` builds M_S (or keeps it while the frame's elements have not moved),
+    assembles and factorises the system, solves, and repairs any fold-over.
+
+    Examples
+    --------
+    >>> from engine.elements import Elements, SalientObject
+    >>> el = Elements(320, 240, objects=(SalientObject.from_bbox((140, 100, 180, 140)),))
+    >>> res = WarpSolver().update(el, (320, 240))
+    >>> res.foldovers, res.target_vertices.shape == res.source_vertices.shape
+    (0, True)
+    """
+
+    def __init__(self, config: WarpConfig | None = None) -> None:
+        self.config = config or WarpConfig()
+        self._factor = None
+        self._factor_key = None
+        self.stats: dict = {}
+
+    def reset(self) -> None:
+        self._factor = None
+        self._factor_key = None
+
+    # -- public --------------------------------------------------------------------
+    def update(self, elements_s: Elements, out_size_wh: tuple[int, int], *, gray: np.ndarray | None = None,
+               saliency: np.ndarray | None = None, mesh: Mesh | None = None) -> WarpResult:
+        """Warp I_S (whose elements are ``elements_s``) to an output of ``out_size_wh``.
+
+        Parameters
+        ----------
+        elements_s : Elements
+            The elements in I_S pixels (see :func:`elements_in_window`).
+        out_size_wh : tuple of int
+            (W_U, H_U); s^x = W_U / W_S and s^y = H_U / H_S.
+        gray : ndarray of shape (H_S, W_S), uint8, optional
+            I_S in grey, for Canny points of the mesh.
+        saliency : ndarray of shape (h, w), float, optional
+            A saliency map of I_S for the triangle weights σ(t).
+        mesh : Mesh, optional
+            A mesh M_S to use instead of building one.
+        """
+        cfg = self.config
+        W_U, H_U = (int(v) for v in out_size_wh)
+        if W_U < 1 or H_U < 1:
+            raise ValueError(f"out_size_wh must be positive, got {out_size_wh}")
+        t0 = time.perf_counter()
+        if mesh is None:
+            mesh = build_mesh(elements_s, gray=gray, config=MeshConfig(edge_length=cfg.edge_length, canny=cfg.canny))
+        t_mesh = time.perf_counter()
+        W_S, H_S = mesh.width, mesh.height
+        sx, sy = W_U / W_S, H_U / H_S
+        uniform = mesh.vertices * [sx, sy]
+        simplify = cfg.simplify if cfg.simplify is not None else (sx < 0.999 or sy < 0.999)
+
+        repairs: list[str] = []
+        lam, mu, gain = cfg.lam, cfg.mu, cfg.gain
+        attempts = [("", 1.0, 1.0), ("stiffer deformation (lambda, mu x4)", 4.0, 1.0),
+                    ("stiffer deformation (lambda, mu x16)", 16.0, 1.0),
+                    ("shorter step (gain / 2)", 16.0, 0.5), ("shorter step (gain / 4)", 16.0, 0.25),
+                    ("shorter step (gain / 16)", 16.0, 1.0 / 16)]
+        beta = 1.0
+        energy_before = energy = 0.0
+        V_U = uniform
+        stats = {}
+        simplified = False
+        for label, stiff, step in attempts:
+            prob, beta = self._assemble(mesh, elements_s, (W_U, H_U), saliency, lam * stiff, mu * stiff, gain * step)
+            V_U, solve_stats = self._solve(prob)
+            stats.update(solve_stats)
+            bad = self._foldovers(mesh, V_U, sx, sy)
+            if label:
+                repairs.append(label)
+            if bad == 0 and simplify and not simplified:
+                m2 = self._simplify(mesh, V_U, cfg.simplify_threshold * cfg.edge_length, elements_s)
+                if m2 is not None:
+                    simplified = True
+                    repairs.append(f"simplified the mesh ({mesh.n_vertices} -> {m2.n_vertices} vertices, §6.4)")
+                    mesh = m2
+                    uniform = mesh.vertices * [sx, sy]
+                    prob, beta = self._assemble(mesh, elements_s, (W_U, H_U), saliency, lam * stiff, mu * stiff,
+                                                gain * step)
+                    V_U, solve_stats = self._solve(prob)
+                    stats.update(solve_stats)
+                    bad = self._foldovers(mesh, V_U, sx, sy)
+            if bad == 0:
+                energy = self._energy(prob, V_U, beta, mesh, sx, sy)
+                energy_before = self._energy(prob, uniform, None, mesh, sx, sy)
+                break
+        else:
+            repairs.append("fell back to uniform scaling (no fold-over-free warp found)")
+            V_U = uniform
+            prob, beta = self._assemble(mesh, elements_s, (W_U, H_U), saliency, lam, mu, gain)
+            energy = energy_before = self._energy(prob, uniform, None, mesh, sx, sy)
+
+        # boundary vertices exactly on the output frame
+        V_U = V_U.copy()
+        b = mesh.boundary
+        V_U[(b & 1) > 0, 0] = 0.0
+        V_U[(b & 2) > 0, 0] = W_U
+        V_U[(b & 4) > 0, 1] = 0.0
+        V_U[(b & 8) > 0, 1] = H_U
+        stats["mesh_ms"] = (t_mesh - t0) * 1e3
+        stats["warp_ms"] = (time.perf_counter() - t_mesh) * 1e3
+        self.stats = stats
+        return WarpResult((int(round(W_S)), int(round(H_S))), (W_U, H_U), mesh.vertices.copy(), V_U,
+                          mesh.triangles.copy(), float(energy_before), float(energy),
+                          self._foldovers(mesh, V_U, sx, sy), tuple(repairs), float(beta), mesh.object_of.copy(),
+                          mesh.line_edges, stats)
+
+    # -- assembly ------------------------------------------------------------------
+    def _assemble(self, mesh: Mesh, el: Elements, out_wh, saliency, lam, mu, gain):
+        cfg = self.config
+        V, T = mesh.vertices, mesh.triangles
+        N, M = len(V), len(T)
+        W_S, H_S = mesh.width, mesh.height
+        W_U, H_U = out_wh
+        sx, sy = W_U / W_S, H_U / H_S
+        D = float(max(W_U, H_U))
+        X, Y, SX, SY = 0, N, 2 * N, 2 * N + M
+        n_vars = 2 * N + 2 * M
+        rows = _Rows(n_vars)
+        groups = {}
+
+        # triangle weights σ̄(t): saliency × share of the frame's area
+        area = np.abs(triangle_areas(V, T))
+        share = area / (W_S * H_S)
+        sal = np.full(M, cfg.background_saliency)
+        if saliency is not None:
+            import cv2
+
+            smap = cv2.resize(np.asarray(saliency, np.float32), (int(round(W_S)), int(round(H_S))))
+            cent = V[T].mean(1)
+            ci = np.clip(cent.astype(int), 0, [smap.shape[1] - 1, smap.shape[0] - 1])
+            sal = np.maximum(sal, smap[ci[:, 1], ci[:, 0]])
+        for k, o in enumerate(el.objects):
+            sal[mesh.object_of == k] = np.maximum(sal[mesh.object_of == k], o.saliency)
+        sbar = sal * share
+
+        # (9) scaling: ||J_t − G_t||², J_t = Q_t · P_t⁻¹ is linear in M_U
+        Minv = _tri_inverse_edges(V, T)  # (M, 2, 2)
+        i0, i1, i2 = T[:, 0], T[:, 1], T[:, 2]
+        # object triangles hold their shape (J ≈ β·I, eq. 13): their scaling rows are stiffer
+        wsc = np.sqrt(lam * sbar * np.where(mesh.object_of >= 0, cfg.object_stiffness, 1.0))
+        start = rows.count
+        for a, base, scol in ((0, X, SX), (1, Y, SY)):  # row a of J (x or y of the output)
+            for bcol in (0, 1):  # column of J
+                m0, m1 = Minv[:, 0, bcol], Minv[:, 1, bcol]
+                cols = np.stack([base + i0, base + i1, base + i2], 1)
+                vals = np.stack([-(m0 + m1), m0, m1], 1)
+                if a == bcol:  # diagonal entries compare with s_t^x or s_t^y
+                    cols = np.concatenate([cols, (scol + np.arange(M))[:, None]], 1)
+                    vals = np.concatenate([vals, -np.ones((M, 1))], 1)
+                else:
+                    cols = np.concatenate([cols, cols[:, :1]], 1)
+                    vals = np.concatenate([vals, np.zeros((M, 1))], 1)
+                rows.add(cols, vals, 0.0, wsc)
+        groups["scaling"] = slice(start, rows.count)
+
+        # (10) smoothness between triangles sharing an edge
+        e = np.concatenate([T[:, [0, 1]], T[:, [1, 2]], T[:, [2, 0]]])
+        e.sort(1)
+        owner = np.tile(np.arange(M), 3)
+        order = np.lexsort((e[:, 1], e[:, 0]))
+        e, owner = e[order], owner[order]
+        same = np.all(e[1:] == e[:-1], axis=1)
+        s_idx, t_idx = owner[:-1][same], owner[1:][same]
+        wsm = np.sqrt(mu * (sbar[s_idx] + sbar[t_idx]) / 2.0)
+        start = rows.count
+        for base in (SX, SY):
+            rows.add(np.stack([base + t_idx, base + s_idx], 1), np.tile([1.0, -1.0], (len(s_idx), 1)), 0.0, wsm)
+        groups["smoothness"] = slice(start, rows.count)
+
+        # (8) composition, targets fixed from I_S; element positions through M_S
+        w_ob, w_li, w_vb = cfg.weights
+        start = rows.count
+        objs = el.objects
+        obj_anchor = None
+        if objs:
+            cents = np.array([o.centroid for o in objs])
+            obj_anchor = _element_anchor(mesh, cents)
+            sig = np.array([o.saliency * o.area for o in objs])
+            tot = sig.sum() if sig.sum() > 0 else 1.0
+            vid, bw = obj_anchor
+            for k, o in enumerate(objs):
+                px = _nearest_third(o.centroid[0], W_S) * W_U
+                py = _nearest_third(o.centroid[1], H_S) * H_U
+                wk = math.sqrt(gain * w_ob * sig[k] / tot) / D
+                rows.add([X + vid[k]], [bw[k]], px, wk)
+                rows.add([Y + vid[k]], [bw[k]], py, wk)
+            areas = np.array([o.area for o in objs])
+            aw = areas / areas.sum()
+            wvb = math.sqrt(gain * w_vb) / D
+            # mass centre (eq. 3) of the objects, each through its own anchor
+            cols = (vid).ravel()
+            vals = (aw[:, None] * bw).ravel()
+            rows.add([X + cols], [vals], W_U / 2.0, wvb)
+            rows.add([Y + cols], [vals], H_U / 2.0, wvb)
+        line_targets = []
+        if el.lines:
+            mids = np.array([ln.midpoint for ln in el.lines])
+            lvid, lbw = _element_anchor(mesh, mids)
+            sig = np.array([ln.weight for ln in el.lines])
+            tot = sig.sum()
+            diag = math.hypot(W_U, H_U)
+            for k, ln in enumerate(el.lines):
+                wk = math.sqrt(gain * w_li * sig[k] / tot) / D
+                kind = ln.kind
+                if kind is LineKind.HORIZONTAL:
+                    b = _nearest_third(ln.midpoint[1], H_S)
+                    rows.add([Y + lvid[k]], [lbw[k]], b * H_U, wk)
+                    line_targets.append(("h", b))
+                elif kind is LineKind.VERTICAL:
+                    a = _nearest_third(ln.midpoint[0], W_S)
+                    rows.add([X + lvid[k]], [lbw[k]], a * W_U, wk)
+                    line_targets.append(("v", a))
+                elif ln.slope_sign > 0:  # to the diagonal (0, 0)–(W_U, H_U): H·x − W·y = 0
+                    rows.add([np.concatenate([X + lvid[k], Y + lvid[k]])],
+                             [np.concatenate([lbw[k] * H_U / diag, -lbw[k] * W_U / diag])], 0.0, wk)
+                    line_targets.append(("d+", 0))
+                else:  # to (0, H_U)–(W_U, 0): H·x + W·y − W·H = 0
+                    rows.add([np.concatenate([X + lvid[k], Y + lvid[k]])],
+                             [np.concatenate([lbw[k] * H_U / diag, lbw[k] * W_U / diag])], W_U * H_U / diag, wk)
+                    line_targets.append(("d-", 0))
+        groups["composition"] = slice(start, rows.count)
+
+        # (12) feature lines stay straight: every mesh edge on a line ⟂ its predicted normal
+        hard = math.sqrt(cfg.hard_weight * gain) / D
+        start = rows.count
+        for k, edges in enumerate(mesh.line_edges):
+            if len(edges) == 0 or k >= len(el.lines):
+                continue
+            ln = el.lines[k]
+            d = np.array([(ln.p1[0] - ln.p0[0]) * sx, (ln.p1[1] - ln.p0[1]) * sy])
+            d /= np.linalg.norm(d)
+            nx, ny = -d[1], d[0]
+            a, b = edges[:, 0], edges[:, 1]
+            rows.add(np.stack([X + b, X + a, Y + b, Y + a], 1), np.tile([nx, -nx, ny, -ny], (len(a), 1)), 0.0,
+                     hard * 4.0)
+        groups["lines"] = slice(start, rows.count)
+
+        # (14) conflicting elements keep their relative positions
+        start = rows.count
+        for (va, ba, ca), (vb, bb, cb), axes in self._conflicts(el, mesh, obj_anchor, line_targets, W_S, H_S,
+                                                                 W_U, H_U):
+            for axis in axes:  # axis: unit vector in output coordinates
+                ux, uy = axis
+                delta = (ca[0] - cb[0]) * sx * ux + (ca[1] - cb[1]) * sy * uy
+                cols = np.concatenate([X + va, X + vb, Y + va, Y + vb])
+                vals = np.concatenate([ba * ux, -bb * ux, ba * uy, -bb * uy])
+                rows.add([cols], [vals], delta, hard)
+        groups["relative"] = slice(start, rows.count)
+
+        A, c, w = rows.matrix()
+
+        # hard constraints: boundary positions and scales, object scales (13)
+        fixed = np.zeros(n_vars, bool)
+        values = np.zeros(n_vars)
+        bnd = mesh.boundary
+        for bit, var, val in ((1, X, 0.0), (2, X, W_U), (4, Y, 0.0), (8, Y, H_U)):
+            idx = np.flatnonzero((bnd & bit) > 0)
+            fixed[var + idx] = True
+            values[var + idx] = val
+        # a triangle with an edge on the left or right side keeps s^y, on top or bottom s^x
+        for bit, var, val in ((1, SY, sy), (2, SY, sy), (4, SX, sx), (8, SX, sx)):
+            on = (bnd[T] & bit) > 0
+            tri = np.flatnonzero(on.sum(1) >= 2)
+            fixed[var + tri] = True
+            values[var + tri] = val
+        beta = self._beta(el, W_S, H_S, sx, sy)
+        in_obj = np.flatnonzero(mesh.object_of >= 0)
+        for var in (SX, SY):
+            fixed[var + in_obj] = True
+            values[var + in_obj] = beta
+        return _Problem(mesh, n_vars, fixed, values, A, c, w, groups), beta
+
+    @staticmethod
+    def _beta(el: Elements, W_S, H_S, sx, sy) -> float:
+        """β = min(α, √(s^x s^y)) of eq. 13, α the saliency-weighted ideal zoom."""
+        if not el.objects:
+            return math.sqrt(sx * sy)
+        num = den = 0.0
+        for o in el.objects:
+            f = o.area / (W_S * H_S)
+            F = min(_PEAKS, key=lambda p: abs(p - f))
+            s = math.sqrt(F / f) * math.sqrt(sx * sy)  # relative to I_S: the frame scales too
+            num += o.weight * s
+            den += o.weight
+        alpha = num / den if den > 0 else math.sqrt(sx * sy)
+        # the paper caps zoom-in at the frame's scale; a floor keeps objects from
+        # collapsing when the ideal fraction is much smaller than what they fill
+        return float(max(0.5 * math.sqrt(sx * sy), min(alpha, math.sqrt(sx * sy))))
+
+    @staticmethod
+    def _conflicts(el, mesh, obj_anchor, line_targets, W_S, H_S, W_U, H_U):
+        """Pairs of elements whose pushes could cross (eq. 14), with the axes to keep."""
+        out = []
+        objs = el.objects
+        targets = []
+        anchors = []
+        for k, o in enumerate(objs):
+            targets.append(("o", _nearest_third(o.centroid[0], W_S), _nearest_third(o.centroid[1], H_S)))
+            anchors.append((obj_anchor[0][k], obj_anchor[1][k], np.array(o.centroid)))
+        if el.lines:
+            mids = np.array([ln.midpoint for ln in el.lines])
+            lv, lb = _element_anchor(mesh, mids)
+        for i in range(len(objs)):
+            for j in range(i + 1, len(objs)):
+                if targets[i][1:] == targets[j][1:]:
+                    out.append((anchors[i], anchors[j], [(1.0, 0.0), (0.0, 1.0)]))
+        diag = math.hypot(W_U, H_U)
+        normal = {"h": (0.0, 1.0), "v": (1.0, 0.0), "d+": (H_U / diag, -W_U / diag), "d-": (H_U / diag, W_U / diag)}
+        for i, ln in enumerate(el.lines):
+            ai = (lv[i], lb[i], np.array(ln.midpoint))
+            for j in range(i + 1, len(el.lines)):
+                if line_targets[i] == line_targets[j]:
+                    aj = (lv[j], lb[j], np.array(el.lines[j].midpoint))
+                    out.append((ai, aj, [normal[line_targets[i][0]]]))
+            kind, frac = line_targets[i]
+            for k, o in enumerate(objs):
+                x0, y0, x1, y1 = o.bbox
+                crosses = _segment_hits_box(ln.p0, ln.p1, (x0, y0, x1, y1))
+                same = (kind == "h" and targets[k][2] == frac) or (kind == "v" and targets[k][1] == frac)
+                if crosses or same:
+                    out.append((anchors[k], ai, [normal[kind]]))
+        return out
+
+    # -- solve ---------------------------------------------------------------------
+    def _solve(self, prob: _Problem):
+        t0 = time.perf_counter()
+        A, c, w = prob.A, prob.c, prob.w
+        free = ~prob.fixed
+        Aw = sp.diags(w) @ A
+        Af = Aw[:, free].tocsc()
+        rhs = w * c - Aw[:, prob.fixed] @ prob.fixed_values[prob.fixed]
+        K = (Af.T @ Af).tocsc()
+        # a whisper of regularisation keeps K definite when a scale is unconstrained
+        K = K + sp.identity(K.shape[0], format="csc") * (1e-12 * K.diagonal().mean())
+        b = Af.T @ rhs
+        t1 = time.perf_counter()
+        # COLAMD orders this system with a third of the fill of MMD(AᵀA + A) (benchmarked)
+        lu = spla.splu(K, permc_spec="COLAMD", options=dict(SymmetricMode=True))
+        t2 = time.perf_counter()
+        zf = lu.solve(b)
+        t3 = time.perf_counter()
+        self._factor = lu
+        z = prob.fixed_values.copy()
+        z[free] = zf
+        self._last_z = z
+        N = prob.mesh.n_vertices
+        V_U = np.stack([z[:N], z[N:2 * N]], 1)
+        return V_U, {"unknowns": int(free.sum()), "assemble_ms": (t1 - t0) * 1e3, "factor_ms": (t2 - t1) * 1e3,
+                     "solve_ms": (t3 - t2) * 1e3}
+
+    def _energy(self, prob: _Problem, V_U, beta, mesh: Mesh, sx, sy) -> float:
+        """E_wp (eq. 11, normalised) of the solved layout, or (``beta=None``) of the
+        uniformly scaled one, whose free scales are the frame's."""
+        N, M = mesh.n_vertices, len(mesh.triangles)
+        if beta is not None:
+            z = self._last_z
+        else:
+            z = prob.fixed_values.copy()
+            z[:N], z[N:2 * N] = V_U[:, 0], V_U[:, 1]
+            z[2 * N:2 * N + M] = np.where(prob.fixed[2 * N:2 * N + M], z[2 * N:2 * N + M], sx)
+            z[2 * N + M:] = np.where(prob.fixed[2 * N + M:], z[2 * N + M:], sy)
+        r = prob.w * (prob.A @ z - prob.c)
+        return float(r @ r)
+
+    def _foldovers(self, mesh: Mesh, V_U, sx, sy) -> int:
+        """Inverted or degenerate output triangles."""
+        a_s = triangle_areas(mesh.vertices, mesh.triangles) * sx * sy
+        a_u = triangle_areas(V_U, mesh.triangles)
+        return int(np.count_nonzero(a_u <= self.config.min_area_ratio * a_s))
+
+    # -- §6.4 ------------------------------------------------------------------------
+    def _simplify(self, mesh: Mesh, V_U, threshold: float, el: Elements) -> Mesh | None:
+        """Collapse edges of M_U shorter than ``threshold``; replay them on M_S."""
+        import fast_simplification
+
+        E = mesh_edges(mesh.triangles)
+        length = np.hypot(*(V_U[E[:, 0]] - V_U[E[:, 1]]).T)
+        b = mesh.boundary
+        on_line = np.zeros(mesh.n_vertices, bool)
+        for edges in mesh.line_edges:
+            on_line[np.asarray(edges, dtype=np.int64).ravel()] = True
+        corner = np.isin(b, (5, 6, 9, 10))
+        cand = np.flatnonzero(length < threshold)
+        cand = cand[np.argsort(length[cand])]
+        used = np.zeros(mesh.n_vertices, bool)
+        collapses = []
+        for e in cand:
+            i, j = E[e]
+            if used[i] or used[j] or corner[i] or corner[j] or on_line[i] or on_line[j]:
+                continue
+            if (b[i] != 0 or b[j] != 0) and b[i] != b[j]:
+                continue  # only along one side, or both inside: the border stays put
+            used[i] = used[j] = True
+            collapses.append((i, j))
+        if not collapses:
+            return None
+        pts3 = np.concatenate([mesh.vertices, np.zeros((mesh.n_vertices, 1))], 1)
+        new_pts, new_tris, mapping = fast_simplification.replay_simplification(
+            pts3.astype(np.float64), mesh.triangles.astype(np.int64), np.asarray(collapses, dtype=np.int64))
+        Vn = np.asarray(new_pts, dtype=np.float64)[:, :2]
+        Tn = np.asarray(new_tris, dtype=np.int32)
+        flip = triangle_areas(Vn, Tn) < 0
+        Tn[flip] = Tn[flip][:, [0, 2, 1]]
+        Tn = Tn[np.abs(triangle_areas(Vn, Tn)) > 1e-9]
+        W, H = mesh.width, mesh.height
+        bnd = ((Vn[:, 0] == 0) * 1 + (Vn[:, 0] == W) * 2 + (Vn[:, 1] == 0) * 4 + (Vn[:, 1] == H) * 8).astype(np.int8)
+        line_edges = [np.asarray(mapping, dtype=np.int64)[np.asarray(e, dtype=np.int64)] if len(e) else e
+                      for e in mesh.line_edges]
+        # re-tag triangles by their centroid's old triangle
+        cent = Vn[Tn].mean(1)
+        old_tri, _ = locate(mesh.vertices, mesh.triangles, cent)
+        return Mesh(W, H, Vn, Tn, bnd, line_edges, mesh.object_of[old_tri])
+
+
+def _segment_hits_box(p0, p1, box) -> bool:
+    from .mesh import _clip_segment
+
+    x0, y0, x1, y1 = box
+    c = _clip_segment(np.array(p0, float) - [x0, y0], np.array(p1, float) - [x0, y0], x1 - x0, y1 - y0)
+    return c is not None
+
+
+def warp_elements(elements_s: Elements, out_size_wh, *, config: WarpConfig | None = None, **kw) -> WarpResult:
+    """One-shot warp (see :class:`WarpSolver`)."""
+    return WarpSolver(config).update(elements_s, out_size_wh, **kw)
