@@ -96,7 +96,7 @@ class WarpConfig:
     simplify: bool | None = None
     simplify_threshold: float = 0.4
     min_area_ratio: float = 0.02
-    object_stiffness: float = 200.0
+    object_stiffness: float = 2000.0
     canny: bool = True
 
     def __post_init__(self) -> None:
@@ -301,44 +301,48 @@ class WarpSolver:
         simplify = cfg.simplify if cfg.simplify is not None else (sx < 0.999 or sy < 0.999)
 
         repairs: list[str] = []
-        lam, mu, gain = cfg.lam, cfg.mu, cfg.gain
-        attempts = [("", 1.0, 1.0), ("stiffer deformation (lambda, mu x4)", 4.0, 1.0),
-                    ("stiffer deformation (lambda, mu x16)", 16.0, 1.0),
-                    ("shorter step (gain / 2)", 16.0, 0.5), ("shorter step (gain / 4)", 16.0, 0.25),
-                    ("shorter step (gain / 16)", 16.0, 1.0 / 16)]
-        beta = 1.0
-        energy_before = energy = 0.0
-        V_U = uniform
-        stats = {}
-        simplified = False
-        for label, stiff, step in attempts:
-            prob, beta = self._assemble(mesh, elements_s, (W_U, H_U), saliency, lam * stiff, mu * stiff, gain * step)
-            V_U, solve_stats = self._solve(prob)
-            stats.update(solve_stats)
-            bad = self._foldovers(mesh, V_U, sx, sy)
-            if label:
-                repairs.append(label)
-            if bad == 0 and simplify and not simplified:
-                m2 = self._simplify(mesh, V_U, cfg.simplify_threshold * cfg.edge_length, elements_s)
-                if m2 is not None:
-                    simplified = True
-                    repairs.append(f"simplified the mesh ({mesh.n_vertices} -> {m2.n_vertices} vertices, §6.4)")
-                    mesh = m2
-                    uniform = mesh.vertices * [sx, sy]
-                    prob, beta = self._assemble(mesh, elements_s, (W_U, H_U), saliency, lam * stiff, mu * stiff,
-                                                gain * step)
-                    V_U, solve_stats = self._solve(prob)
-                    stats.update(solve_stats)
-                    bad = self._foldovers(mesh, V_U, sx, sy)
-            if bad == 0:
-                energy = self._energy(prob, V_U, beta, mesh, sx, sy)
-                energy_before = self._energy(prob, uniform, None, mesh, sx, sy)
-                break
-        else:
-            repairs.append("fell back to uniform scaling (no fold-over-free warp found)")
-            V_U = uniform
-            prob, beta = self._assemble(mesh, elements_s, (W_U, H_U), saliency, lam, mu, gain)
-            energy = energy_before = self._energy(prob, uniform, None, mesh, sx, sy)
+        stats: dict = {}
+        prob, beta = self._assemble(mesh, elements_s, (W_U, H_U), saliency, cfg.lam, cfg.mu, cfg.gain)
+        V_U, solve_stats = self._solve(prob)
+        stats.update(solve_stats)
+        if simplify:
+            m2 = self._simplify(mesh, V_U, cfg.simplify_threshold * cfg.edge_length)
+            if m2 is not None:
+                repairs.append(f"simplified the mesh ({mesh.n_vertices} -> {m2.n_vertices} vertices, §6.4)")
+                mesh = m2
+                uniform = mesh.vertices * [sx, sy]
+                prob, beta = self._assemble(mesh, elements_s, (W_U, H_U), saliency, cfg.lam, cfg.mu, cfg.gain)
+                V_U, solve_stats = self._solve(prob)
+                stats.update(solve_stats)
+        z_best = self._last_z
+        if self._foldovers(mesh, V_U, sx, sy):
+            # Repairs, each fold-free by construction or checked: the longest fold-free
+            # step from the uniform layout toward this solution, and a stiffer solve (or
+            # the longest fold-free step toward it). The one that keeps the composition
+            # energy lowest wins.
+            options = []
+            t = self._max_step(mesh, uniform, V_U, sx, sy)
+            options.append((f"shorter step ({t:.0%} of the way to the solution)", uniform + t * (V_U - uniform),
+                            self._blend_z(prob, uniform, z_best, t, sx, sy)))
+            for stiff in (4.0, 16.0):
+                p2, _ = self._assemble(mesh, elements_s, (W_U, H_U), saliency, cfg.lam * stiff, cfg.mu * stiff,
+                                       cfg.gain)
+                V2, _ = self._solve(p2)
+                if not self._foldovers(mesh, V2, sx, sy):
+                    options.append((f"stiffer deformation (lambda, mu x{stiff:g})", V2, self._last_z))
+                    break
+                t2 = self._max_step(mesh, uniform, V2, sx, sy)
+                options.append((f"stiffer deformation (lambda, mu x{stiff:g}) and a shorter step ({t2:.0%})",
+                                uniform + t2 * (V2 - uniform), self._blend_z(prob, uniform, self._last_z, t2, sx, sy)))
+            scores = [self._composition_energy(prob, V) for _, V, _ in options]
+            label, V_U, z_best = options[int(np.argmin(scores))]
+            repairs.append(label)
+        if self._foldovers(mesh, V_U, sx, sy):  # cannot happen: the step keeps every area positive
+            repairs.append("fell back to uniform scaling")
+            V_U, z_best = uniform, None
+        self._last_z = z_best
+        energy = self._energy(prob, V_U, beta if z_best is not None else None, mesh, sx, sy)
+        energy_before = self._energy(prob, uniform, None, mesh, sx, sy)
 
         # boundary vertices exactly on the output frame
         V_U = V_U.copy()
@@ -539,37 +543,72 @@ class WarpSolver:
         return float(max(0.5 * math.sqrt(sx * sy), min(alpha, math.sqrt(sx * sy))))
 
     @staticmethod
-    def _conflicts(el, mesh, obj_anchor, line_targets, W_S, H_S, W_U, H_U):
-        """Pairs of elements whose pushes could cross (eq. 14), with the axes to keep."""
-        out = []
-        objs = el.objects
-        targets = []
-        anchors = []
-        for k, o in enumerate(objs):
-            targets.append(("o", _nearest_third(o.centroid[0], W_S), _nearest_third(o.centroid[1], H_S)))
-            anchors.append((obj_anchor[0][k], obj_anchor[1][k], np.array(o.centroid)))
+    def _conflicts(el, mesh, obj_anchor, line_targets, W_S, H_S, W_U, H_U, self_gap_rule=False):
+        """Pairs of elements whose pushes could cross (eq. 14), with the axes to keep.
+
+        The paper calls two elements conflicted when they share a target (two objects on
+        one power point, two lines on one power line) or when a line runs through an
+        object. Beyond those, any two elements that lie apart along an axis and whose
+        own pushes (each straight to its target) would close more than half of the gap
+        between them are held together along that axis: that is where the mesh between
+        them would otherwise be squashed flat (``self_gap_rule``; off by default: it
+        holds so much together that elements hardly travel).
+        """
+        sx, sy = W_U / W_S, H_U / H_S
+        diag = math.hypot(W_U, H_U)
+        normal = {"h": (0.0, 1.0), "v": (1.0, 0.0), "d+": (H_U / diag, -W_U / diag), "d-": (H_U / diag, W_U / diag)}
+        items = []  # (anchor, extent along x, extent along y, push in output px, target key, kind)
+        for k, o in enumerate(el.objects):
+            a = _nearest_third(o.centroid[0], W_S)
+            b = _nearest_third(o.centroid[1], H_S)
+            push = np.array([a * W_U - o.centroid[0] * sx, b * H_U - o.centroid[1] * sy])
+            x0, y0, x1, y1 = o.bbox
+            items.append(((obj_anchor[0][k], obj_anchor[1][k], np.array(o.centroid)),
+                          (x0 * sx, x1 * sx), (y0 * sy, y1 * sy), push, ("o", a, b), "o"))
         if el.lines:
             mids = np.array([ln.midpoint for ln in el.lines])
             lv, lb = _element_anchor(mesh, mids)
-        for i in range(len(objs)):
-            for j in range(i + 1, len(objs)):
-                if targets[i][1:] == targets[j][1:]:
-                    out.append((anchors[i], anchors[j], [(1.0, 0.0), (0.0, 1.0)]))
-        diag = math.hypot(W_U, H_U)
-        normal = {"h": (0.0, 1.0), "v": (1.0, 0.0), "d+": (H_U / diag, -W_U / diag), "d-": (H_U / diag, W_U / diag)}
         for i, ln in enumerate(el.lines):
-            ai = (lv[i], lb[i], np.array(ln.midpoint))
-            for j in range(i + 1, len(el.lines)):
-                if line_targets[i] == line_targets[j]:
-                    aj = (lv[j], lb[j], np.array(el.lines[j].midpoint))
-                    out.append((ai, aj, [normal[line_targets[i][0]]]))
             kind, frac = line_targets[i]
-            for k, o in enumerate(objs):
-                x0, y0, x1, y1 = o.bbox
-                crosses = _segment_hits_box(ln.p0, ln.p1, (x0, y0, x1, y1))
-                same = (kind == "h" and targets[k][2] == frac) or (kind == "v" and targets[k][1] == frac)
-                if crosses or same:
-                    out.append((anchors[k], ai, [normal[kind]]))
+            m = np.array(ln.midpoint) * [sx, sy]
+            if kind == "h":
+                push = np.array([0.0, frac * H_U - m[1]])
+            elif kind == "v":
+                push = np.array([frac * W_U - m[0], 0.0])
+            else:
+                n = np.array(normal[kind])
+                off = n @ m - (0.0 if kind == "d+" else W_U * H_U / diag)
+                push = -off * n
+            xs = sorted((ln.p0[0] * sx, ln.p1[0] * sx))
+            ys = sorted((ln.p0[1] * sy, ln.p1[1] * sy))
+            items.append(((lv[i], lb[i], np.array(ln.midpoint)), tuple(xs), tuple(ys), push, (kind, frac), kind))
+
+        out = []
+        for i in range(len(items)):
+            for j in range(i + 1, len(items)):
+                ai, xi, yi, pi, ti, ki = items[i]
+                aj, xj, yj, pj, tj, kj = items[j]
+                axes = []
+                if ti == tj:  # the paper's case: one target for both
+                    axes = [(1.0, 0.0), (0.0, 1.0)] if ki == "o" else [normal[ki]]
+                elif "o" in (ki, kj) and ki != kj:
+                    o_i = i if ki == "o" else j
+                    l_i = j if o_i == i else i
+                    ln = el.lines[l_i - len(el.objects)]
+                    if _segment_hits_box(ln.p0, ln.p1, el.objects[o_i].bbox):
+                        axes = [normal[items[l_i][5]]]
+                if not axes and self_gap_rule:
+                    for axis, (ei, ej) in enumerate(((xi, xj), (yi, yj))):
+                        if ei[1] <= ej[0]:
+                            gap, closing = ej[0] - ei[1], pi[axis] - pj[axis]
+                        elif ej[1] <= ei[0]:
+                            gap, closing = ei[0] - ej[1], pj[axis] - pi[axis]
+                        else:
+                            continue
+                        if closing > 0.5 * gap:
+                            axes.append((1.0, 0.0) if axis == 0 else (0.0, 1.0))
+                if axes:
+                    out.append((ai, aj, axes))
         return out
 
     # -- solve ---------------------------------------------------------------------
@@ -619,8 +658,50 @@ class WarpSolver:
         a_u = triangle_areas(V_U, mesh.triangles)
         return int(np.count_nonzero(a_u <= self.config.min_area_ratio * a_s))
 
+    def _max_step(self, mesh: Mesh, V0, V1, sx, sy) -> float:
+        """Largest t in [0, 1] such that V0 + t (V1 − V0) keeps every triangle's area
+        above ``min_area_ratio`` of its uniformly scaled area (V0 is that layout)."""
+        T = mesh.triangles
+        floor = self.config.min_area_ratio * triangle_areas(mesh.vertices, T) * sx * sy
+        p0, p1, p2 = (V0[T[:, k]] for k in range(3))
+        d0, d1, d2 = ((V1 - V0)[T[:, k]] for k in range(3))
+        e1, e2, f1, f2 = p1 - p0, p2 - p0, d1 - d0, d2 - d0
+
+        def cross(a, b):
+            return a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+
+        # 2·area(t) = c0 + c1 t + c2 t²; find where it falls to 2·floor
+        c0 = cross(e1, e2) - 2 * floor
+        c1 = cross(e1, f2) + cross(f1, e2)
+        c2 = cross(f1, f2)
+        ts = np.linspace(0.0, 1.0, 257)
+        vals = c0[None] + c1[None] * ts[:, None] + c2[None] * ts[:, None] ** 2  # (257, T)
+        ok = (vals > 0).all(1)
+        first_bad = np.argmin(ok) if not ok.all() else len(ts)
+        t = ts[max(0, first_bad - 1)]
+        return float(t)
+
+    def _blend_z(self, prob: _Problem, uniform, z, t, sx, sy):
+        """The full variable vector of a blended layout (scales blended too)."""
+        N, M = prob.mesh.n_vertices, len(prob.mesh.triangles)
+        z0 = prob.fixed_values.copy()
+        z0[:N], z0[N:2 * N] = uniform[:, 0], uniform[:, 1]
+        z0[2 * N:2 * N + M] = np.where(prob.fixed[2 * N:2 * N + M], z0[2 * N:2 * N + M], sx)
+        z0[2 * N + M:] = np.where(prob.fixed[2 * N + M:], z0[2 * N + M:], sy)
+        return z0 + t * (z - z0)
+
+    @staticmethod
+    def _composition_energy(prob: _Problem, V_U) -> float:
+        """The composition rows (8) of a layout: how far the elements still are."""
+        g = prob.groups["composition"]
+        N = prob.mesh.n_vertices
+        z = np.zeros(prob.n_vars)
+        z[:N], z[N:2 * N] = V_U[:, 0], V_U[:, 1]
+        r = prob.w[g] * (prob.A[g] @ z - prob.c[g])
+        return float(r @ r)
+
     # -- §6.4 ------------------------------------------------------------------------
-    def _simplify(self, mesh: Mesh, V_U, threshold: float, el: Elements) -> Mesh | None:
+    def _simplify(self, mesh: Mesh, V_U, threshold: float) -> Mesh | None:
         """Collapse edges of M_U shorter than ``threshold``; replay them on M_S."""
         import fast_simplification
 
