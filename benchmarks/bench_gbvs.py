@@ -9,7 +9,10 @@ Run with::
   the timed call (the process-wide worker pool already exists);
 * warm: a reused instance whose size-dependent caches are filled.
 
-Both produce the map at the input size (``GBVS.__call__``).
+Both produce the map at the input size (``GBVS.__call__``), with the default
+two threads and with ``n_threads=1``. The machine may be shared: when
+another process holds a core, the two-thread numbers fall back to about the
+one-thread ones.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ import pytest
 from engine.saliency import GBVS
 
 SIZES_WH = [(640, 480), (1024, 768)]
+THREADS = [2, 1]
 
 
 def make_frame(size_wh: tuple[int, int]) -> np.ndarray:
@@ -36,13 +40,14 @@ def make_frame(size_wh: tuple[int, int]) -> np.ndarray:
     return frame
 
 
+@pytest.mark.parametrize("n_threads", THREADS, ids=lambda n: f"threads{n}")
 @pytest.mark.parametrize("size_wh", SIZES_WH, ids=lambda s: f"{s[0]}x{s[1]}")
-def test_bench_gbvs_cold(benchmark, size_wh):
+def test_bench_gbvs_cold(benchmark, size_wh, n_threads):
     frame = make_frame(size_wh)
-    GBVS()(frame)  # import-time and pool start-up costs stay out of the rounds
+    GBVS(n_threads)(frame)  # import-time and pool start-up costs stay out of the rounds
 
     def setup():
-        return (GBVS(), frame), {}
+        return (GBVS(n_threads), frame), {}
 
     def run(gbvs, img):
         return gbvs(img)
@@ -51,10 +56,11 @@ def test_bench_gbvs_cold(benchmark, size_wh):
     assert saliency.shape == frame.shape[:2]
 
 
+@pytest.mark.parametrize("n_threads", THREADS, ids=lambda n: f"threads{n}")
 @pytest.mark.parametrize("size_wh", SIZES_WH, ids=lambda s: f"{s[0]}x{s[1]}")
-def test_bench_gbvs_warm(benchmark, size_wh):
+def test_bench_gbvs_warm(benchmark, size_wh, n_threads):
     frame = make_frame(size_wh)
-    gbvs = GBVS()
+    gbvs = GBVS(n_threads)
     gbvs(frame)  # fill the size-dependent caches
     saliency = benchmark.pedantic(gbvs, args=(frame,), rounds=50, iterations=1, warmup_rounds=2)
     assert saliency.shape == frame.shape[:2]

@@ -29,10 +29,25 @@ Pipeline (``DIO`` channels, pyramid levels 2, 3 and 4, 24 maps):
    blur (``sigma = 0.02 * max(h, w)``), rescale; optional bicubic upscale to
    the input size.
 
-Harel's code refuses images under 128 px. Here any frame with sides >= 2 px
-is accepted: frames whose shorter side is under ``MIN_SIDE`` (16 px) are first
-upscaled (bilinear, aspect kept) so that side is 16 px; the result is brought
-back to the input size as usual.
+Departures from Harel's code, all deliberate:
+
+* Harel's code refuses images under 128 px. Any frame with sides >= 2 px is
+  accepted here: a frame whose shorter side is under ``MIN_SIDE`` (16 px) is
+  first upscaled (bilinear, aspect kept) so that side is 16 px, and the
+  result is brought back to the input size as usual.
+* The equilibrium is exact; Harel's power iteration stops at
+  ``||v_k - v_{k-1}|| <= 1e-4``, up to about 2 % short of it per node.
+* A raw map whose span is below 1e-5 counts as constant (uniform
+  activation), instead of having its round-off noise stretched to [0, 1].
+* A gray (H, W) frame is replicated to three channels (Harel's code skips
+  the colour channel for gray input).
+* Most steps run in float32; a constant final map rescales to all zeros.
+
+Threads: the graph step shares its work with one pool thread
+(``GBVS(n_threads=...)``). Nothing in the per-frame path wakes the worker
+threads of OpenBLAS or OpenCV (matrix products are cut into small pieces,
+cv2.gemm and cv2.cvtColor are not used): those workers spin for a while
+after each job and would take the core the pool thread needs.
 """
 
 from __future__ import annotations
@@ -68,6 +83,11 @@ _NORM_POWER = 1.5  # normalizationType 1
 _FLAT_SPAN = 1e-5
 _DECIMATE_MIN = 10  # mySubsample: a side <= 10 px comes back unchanged
 _EQ_BLOCK = 16  # columns of the graph handled per batched step
+# Largest m*n*k per matrix product. OpenBLAS (numpy's BLAS) runs products
+# this small on the calling thread; bigger ones wake its worker threads,
+# which then spin and take the core the graph step wants. cv2.gemm and
+# cv2.cvtColor wake OpenCV's workers the same way, so neither is used.
+_GEMM_MAX_MNK = 400_000
 
 # ---------------------------------------------------------------------------
 # DKL colour: constants of Harel's util/rgb2dkl.m (a monitor gamma table per
@@ -627,6 +647,35 @@ def _gauss_kernel(sigma: float, nstds: float = 2.0) -> np.ndarray:
     return k / k.sum()
 
 
+def _matmul_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a @ b`` in row chunks small enough to stay on the calling thread.
+
+    Parameters
+    ----------
+    a : ndarray of shape (m, k)
+    b : ndarray of shape (k, n)
+
+    Returns
+    -------
+    product : ndarray of shape (m, n)
+
+    Examples
+    --------
+    >>> a = np.arange(12.0).reshape(6, 2)
+    >>> bool(np.array_equal(_matmul_rows(a, np.eye(2)), a))
+    True
+    """
+    m, k = a.shape
+    n = b.shape[1]
+    step = max(1, _GEMM_MAX_MNK // max(1, k * n))
+    if step >= m:
+        return a @ b
+    out = np.empty((m, n), dtype=np.result_type(a, b))
+    for r0 in range(0, m, step):
+        np.matmul(a[r0 : r0 + step], b, out=out[r0 : r0 + step])
+    return out
+
+
 # ---------------------------------------------------------------------------
 # Pyramid (saltoolbox/mySubsample.cc).
 
@@ -1109,12 +1158,13 @@ class GBVS:
             0, 45, 90, 135 degrees), levels 2, 3, 4.
         """
         h, w = size_hw
-        # First halving straight from uint8, with the /255 folded in.
-        rgb = cv2.cvtColor(frame, cv2.COLOR_BGR2RGB)
+        # First halving straight from uint8 BGR, with the /255 folded in;
+        # channels are put in R, G, B, I order afterwards (at 1/4 the size).
         inten = np.maximum(np.maximum(frame[:, :, 0], frame[:, :, 1]), frame[:, :, 2])
         inv255 = 1.0 / 255.0
         level = np.concatenate(
-            [_decimate(rgb, inv255), _decimate(inten, inv255)[:, :, None]], axis=2
+            [_decimate(frame, inv255)[:, :, ::-1], _decimate(inten, inv255)[:, :, None]],
+            axis=2,
         )
         per_level: list[np.ndarray] = []
         # A side > 10 px halves to >= 5 px and MIN_SIDE keeps frames >= 16 px,
@@ -1137,17 +1187,14 @@ class GBVS:
     def _resize_stack(self, maps: np.ndarray, h: int, w: int) -> np.ndarray:
         """imresize every map of a (K, lh, lw) stack to (K, h, w).
 
-        Two cv2.gemm calls with the separable bicubic matrices. Not numpy
-        ``@``: OpenBLAS threads calls this size and its spinning threads
-        would slow the rest of the frame.
+        Applies the separable bicubic matrices: columns first on all maps
+        at once, then rows map by map.
         """
         k, lh, lw = maps.shape
         ry = self._get_resize(lh, h)
         rx_t = self._get_resize_t(lw, w)
-        cols = np.ascontiguousarray(maps.transpose(1, 0, 2)).reshape(lh, k * lw)
-        rows = cv2.gemm(ry, cols, 1.0, None, 0.0).reshape(h * k, lw)
-        out = cv2.gemm(rows, rx_t, 1.0, None, 0.0).reshape(h, k, w)
-        return out.transpose(1, 0, 2)
+        cols = _matmul_rows(maps.reshape(k * lh, lw), rx_t).reshape(k, lh, w)
+        return np.matmul(ry, cols)  # k products of (h, lh) @ (lh, w): small
 
     def _master_map(self, maps: np.ndarray) -> np.ndarray:
         """Activation, normalisation, combination and blur -> (h, w) float64."""
@@ -1181,8 +1228,7 @@ class GBVS:
         # imresize(master_map, [H W]) (bicubic), then mat2gray.
         ry = self._get_resize(size_hw[0], in_h)
         rx_t = self._get_resize_t(size_hw[1], in_w)
-        # cv2.gemm, not numpy @ (see _resize_stack).
-        big = cv2.gemm(cv2.gemm(ry, small, 1.0, None, 0.0), rx_t, 1.0, None, 0.0)
+        big = _matmul_rows(_matmul_rows(ry, small), rx_t)
         return small, _mat2gray(big)
 
     # -- public ------------------------------------------------------------
