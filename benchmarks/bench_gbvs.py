@@ -35,7 +35,9 @@ def make_frame(size_wh: tuple[int, int]) -> np.ndarray:
     img = np.repeat(ramp + rng.normal(0.0, 10.0, size=(h, w, 1)), 3, axis=2)
     frame = np.clip(img, 0, 255).astype(np.uint8)
     cv2.circle(frame, (int(0.7 * w), int(0.4 * h)), h // 12, (40, 40, 220), -1)
-    cv2.rectangle(frame, (w // 8, h // 2), (w // 8 + w // 10, h // 2 + h // 6), (200, 60, 0), -1)
+    cv2.rectangle(
+        frame, (w // 8, h // 2), (w // 8 + w // 10, h // 2 + h // 6), (200, 60, 0), -1
+    )
     cv2.line(frame, (0, int(0.8 * h)), (w, int(0.75 * h)), (20, 20, 20), 3)
     return frame
 
@@ -52,7 +54,9 @@ def test_bench_gbvs_cold(benchmark, size_wh, n_threads):
     def run(gbvs, img):
         return gbvs(img)
 
-    saliency = benchmark.pedantic(run, setup=setup, rounds=30, iterations=1, warmup_rounds=1)
+    saliency = benchmark.pedantic(
+        run, setup=setup, rounds=30, iterations=1, warmup_rounds=1
+    )
     assert saliency.shape == frame.shape[:2]
 
 
@@ -62,5 +66,7 @@ def test_bench_gbvs_warm(benchmark, size_wh, n_threads):
     frame = make_frame(size_wh)
     gbvs = GBVS(n_threads)
     gbvs(frame)  # fill the size-dependent caches
-    saliency = benchmark.pedantic(gbvs, args=(frame,), rounds=50, iterations=1, warmup_rounds=2)
+    saliency = benchmark.pedantic(
+        gbvs, args=(frame,), rounds=50, iterations=1, warmup_rounds=2
+    )
     assert saliency.shape == frame.shape[:2]

@@ -39,7 +39,9 @@ def _disc_mask(h: int, w: int, center_rc: tuple[int, int], radius: float) -> np.
 
 
 def _pearson(a: np.ndarray, b: np.ndarray) -> float:
-    return float(np.corrcoef(a.ravel().astype(np.float64), b.ravel().astype(np.float64))[0, 1])
+    return float(
+        np.corrcoef(a.ravel().astype(np.float64), b.ravel().astype(np.float64))[0, 1]
+    )
 
 
 # ---------------------------------------------------------------------------
@@ -54,7 +56,9 @@ def test_matches_harel_reference(entry):
     ours = GBVS().working_map(frame)
     assert tuple(entry["map_size"]) == (ref.shape[1], ref.shape[0])
     if ours.shape != ref.shape:
-        ours = cv2.resize(ours, (ref.shape[1], ref.shape[0]), interpolation=cv2.INTER_AREA)
+        ours = cv2.resize(
+            ours, (ref.shape[1], ref.shape[0]), interpolation=cv2.INTER_AREA
+        )
     r = _pearson(ours, ref)
     print(f"{entry['image']}: Pearson r = {r:.4f}")
     assert r >= 0.9, f"{entry['image']}: r = {r:.4f}"
@@ -116,9 +120,17 @@ def test_weighted_degrees_brute_force():
     falloff = falloff + falloff.T
     np.fill_diagonal(falloff, 0.0)
     expected = np.array(
-        [[sum(falloff[r, c] * abs(m[r] - m[c]) for r in range(20)) for c in range(20)] for m in maps]
+        [
+            [
+                sum(falloff[r, c] * abs(m[r] - m[c]) for r in range(20))
+                for c in range(20)
+            ]
+            for m in maps
+        ]
     )
-    np.testing.assert_allclose(gb._weighted_degrees(maps, falloff, block=3), expected, rtol=1e-12)
+    np.testing.assert_allclose(
+        gb._weighted_degrees(maps, falloff, block=3), expected, rtol=1e-12
+    )
 
 
 class _DroppingExecutor:
@@ -206,7 +218,9 @@ def test_decimate_leaves_small_images_unchanged():
 def test_decimate_from_uint8_folds_scale():
     x = (_rng().rand(20, 24, 3) * 255).astype(np.uint8)
     np.testing.assert_allclose(
-        gb._decimate(x, 1.0 / 255.0), gb._decimate(x.astype(np.float32) / 255.0), atol=1e-6
+        gb._decimate(x, 1.0 / 255.0),
+        gb._decimate(x.astype(np.float32) / 255.0),
+        atol=1e-6,
     )
 
 
@@ -232,7 +246,13 @@ def test_dkl_matches_rgb2dkl_formula():
     # then per-axis scales. 0 looks up row 1 (1-based), 1.0 row 255.
     lut0 = np.array([0.024935, 0.0076954, 0.042291])
     lut254 = np.array([0.99091, 0.99238, 0.99339])
-    m = np.array([[18.32535, 44.60077, 7.46216], [4.09544, 28.20135, 6.66066], [0.02114, 0.10325, 1.05258]])
+    m = np.array(
+        [
+            [18.32535, 44.60077, 7.46216],
+            [4.09544, 28.20135, 6.66066],
+            [0.02114, 0.10325, 1.05258],
+        ]
+    )
     lms0 = np.array([34.918538957799996, 19.314796676499999, 0.585610818500000])
     fac = 1.0 / (lms0[0] + lms0[1])
     rad = np.sqrt(lms0[0] ** 2 + lms0[1] ** 2)
@@ -355,12 +375,22 @@ def test_compute_returns_both_maps():
     assert isinstance(maps, GBVSMaps)
     assert maps.master_map.shape == gb._working_size(120, 200) == (19, 32)
     assert maps.master_map_resized.shape == (120, 200)
-    np.testing.assert_array_equal(maps.master_map, compute_gbvs(frame, output="working"))
+    np.testing.assert_array_equal(
+        maps.master_map, compute_gbvs(frame, output="working")
+    )
 
 
 @pytest.mark.parametrize(
     "shape",
-    [(480, 640, 3), (37, 129, 3), (129, 37, 3), (17, 300, 3), (5, 40, 3), (2, 2, 3), (64, 48)],
+    [
+        (480, 640, 3),
+        (37, 129, 3),
+        (129, 37, 3),
+        (17, 300, 3),
+        (5, 40, 3),
+        (2, 2, 3),
+        (64, 48),
+    ],
 )
 def test_output_shape_dtype_range(shape):
     frame = (_rng().rand(*shape) * 255).astype(np.uint8)

@@ -62,7 +62,7 @@ import cv2
 import numpy as np
 import scipy.fft
 
-__all__ = ["GBVS", "GBVSMaps", "compute_gbvs", "MIN_SIDE"]
+__all__ = ["GBVS", "MIN_SIDE", "GBVSMaps", "compute_gbvs"]
 
 #: Frames whose shorter side is below this are upscaled before processing.
 MIN_SIDE = 16
@@ -519,7 +519,7 @@ def _orientation_maps(inten: np.ndarray, spectra: np.ndarray, out: np.ndarray) -
 
 def _matlab_round(x: float) -> int:
     """Round half away from zero (MATLAB ``round``) for x >= 0."""
-    return int(math.floor(x + 0.5))
+    return math.floor(x + 0.5)
 
 
 def _working_size(h: int, w: int) -> tuple[int, int]:
@@ -604,13 +604,13 @@ def _imresize_matrix(n_in: int, n_out: int, *, antialias: bool = True) -> np.nda
     scale = n_out / n_in
     width = 4.0
     if scale < 1.0 and antialias:
-        kern = lambda x: scale * _cubic(scale * x)  # noqa: E731
+        kern = lambda x: scale * _cubic(scale * x)
         width = width / scale
     else:
         kern = _cubic
     u = np.arange(1, n_out + 1, dtype=np.float64) / scale + 0.5 * (1.0 - 1.0 / scale)
     left = np.floor(u - width / 2.0)
-    taps = int(math.ceil(width)) + 2
+    taps = math.ceil(width) + 2
     idx = left[:, None] + np.arange(taps)[None, :]  # 1-based
     wts = kern(u[:, None] - idx)
     wts /= wts.sum(axis=1, keepdims=True)
@@ -799,9 +799,7 @@ class _DegreeJob:
     simply does all the blocks.
     """
 
-    def __init__(
-        self, maps: np.ndarray, falloff: np.ndarray, block: int
-    ) -> None:
+    def __init__(self, maps: np.ndarray, falloff: np.ndarray, block: int) -> None:
         self.maps = maps
         self.maps_t = np.ascontiguousarray(maps.T)
         self.falloff = falloff
@@ -1010,7 +1008,10 @@ class GBVSMaps:
 def _check_frame(frame: np.ndarray) -> np.ndarray:
     """Validate a BGR (or gray) uint8 frame; return it as (H, W, 3)."""
     if not isinstance(frame, np.ndarray):
-        raise ValueError(f"frame must be a numpy array, got {type(frame).__name__}")
+        # ValueError, not TypeError: STYLE.md has every bad argument raise it.
+        raise ValueError(  # noqa: TRY004
+            f"frame must be a numpy array, got {type(frame).__name__}"
+        )
     if frame.dtype != np.uint8:
         raise ValueError(
             f"frame must be (H, W, 3) or (H, W) uint8, got {frame.shape} {frame.dtype}"
@@ -1163,7 +1164,10 @@ class GBVS:
         inten = np.maximum(np.maximum(frame[:, :, 0], frame[:, :, 1]), frame[:, :, 2])
         inv255 = 1.0 / 255.0
         level = np.concatenate(
-            [_decimate(frame, inv255)[:, :, ::-1], _decimate(inten, inv255)[:, :, None]],
+            [
+                _decimate(frame, inv255)[:, :, ::-1],
+                _decimate(inten, inv255)[:, :, None],
+            ],
             axis=2,
         )
         per_level: list[np.ndarray] = []
@@ -1209,17 +1213,24 @@ class GBVS:
         master *= _border_mask(h, w, _MASTER_BORDER)
         master = _mat2gray(master)
         k = _gauss_kernel(max(h, w) * _BLUR_FRAC)
-        master = cv2.sepFilter2D(master, cv2.CV_64F, k, k, borderType=cv2.BORDER_REPLICATE)
+        master = cv2.sepFilter2D(
+            master, cv2.CV_64F, k, k, borderType=cv2.BORDER_REPLICATE
+        )
         return _mat2gray(master)
 
-    def _run(self, frame: np.ndarray, resized: bool) -> tuple[np.ndarray, np.ndarray | None]:
+    def _run(
+        self, frame: np.ndarray, resized: bool
+    ) -> tuple[np.ndarray, np.ndarray | None]:
         frame = _check_frame(frame)
         in_h, in_w = frame.shape[:2]
         work = frame
         short = min(in_h, in_w)
         if short < MIN_SIDE:
             f = MIN_SIDE / short
-            size_wh = (max(MIN_SIDE, math.ceil(in_w * f)), max(MIN_SIDE, math.ceil(in_h * f)))
+            size_wh = (
+                max(MIN_SIDE, math.ceil(in_w * f)),
+                max(MIN_SIDE, math.ceil(in_h * f)),
+            )
             work = cv2.resize(frame, size_wh, interpolation=cv2.INTER_LINEAR)
         size_hw = _working_size(*work.shape[:2])
         small = self._master_map(self._feature_maps(work, size_hw)).astype(np.float32)
