@@ -61,7 +61,7 @@ class DetectConfig:
     """
 
     max_side: int = 1024
-    segment_side: int = 160
+    segment_side: int = 144
     seg_sigma: float = 0.6
     seg_k: float = 400.0
     seg_min_size: int = 40
@@ -77,6 +77,7 @@ class DetectConfig:
     face_side: int = 320
     lines: bool = True
     line_side: int = 640
+    line_canny: tuple[float, float] = (100.0, 200.0)
     min_line_length: float = 0.15
     max_lines: int = 3
 
@@ -127,7 +128,8 @@ def find_objects(frame: np.ndarray, saliency: np.ndarray, *, config: DetectConfi
     Returns
     -------
     objects : list of (mask, saliency)
-        Boolean masks at the frame's size and their mean saliency, most salient first.
+        Boolean masks at the segmentation's size (the frame's long side brought to
+        ``config.segment_side``) and their mean saliency, most salient first.
     """
     cfg = config or DetectConfig()
     H, W = frame.shape[:2]
@@ -200,13 +202,12 @@ def find_objects(frame: np.ndarray, saliency: np.ndarray, *, config: DetectConfi
             filled = np.zeros_like(part)
             cv2.drawContours(filled, contours, -1, 1, -1)
             mean_sal = float((sal * filled).sum() / max(1, filled.sum()))
-            big = cv2.resize(filled, (W, H), interpolation=cv2.INTER_NEAREST).astype(bool)
-            out.append((big, mean_sal))
+            out.append((filled.astype(bool), mean_sal))
     out.sort(key=lambda t: -t[1] * t[0].sum())
     return out
 
 
-def _mask_to_object(mask: np.ndarray, saliency: float, inv_scale: float) -> SalientObject | None:
+def _mask_to_object(mask: np.ndarray, saliency: float, inv_scale) -> SalientObject | None:
     m = mask.astype(np.uint8)
     contours, _ = cv2.findContours(m, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
     if not contours:
@@ -224,12 +225,12 @@ def _mask_to_object(mask: np.ndarray, saliency: float, inv_scale: float) -> Sali
         return None
 
 
-def _elongated_line(obj: SalientObject, mask: np.ndarray, inv_scale: float, ratio: float,
+def _elongated_line(obj: SalientObject, mask: np.ndarray, inv_scale, ratio: float,
                     size_wh: tuple[float, float]) -> FeatureLine | None:
     ys, xs = np.nonzero(mask)
     if len(xs) < 10:
         return None
-    pts = np.stack([xs, ys], 1).astype(np.float64) + 0.5
+    pts = (np.stack([xs, ys], 1).astype(np.float64) + 0.5) * inv_scale
     mu = pts.mean(0)
     cov = np.cov((pts - mu).T)
     evals, evecs = np.linalg.eigh(cov)
@@ -239,8 +240,8 @@ def _elongated_line(obj: SalientObject, mask: np.ndarray, inv_scale: float, rati
     proj = (pts - mu) @ d
     a, b = mu + proj.min() * d, mu + proj.max() * d
     W, H = size_wh
-    p0 = np.clip(a * inv_scale, 0, [W, H])
-    p1 = np.clip(b * inv_scale, 0, [W, H])
+    p0 = np.clip(a, 0, [W, H])
+    p1 = np.clip(b, 0, [W, H])
     try:
         return FeatureLine.from_points(p0, p1, obj.saliency, extra={"from_object": True})
     except ValueError:
@@ -251,41 +252,44 @@ def _elongated_line(obj: SalientObject, mask: np.ndarray, inv_scale: float, rati
 # Lines
 # ----------------------------------------------------------------------------------
 def _merge_collinear(segs: np.ndarray, *, angle_tol_deg: float, dist_tol: float, gap_tol: float) -> np.ndarray:
-    """Merge segments (N, 4) that lie on one line and overlap or nearly touch."""
+    """Merge segments (N, 4) that lie on one line and overlap or nearly touch.
+
+    Longest first, each segment joins the first merged line it is parallel to (within
+    ``angle_tol_deg``), near (both ends within ``dist_tol``) and close along
+    (within ``gap_tol``), extending it; otherwise it starts a line of its own.
+    """
     if len(segs) == 0:
-        return segs
+        return segs.reshape(0, 4)
     lengths = np.hypot(segs[:, 2] - segs[:, 0], segs[:, 3] - segs[:, 1])
     order = np.argsort(-lengths)
-    merged: list[list[float]] = []  # x0, y0, x1, y1
+    cos_tol = math.cos(math.radians(angle_tol_deg))
+    lines = np.zeros((len(segs), 4))  # x0, y0, x1, y1 of the merged lines
+    n = 0
     for i in order:
-        x0, y0, x1, y1 = segs[i]
-        placed = False
-        for m in merged:
-            mx0, my0, mx1, my1 = m
-            d = np.array([mx1 - mx0, my1 - my0])
-            L = np.hypot(*d)
-            d = d / L
-            e = np.array([x1 - x0, y1 - y0])
-            el = np.hypot(*e)
-            cosang = abs(float(d @ e) / el)
-            if cosang < math.cos(math.radians(angle_tol_deg)):
+        s = segs[i]
+        if n:
+            m = lines[:n]
+            d = m[:, 2:] - m[:, :2]
+            L = np.hypot(d[:, 0], d[:, 1])
+            d = d / L[:, None]
+            e = s[2:] - s[:2]
+            cosang = np.abs(d @ e) / lengths[i]
+            r0, r1 = s[:2] - m[:, :2], s[2:] - m[:, :2]
+            off = np.maximum(np.abs(r0[:, 0] * -d[:, 1] + r0[:, 1] * d[:, 0]),
+                             np.abs(r1[:, 0] * -d[:, 1] + r1[:, 1] * d[:, 0]))
+            t0, t1 = (r0 * d).sum(1), (r1 * d).sum(1)
+            lo, hi = np.minimum(t0, t1), np.maximum(t0, t1)
+            ok = (cosang >= cos_tol) & (off <= dist_tol) & (lo <= L + gap_tol) & (hi >= -gap_tol)
+            hit = np.flatnonzero(ok)
+            if len(hit):
+                k = hit[0]
+                a, b = min(0.0, lo[k]), max(L[k], hi[k])
+                p, dk = lines[k, :2].copy(), d[k]
+                lines[k] = [p[0] + a * dk[0], p[1] + a * dk[1], p[0] + b * dk[0], p[1] + b * dk[1]]
                 continue
-            nrm = np.array([-d[1], d[0]])
-            if max(abs((x0 - mx0) * nrm[0] + (y0 - my0) * nrm[1]),
-                   abs((x1 - mx0) * nrm[0] + (y1 - my0) * nrm[1])) > dist_tol:
-                continue
-            t0 = (x0 - mx0) * d[0] + (y0 - my0) * d[1]
-            t1 = (x1 - mx0) * d[0] + (y1 - my0) * d[1]
-            lo, hi = min(t0, t1), max(t0, t1)
-            if lo > L + gap_tol or hi < -gap_tol:
-                continue
-            a, b = min(0.0, lo), max(L, hi)
-            m[:] = [mx0 + a * d[0], my0 + a * d[1], mx0 + b * d[0], my0 + b * d[1]]
-            placed = True
-            break
-        if not placed:
-            merged.append([float(x0), float(y0), float(x1), float(y1)])
-    return np.array(merged, dtype=np.float64).reshape(-1, 4)
+        lines[n] = s
+        n += 1
+    return lines[:n].copy()
 
 
 def _edge_strength(gray: np.ndarray, seg: np.ndarray, offset: float = 3.0, samples: int = 64) -> float:
@@ -347,7 +351,7 @@ def detect_lines(gray: np.ndarray, saliency: np.ndarray | None = None, *, min_le
     lengths = np.hypot(segs[:, 2] - segs[:, 0], segs[:, 3] - segs[:, 1])
     keep_short = lengths >= 0.03 * max(H, W)
     segs, lengths = segs[keep_short], lengths[keep_short]
-    segs = segs[np.argsort(-lengths)[:120]]  # texture makes many fragments: merge the longest
+    segs = segs[np.argsort(-lengths)[:80]]  # texture makes many fragments: merge the longest
     # the two edges of a thin bar lie a few pixels apart: one feature line
     merged = _merge_collinear(segs, angle_tol_deg=2.5, dist_tol=max(2.0, 0.02 * max(H, W)),
                               gap_tol=0.06 * max(H, W))
@@ -463,8 +467,10 @@ class ElementDetector:
         masks = find_objects(work, sal, config=cfg, segmenter=self._segmenter)
         objects: list[SalientObject] = []
         obj_masks: list[np.ndarray] = []
+        mh, mw = masks[0][0].shape if masks else (h, w)
+        to_input = np.array([w / mw, h / mh]) * inv  # mask pixels -> input pixels
         for m, ms in masks:
-            o = _mask_to_object(m, ms, inv)
+            o = _mask_to_object(m, ms, to_input)
             if o is not None:
                 objects.append(o)
                 obj_masks.append(m)
@@ -477,7 +483,8 @@ class ElementDetector:
             for box in detect_faces(fg) / fs:
                 n_faces += 1
                 cx, cy = (box[0] + box[2]) / 2, (box[1] + box[3]) / 2
-                hit = [k for k, m in enumerate(obj_masks) if m[min(h - 1, int(cy)), min(w - 1, int(cx))]]
+                my, mx = min(mh - 1, int(cy * mh / h)), min(mw - 1, int(cx * mw / w))
+                hit = [k for k, m in enumerate(obj_masks) if m[my, mx]]
                 if hit:  # the face is part of that object: it matters more
                     k = hit[0]
                     o = objects[k]
@@ -486,7 +493,7 @@ class ElementDetector:
                 else:
                     box = np.clip(box, 0, [w, h, w, h]) * inv
                     objects.insert(0, SalientObject.from_bbox(box, 1.0, extra={"face": True}))
-                    obj_masks.insert(0, np.zeros((h, w), bool))
+                    obj_masks.insert(0, np.zeros((mh, mw), bool))
             timings["faces"] = (time.perf_counter() - t0) * 1e3
 
         # the most salient objects, by area-weighted saliency
@@ -499,7 +506,11 @@ class ElementDetector:
             t0 = time.perf_counter()
             lg, ls = _resize_long(gray, cfg.line_side)
             if self._fld is None or self._fld_side != max(lg.shape):
-                self._fld = cv2.ximgproc.createFastLineDetector(length_threshold=max(8, int(0.03 * max(lg.shape))))
+                # Canny thresholds well above FLD's 50/50 default: texture gives hundreds of
+                # fragments there (4 ms at 640 px), real feature lines survive
+                lo, hi = cfg.line_canny
+                self._fld = cv2.ximgproc.createFastLineDetector(max(8, int(0.03 * max(lg.shape))), 1.414, lo, hi, 3,
+                                                                False)
                 self._fld_side = max(lg.shape)
             for seg, sl in detect_lines(lg, sal, min_length=cfg.min_line_length, max_lines=cfg.max_lines,
                                         detector=self._fld):
@@ -510,7 +521,7 @@ class ElementDetector:
                     continue
             for o, m in zip(objects, obj_masks):
                 if m.any():
-                    ln = _elongated_line(o, m, inv, cfg.elongation, (W0, H0))
+                    ln = _elongated_line(o, m, to_input, cfg.elongation, (W0, H0))
                     if ln is not None:
                         lines.append(ln)
             timings["lines"] = (time.perf_counter() - t0) * 1e3
