@@ -99,10 +99,13 @@ def crop_record(source: str, elements: Elements, result: CropResult, crop_ms: fl
     return rec
 
 
-def _timed_crop(solver: CropSolver, elements: Elements) -> tuple[CropResult, float]:
+def timed_crop(solver: CropSolver, elements: Elements) -> tuple[CropResult, float]:
+    """Crop one frame's elements; the inputs of a batch are unrelated, so no warm start."""
     t0 = time.perf_counter()
     result = solver.update(elements)
-    return result, (time.perf_counter() - t0) * 1e3
+    ms = (time.perf_counter() - t0) * 1e3
+    solver.reset()
+    return result, ms
 
 
 # ----------------------------------------------------------------------------------
@@ -181,8 +184,7 @@ def cmd_crop(args) -> int:
         ran = False
         for path, _frame, det in _detect_images(args, args.image):
             ran = True
-            result, ms = _timed_crop(solver, det.elements)
-            solver.reset()
+            result, ms = timed_crop(solver, det.elements)
             rec = crop_record(str(path), det.elements, result, ms)
             rec["elements"] = det.elements.to_dict()
             rec["timings_ms"] = {**det.timings_ms, "crop": ms}
@@ -198,8 +200,7 @@ def cmd_crop(args) -> int:
             _err(str(e))
             status = EXIT_BAD_INPUT
             continue
-        result, ms = _timed_crop(solver, elements)
-        solver.reset()  # files are unrelated frames: no warm start across them
+        result, ms = timed_crop(solver, elements)
         print(json_line(crop_record(str(path), elements, result, ms)), flush=True)
     return status
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 from typing import Callable
 
@@ -11,7 +10,7 @@ import numpy as np
 
 from engine import CropConfig, CropSolver
 
-from .cli import EXIT_BAD_INPUT, EXIT_OK, crop_record
+from .cli import EXIT_BAD_INPUT, EXIT_OK, crop_record, timed_crop
 from .draw import blank_canvas, draw_crop_overlay
 from .files import InputError, json_line, read_elements, read_image, write_image
 
@@ -82,10 +81,7 @@ def run_demo(frames: Path, out: Path, *, config: CropConfig | None = None, salie
             continue
         W, H = int(round(elements.width)), int(round(elements.height))
         picture, picture_name = _picture_for(path, W, H)
-        t0 = time.perf_counter()
-        result = solver.update(elements)
-        ms = (time.perf_counter() - t0) * 1e3
-        solver.reset()
+        result, ms = timed_crop(solver, elements)
         records.append(crop_record(str(path), elements, result, ms))
         overlay = draw_crop_overlay(picture, result, elements, alternatives=2)
         x0, y0, x1, y1 = (int(round(v)) for v in result.window.xyxy)
@@ -107,8 +103,7 @@ def run_demo(frames: Path, out: Path, *, config: CropConfig | None = None, salie
             status = EXIT_BAD_INPUT
             continue
         det = detector.detect(frame)
-        result = solver.update(det.elements)
-        solver.reset()
+        result, _ = timed_crop(solver, det.elements)
         H, W = frame.shape[:2]
         overlay = draw_crop_overlay(frame, result, det.elements, alternatives=2)
         target = out / f"{path.stem}_detected.png"
