@@ -512,9 +512,18 @@ class ElementDetector:
                 self._fld = cv2.ximgproc.createFastLineDetector(max(8, int(0.03 * max(lg.shape))), 1.414, lo, hi, 3,
                                                                 False)
                 self._fld_side = max(lg.shape)
-            for seg, sl in detect_lines(lg, sal, min_length=cfg.min_line_length, max_lines=cfg.max_lines,
+            union = np.zeros((mh, mw), bool)
+            for m in obj_masks:
+                union |= m
+            for seg, sl in detect_lines(lg, sal, min_length=cfg.min_line_length, max_lines=cfg.max_lines + 2,
                                         detector=self._fld):
                 p = np.clip(seg / (ls * s), 0, [W0, H0, W0, H0])
+                # a line mostly inside an object is that object's own edge, not a line of the scene
+                t = np.linspace(0.0, 1.0, 32)[:, None]
+                pts = (p[:2] + t * (p[2:] - p[:2])) / to_input
+                inside = union[np.clip(pts[:, 1].astype(int), 0, mh - 1), np.clip(pts[:, 0].astype(int), 0, mw - 1)]
+                if inside.mean() > 0.5 or len(lines) >= cfg.max_lines:
+                    continue
                 try:
                     lines.append(FeatureLine.from_points(p[:2], p[2:], sl))
                 except ValueError:

@@ -316,24 +316,31 @@ class WarpSolver:
                 stats.update(solve_stats)
         z_best = self._last_z
         if self._foldovers(mesh, V_U, sx, sy):
-            # Repairs, each fold-free by construction or checked: the longest fold-free
-            # step from the uniform layout toward this solution, and a stiffer solve (or
-            # the longest fold-free step toward it). The one that keeps the composition
-            # energy lowest wins.
+            # Repairs. The base is the warp with (almost) no composition push: the pure
+            # retargeting, objects isotropic, which does not fold in practice (else the
+            # uniform scaling, which never does). From it, the longest fold-free step
+            # toward this solution, or a stiffer solve (or the longest step toward that);
+            # the option that leaves the composition energy lowest wins.
+            p0, _ = self._assemble(mesh, elements_s, (W_U, H_U), saliency, cfg.lam, cfg.mu, cfg.gain * 1e-4)
+            V0, _ = self._solve(p0)
+            z0 = self._last_z
+            if self._foldovers(mesh, V0, sx, sy):
+                V0, z0 = uniform, self._blend_z(prob, uniform, z_best, 0.0, sx, sy)
             options = []
-            t = self._max_step(mesh, uniform, V_U, sx, sy)
-            options.append((f"shorter step ({t:.0%} of the way to the solution)", uniform + t * (V_U - uniform),
-                            self._blend_z(prob, uniform, z_best, t, sx, sy)))
+            t = self._max_step(mesh, V0, V_U, sx, sy)
+            options.append((f"shorter step ({t:.0%} of the way to the solution)", V0 + t * (V_U - V0),
+                            z0 + t * (z_best - z0)))
             for stiff in (4.0, 16.0):
                 p2, _ = self._assemble(mesh, elements_s, (W_U, H_U), saliency, cfg.lam * stiff, cfg.mu * stiff,
                                        cfg.gain)
                 V2, _ = self._solve(p2)
+                z2 = self._last_z
                 if not self._foldovers(mesh, V2, sx, sy):
-                    options.append((f"stiffer deformation (lambda, mu x{stiff:g})", V2, self._last_z))
+                    options.append((f"stiffer deformation (lambda, mu x{stiff:g})", V2, z2))
                     break
-                t2 = self._max_step(mesh, uniform, V2, sx, sy)
+                t2 = self._max_step(mesh, V0, V2, sx, sy)
                 options.append((f"stiffer deformation (lambda, mu x{stiff:g}) and a shorter step ({t2:.0%})",
-                                uniform + t2 * (V2 - uniform), self._blend_z(prob, uniform, self._last_z, t2, sx, sy)))
+                                V0 + t2 * (V2 - V0), z0 + t2 * (z2 - z0)))
             scores = [self._composition_energy(prob, V) for _, V, _ in options]
             label, V_U, z_best = options[int(np.argmin(scores))]
             repairs.append(label)
@@ -659,8 +666,9 @@ class WarpSolver:
         return int(np.count_nonzero(a_u <= self.config.min_area_ratio * a_s))
 
     def _max_step(self, mesh: Mesh, V0, V1, sx, sy) -> float:
-        """Largest t in [0, 1] such that V0 + t (V1 − V0) keeps every triangle's area
-        above ``min_area_ratio`` of its uniformly scaled area (V0 is that layout)."""
+        """Largest t in [0, 1] (on a grid of 1/256) such that V0 + t (V1 − V0) keeps
+        every triangle's area above ``min_area_ratio`` of its uniformly scaled area;
+        V0 itself must be fold-free."""
         T = mesh.triangles
         floor = self.config.min_area_ratio * triangle_areas(mesh.vertices, T) * sx * sy
         p0, p1, p2 = (V0[T[:, k]] for k in range(3))
