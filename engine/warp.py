@@ -84,6 +84,12 @@ class WarpConfig:
     object_stiffness : float
         Weight of the scaling term (9) inside objects relative to the background, so
         that object triangles really follow G_t = β·I and keep their shape.
+    line_stiffness : float
+        Extra weight of the straightness rows (12) over the other soft constraints.
+    rigid_objects : bool
+        Objects move as similarities v = β·p + τ (their triangles' J_t = G_t = β·I
+        exactly); False keeps J_t ≈ G_t soft, as in the paper, weighted by
+        ``object_stiffness``.
     """
 
     edge_length: float = 28.0
@@ -97,6 +103,8 @@ class WarpConfig:
     simplify_threshold: float = 0.4
     min_area_ratio: float = 0.02
     object_stiffness: float = 2000.0
+    line_stiffness: float = 40.0
+    rigid_objects: bool = True
     canny: bool = True
 
     def __post_init__(self) -> None:
@@ -226,6 +234,58 @@ class _Problem:
     c: np.ndarray
     w: np.ndarray
     groups: dict  # name -> slice of rows, for the energy split
+    map_T: sp.csc_matrix | None = None  # z = map_T @ u + map_z0: the unknowns u that remain
+    map_z0: np.ndarray | None = None
+
+
+def _rigid_map(mesh: Mesh, fixed: np.ndarray, values: np.ndarray, beta: float, rigid: bool):
+    """The change of variables that removes the hard constraints.
+
+    Fixed variables take their values. With ``rigid``, every vertex of an object's
+    triangles follows that object's similarity ``v = β·p + τ_o`` (eq. 13 taken at its
+    word: G_t = β·I and J_t = G_t), so the object keeps its shape exactly and only its
+    translation τ_o stays unknown; a frame side the object touches fixes τ along that
+    axis, and an object touching two opposite sides is left deformable along that axis.
+    """
+    N, n_vars = mesh.n_vertices, len(fixed)
+    owner = np.full(N, -1)
+    if rigid and mesh.object_of.size:
+        counts = np.bincount(mesh.object_of[mesh.object_of >= 0], minlength=1)
+        for o in np.argsort(-counts):
+            if counts[o] == 0:
+                continue
+            vids = np.unique(mesh.triangles[mesh.object_of == o])
+            vids = vids[owner[vids] < 0]
+            owner[vids] = o
+    cols = np.full(n_vars, -1)  # which unknown each variable follows (or -1)
+    coef = np.zeros(n_vars)
+    z0 = np.where(fixed, values, 0.0)
+    n_u = 0
+    free = ~fixed
+    for o in np.unique(owner[owner >= 0]):
+        vids = np.flatnonzero(owner == o)
+        for axis in (0, 1):
+            var = axis * N + vids
+            p = mesh.vertices[vids, axis]
+            pinned = fixed[var]
+            taus = values[var[pinned]] - beta * p[pinned]
+            if pinned.any() and np.ptp(taus) > 1e-6 * max(mesh.width, mesh.height):
+                continue  # touches both sides along this axis: stays deformable
+            free[var] = False
+            if pinned.any():
+                z0[var] = beta * p + taus.mean()
+            else:
+                z0[var] = beta * p
+                cols[var] = n_u
+                coef[var] = 1.0
+                n_u += 1
+    idx = np.flatnonzero(free)
+    cols[idx] = n_u + np.arange(len(idx))
+    coef[idx] = 1.0
+    n_u += len(idx)
+    rows = np.flatnonzero(cols >= 0)
+    T = sp.csc_matrix((coef[rows], (rows, cols[rows])), shape=(n_vars, n_u))
+    return T, z0
 
 
 def _tri_inverse_edges(V: np.ndarray, T: np.ndarray) -> np.ndarray:
@@ -489,12 +549,16 @@ class WarpSolver:
             if len(edges) == 0 or k >= len(el.lines):
                 continue
             ln = el.lines[k]
-            d = np.array([(ln.p1[0] - ln.p0[0]) * sx, (ln.p1[1] - ln.p0[1]) * sy])
+            # the normal predicted from the output aspect; a line through a (rigid,
+            # isotropically scaled) object keeps the object's direction instead
+            through = cfg.rigid_objects and any(_segment_hits_box(ln.p0, ln.p1, o.bbox) for o in el.objects)
+            ks = (1.0, 1.0) if through else (sx, sy)
+            d = np.array([(ln.p1[0] - ln.p0[0]) * ks[0], (ln.p1[1] - ln.p0[1]) * ks[1]])
             d /= np.linalg.norm(d)
             nx, ny = -d[1], d[0]
             a, b = edges[:, 0], edges[:, 1]
             rows.add(np.stack([X + b, X + a, Y + b, Y + a], 1), np.tile([nx, -nx, ny, -ny], (len(a), 1)), 0.0,
-                     hard * 4.0)
+                     hard * cfg.line_stiffness)
         groups["lines"] = slice(start, rows.count)
 
         # (14) conflicting elements keep their relative positions
@@ -530,7 +594,8 @@ class WarpSolver:
         for var in (SX, SY):
             fixed[var + in_obj] = True
             values[var + in_obj] = beta
-        return _Problem(mesh, n_vars, fixed, values, A, c, w, groups), beta
+        map_T, map_z0 = _rigid_map(mesh, fixed, values, beta, cfg.rigid_objects)
+        return _Problem(mesh, n_vars, fixed, values, A, c, w, groups, map_T, map_z0), beta
 
     @staticmethod
     def _beta(el: Elements, W_S, H_S, sx, sy) -> float:
@@ -547,7 +612,19 @@ class WarpSolver:
         alpha = num / den if den > 0 else math.sqrt(sx * sy)
         # the paper caps zoom-in at the frame's scale; a floor keeps objects from
         # collapsing when the ideal fraction is much smaller than what they fill
-        return float(max(0.5 * math.sqrt(sx * sy), min(alpha, math.sqrt(sx * sy))))
+        beta = max(0.5 * math.sqrt(sx * sy), min(alpha, math.sqrt(sx * sy)))
+        # and objects stay whole: each must still fit the output frame, measured from
+        # the frame side it touches, if any
+        W_U, H_U = sx * W_S, sy * H_S
+        tol = 1e-6 * max(W_S, H_S)
+        for o in el.objects:
+            x0, y0, x1, y1 = o.bbox
+            for lo, hi, ext_s, ext_u in ((x0, x1, W_S, W_U), (y0, y1, H_S, H_U)):
+                if lo <= tol and hi >= ext_s - tol:
+                    continue  # spans the frame: not rigid along this axis
+                span = hi if lo <= tol else (ext_s - lo if hi >= ext_s - tol else hi - lo)
+                beta = min(beta, 0.97 * ext_u / max(span, 1e-9))
+        return float(beta)
 
     @staticmethod
     def _conflicts(el, mesh, obj_anchor, line_targets, W_S, H_S, W_U, H_U, self_gap_rule=False):
@@ -620,29 +697,27 @@ class WarpSolver:
 
     # -- solve ---------------------------------------------------------------------
     def _solve(self, prob: _Problem):
+        """Minimise the energy over the unknowns that the hard constraints leave."""
         t0 = time.perf_counter()
-        A, c, w = prob.A, prob.c, prob.w
-        free = ~prob.fixed
-        Aw = sp.diags(w) @ A
-        Af = Aw[:, free].tocsc()
-        rhs = w * c - Aw[:, prob.fixed] @ prob.fixed_values[prob.fixed]
-        K = (Af.T @ Af).tocsc()
+        Aw = sp.diags(prob.w) @ prob.A
+        Au = (Aw @ prob.map_T).tocsc()
+        rhs = prob.w * prob.c - Aw @ prob.map_z0
+        K = (Au.T @ Au).tocsc()
         # a whisper of regularisation keeps K definite when a scale is unconstrained
         K = K + sp.identity(K.shape[0], format="csc") * (1e-12 * K.diagonal().mean())
-        b = Af.T @ rhs
+        b = Au.T @ rhs
         t1 = time.perf_counter()
         # COLAMD orders this system with a third of the fill of MMD(AᵀA + A) (benchmarked)
         lu = spla.splu(K, permc_spec="COLAMD", options=dict(SymmetricMode=True))
         t2 = time.perf_counter()
-        zf = lu.solve(b)
+        u = lu.solve(b)
         t3 = time.perf_counter()
         self._factor = lu
-        z = prob.fixed_values.copy()
-        z[free] = zf
+        z = prob.map_T @ u + prob.map_z0
         self._last_z = z
         N = prob.mesh.n_vertices
         V_U = np.stack([z[:N], z[N:2 * N]], 1)
-        return V_U, {"unknowns": int(free.sum()), "assemble_ms": (t1 - t0) * 1e3, "factor_ms": (t2 - t1) * 1e3,
+        return V_U, {"unknowns": int(K.shape[0]), "assemble_ms": (t1 - t0) * 1e3, "factor_ms": (t2 - t1) * 1e3,
                      "solve_ms": (t3 - t2) * 1e3}
 
     def _energy(self, prob: _Problem, V_U, beta, mesh: Mesh, sx, sy) -> float:
