@@ -9,6 +9,8 @@ bumped only for a breaking change):
     detected ``"elements"`` are added).
 ``recompose elements IMAGE [IMAGE ...] [--saliency gbvs|spectral|finegrained|onnx:PATH] [--save-saliency DIR]``
     The visual elements of each picture, in the schema ``crop --elements`` reads.
+``recompose image IN [IN ...] [-o OUT | --out-dir DIR] [--json PATH|-] [--width-scale S | --size WxH] [--no-warp] [--elements FILE] [--mesh-out PATH]``
+    The whole chain; the recomposed pictures, and one JSON object per input.
 ``recompose demo [--frames DIR] [--out DIR]``
     The main job on ``sample_frames/``: pictures in ``out/``.
 
@@ -222,6 +224,125 @@ def cmd_demo(args) -> int:
     return run_demo(frames, Path(args.out), config=_crop_config(args), log=print, err=_err)
 
 
+def _size(text: str) -> tuple[int, int]:
+    parts = text.lower().split("x")
+    try:
+        w, h = (int(v) for v in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must look like 800x600, got {text!r}") from None
+    if len(parts) != 2 or w < 1 or h < 1 or w > 20000 or h > 20000:
+        raise argparse.ArgumentTypeError(f"must be two positive integers up to 20000 like 800x600, got {text!r}")
+    return (w, h)
+
+
+def _width_scale(text: str) -> float:
+    v = float(text)
+    if not 0.2 <= v <= 5.0:
+        raise argparse.ArgumentTypeError(f"must lie in [0.2, 5], got {text}")
+    return v
+
+
+def image_record(source: str, out_path: str | None, rec) -> dict:
+    """The ``recompose image`` object of one input (the contract of the warp issue)."""
+    el = rec.elements
+    out = {
+        "schema": SCHEMA,
+        "source": source,
+        "output": out_path,
+        "input": {"width": el.width, "height": el.height},
+        "elements": {
+            "objects": [{"centroid": list(o.centroid), "bbox": list(o.bbox), "area": o.area, "saliency": o.saliency}
+                        for o in el.objects],
+            "lines": [{"p0": list(ln.p0), "p1": list(ln.p1), "saliency": ln.saliency, "kind": ln.kind.value}
+                      for ln in el.lines],
+        },
+        "crop": rec.crop.to_dict(),
+        "warp": None if rec.warp is None else rec.warp.to_dict(),
+        "timings_ms": rec.timings_ms,
+        "reason": rec.reason,
+    }
+    if rec.warp is None:
+        out["output_size"] = {"width": rec.image.shape[1], "height": rec.image.shape[0]}
+    return out
+
+
+def cmd_image(args) -> int:
+    import json as _json
+
+    from engine.pipeline import Recomposer
+
+    if args.output and len(args.inputs) > 1:
+        _err("image: -o names one output file; give --out-dir DIR for several inputs")
+        return EXIT_BAD_INPUT
+    if args.elements and len(args.inputs) > 1:
+        _err("image: --elements goes with one input picture")
+        return EXIT_BAD_INPUT
+    given = None
+    if args.elements:
+        try:
+            given = read_elements(args.elements)
+        except InputError as e:
+            _err(str(e))
+            return EXIT_BAD_INPUT
+    detector = None if given else _detector(args)
+    if detector is None and not given:
+        return EXIT_BAD_INPUT
+    rec = Recomposer(detector=detector, crop_config=_crop_config(args))
+    json_out = None
+    if args.json and args.json != "-":
+        try:
+            json_out = open(args.json, "w", encoding="utf-8")
+        except OSError as e:
+            _err(f"--json {args.json}: cannot write ({e.strerror or e})")
+            return EXIT_BAD_INPUT
+    status = EXIT_OK
+    try:
+        for path in args.inputs:
+            try:
+                frame = read_image(path)
+            except InputError as e:
+                _err(str(e))
+                status = EXIT_BAD_INPUT
+                continue
+            try:
+                res = rec.run(frame, elements=given, width_scale=args.width_scale, size_wh=args.size,
+                              warp=not args.no_warp)
+            except ValueError as e:
+                _err(f"{path}: {e}")
+                status = EXIT_BAD_INPUT
+                continue
+            stem = Path(path).stem
+            target = Path(args.output) if args.output else Path(args.out_dir) / f"{stem}_recomposed.png"
+            try:
+                write_image(target, res.image)
+            except OSError as e:
+                _err(f"{target}: cannot write ({e.strerror or e})")
+                status = EXIT_BAD_INPUT
+                continue
+            record = image_record(str(path), str(target), res)
+            if args.mesh_out and res.warp is not None:
+                mesh_path = Path(args.mesh_out)
+                if len(args.inputs) > 1:
+                    mesh_path = mesh_path / f"{stem}_mesh.json"
+                try:
+                    mesh_path.parent.mkdir(parents=True, exist_ok=True)
+                    mesh_path.write_text(_json.dumps(res.warp.mesh_dict()), encoding="utf-8")
+                    record["mesh_file"] = str(mesh_path)
+                except OSError as e:
+                    _err(f"--mesh-out {mesh_path}: cannot write ({e.strerror or e})")
+                    status = EXIT_BAD_INPUT
+            line = json_line(record)
+            if json_out is not None:
+                json_out.write(line + "\n")
+                json_out.flush()
+            else:
+                print(line, flush=True)
+    finally:
+        if json_out is not None:
+            json_out.close()
+    return status
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog=_PROG,
@@ -250,6 +371,29 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--save-saliency", metavar="DIR", default=None,
                    help="write each saliency map to DIR/<image stem>.png (8-bit grey, input size)")
     p.set_defaults(func=cmd_elements)
+
+    p = sub.add_parser("image", help="recompose pictures: detect, crop, warp and render",
+                       description="Detect the elements, find the optimal crop (§5), warp it with a triangle "
+                                   "mesh (§6) and write the recomposed picture. One JSON object per input, one "
+                                   "per line.")
+    p.add_argument("inputs", nargs="+", metavar="IN")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("-o", "--output", metavar="OUT", default=None, help="the output picture (one input)")
+    where.add_argument("--out-dir", metavar="DIR", default="out",
+                       help="folder for <name>_recomposed.png (default out/)")
+    p.add_argument("--json", metavar="PATH|-", default="-", help="where the JSON lines go (default - : stdout)")
+    size = p.add_mutually_exclusive_group()
+    size.add_argument("--width-scale", type=_width_scale, default=None, metavar="S",
+                      help="retarget: output width = S x the width (0.2 to 5; the paper shows 0.8 to 1.2)")
+    size.add_argument("--size", type=_size, default=None, metavar="WxH", help="output size in pixels")
+    p.add_argument("--no-warp", action="store_true", help="crop only: the crop resampled to the output size")
+    p.add_argument("--elements", metavar="FILE", default=None,
+                   help="use these elements (an elements JSON file) instead of detecting them")
+    p.add_argument("--mesh-out", metavar="PATH", default=None,
+                   help="write the two meshes as JSON (a folder when there are several inputs)")
+    _add_crop_options(p)
+    _add_detect_options(p)
+    p.set_defaults(func=cmd_image)
 
     p = sub.add_parser("demo", help="run the main job on sample_frames/ and write pictures to out/",
                        description="Crop every elements file in the sample folder and draw the frame, "

@@ -11,7 +11,7 @@ import numpy as np
 from engine import CropConfig, CropSolver
 
 from .cli import EXIT_BAD_INPUT, EXIT_OK, crop_record, timed_crop
-from .draw import blank_canvas, draw_crop_overlay
+from .draw import blank_canvas, draw_crop_overlay, draw_mesh
 from .files import InputError, json_line, read_elements, read_image, write_image
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".webp", ".bmp", ".tif", ".tiff")
@@ -39,6 +39,52 @@ def _side_by_side(left: np.ndarray, right: np.ndarray, gap: int = 8) -> np.ndarr
         return out
 
     return np.hstack([pad(left), np.full((h, gap, 3), 24, np.uint8), pad(right)])
+
+
+def _label_panel(img: np.ndarray, text: str) -> np.ndarray:
+    img = img.copy()
+    cv2.putText(img, text, (8, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (0, 0, 0), 4, cv2.LINE_AA)
+    cv2.putText(img, text, (8, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (255, 255, 255), 1, cv2.LINE_AA)
+    return img
+
+
+def _warp_pictures(stem: str, picture: np.ndarray, elements, out: Path, config: CropConfig) -> str:
+    """The whole chain on one sample: input and crop, I_S with M_S, I_U with M_U, I_U;
+    and the frame retargeted to 80%, 100% and 120% of its width (the paper's Fig. 7)."""
+    from engine.pipeline import Recomposer
+
+    rec = Recomposer(crop_config=config)
+    res = rec.run(picture, elements=elements)
+    w = res.warp
+    win = res.crop.window
+    x0, y0, x1, y1 = (int(round(v)) for v in win.xyxy)
+    s_img = cv2.resize(picture[y0:y1, x0:x1], w.source_size_wh, interpolation=cv2.INTER_AREA)
+    panels = [
+        _label_panel(draw_crop_overlay(picture, res.crop, elements, alternatives=0), "input and crop"),
+        _label_panel(draw_mesh(s_img, w.source_vertices, w.triangles, object_of=w.object_of,
+                               line_edges=w.line_edges), "I_S and M_S"),
+        _label_panel(draw_mesh(res.image, w.target_vertices, w.triangles, object_of=w.object_of,
+                               line_edges=w.line_edges), "I_U and M_U"),
+        _label_panel(res.image, "recomposed"),
+    ]
+    H = max(p.shape[0] for p in panels)
+    panels = [cv2.resize(p, (int(round(p.shape[1] * H / p.shape[0])), H)) for p in panels]
+    top = _side_by_side(panels[0], panels[1])
+    bottom = _side_by_side(panels[2], panels[3])
+    width = max(top.shape[1], bottom.shape[1])
+    pad = lambda im: np.hstack([im, np.full((im.shape[0], width - im.shape[1], 3), 24, np.uint8)])  # noqa: E731
+    grid = np.vstack([pad(top), np.full((8, width, 3), 24, np.uint8), pad(bottom)])
+    write_image(out / f"{stem}_warp.png", grid)
+    strip = []
+    for k in (0.8, 1.0, 1.2):
+        r = rec.run(picture, elements=elements, width_scale=k)
+        strip.append(_label_panel(r.image, f"{k:.0%} width, {len(r.warp.repairs)} repairs, "
+                                           f"{r.warp.foldovers} fold-overs"))
+    row = strip[0]
+    for p in strip[1:]:
+        row = _side_by_side(row, p)
+    write_image(out / f"{stem}_retarget.png", row)
+    return f"warp: {w.foldovers} fold-overs, E {w.energy_before:.4f} -> {w.energy:.4f} -> {stem}_warp.png, {stem}_retarget.png"
 
 
 def _heat(saliency: np.ndarray, size_wh: tuple[int, int]) -> np.ndarray:
@@ -88,11 +134,15 @@ def run_demo(frames: Path, out: Path, *, config: CropConfig | None = None, salie
         cropped = cv2.resize(picture[y0:y1, x0:x1], (W, H), interpolation=cv2.INTER_CUBIC)
         target = out / f"{path.stem}_crop.png"
         write_image(target, _side_by_side(overlay, cropped))
+        if picture_name.startswith("("):
+            warp_note = ""
+        else:
+            warp_note = "  " + _warp_pictures(path.stem, picture, elements, out, config)
         win = result.window
         note = f"  ({result.reason})" if result.reason else ""
         log(f"  {path.name:<28} crop x={win.x:7.1f} y={win.y:7.1f} w={win.w:7.1f} h={win.h:7.1f}  "
             f"E={result.energy:10.1f}  {len(result.alternatives)} alternatives  {ms:6.2f} ms  "
-            f"-> {target}{note}  [{picture_name}]")
+            f"-> {target}{note}  [{picture_name}]{warp_note}")
 
     detector = ElementDetector(make_saliency(saliency)) if pictures else None
     for path in pictures:

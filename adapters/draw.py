@@ -11,7 +11,7 @@ import numpy as np
 
 from engine import CropResult, CropWindow, Elements, LineKind
 
-__all__ = ["draw_crop_overlay", "blank_canvas"]
+__all__ = ["draw_crop_overlay", "draw_mesh", "blank_canvas"]
 
 # BGR
 _CROP = (60, 220, 60)
@@ -122,4 +122,25 @@ def draw_crop_overlay(frame: np.ndarray, result: CropResult, elements: Elements 
     cv2.line(img, (x0, y1), (x1, y0), (150, 150, 150), 1, cv2.LINE_AA)
     cv2.rectangle(img, (x0, y0), (x1 - 1, y1 - 1), _CROP, t + 1, cv2.LINE_AA)
     _label(img, f"#1  E={result.energy:.0f}", (x0 + 4 * t, y0 + int(22 * scale) + 4 * t), _CROP, scale)
+    return img
+
+
+def draw_mesh(image: np.ndarray, vertices: np.ndarray, triangles: np.ndarray, *, object_of: np.ndarray | None = None,
+              line_edges=None, thirds: bool = True) -> np.ndarray:
+    """A triangle mesh over a picture: object triangles tinted blue, line edges orange
+    (the paper's Fig. 4), with the thirds grid of the frame."""
+    img = image.copy()
+    V = np.round(vertices * 16).astype(np.int32)
+    if object_of is not None and (object_of >= 0).any():
+        tint = img.copy()
+        polys = [V[t] for t, o in zip(triangles, object_of) if o >= 0]
+        cv2.fillPoly(tint, polys, (255, 140, 30), cv2.LINE_AA, shift=4)
+        img = cv2.addWeighted(img, 0.55, tint, 0.45, 0)
+    cv2.polylines(img, [V[t] for t in triangles], True, (235, 235, 235), 1, cv2.LINE_AA, shift=4)
+    for edges in line_edges or []:
+        for a, b in np.asarray(edges, dtype=np.int64).reshape(-1, 2):
+            cv2.line(img, tuple(V[a]), tuple(V[b]), (0, 165, 255), 2, cv2.LINE_AA, shift=4)
+    if thirds:
+        H, W = img.shape[:2]
+        _thirds(img, CropWindow(0, 0, W - 1, H - 1), (60, 220, 60), 1)
     return img

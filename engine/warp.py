@@ -381,10 +381,14 @@ class WarpSolver:
             # uniform scaling, which never does). From it, the longest fold-free step
             # toward this solution, or a stiffer solve (or the longest step toward that);
             # the option that leaves the composition energy lowest wins.
-            p0, _ = self._assemble(mesh, elements_s, (W_U, H_U), saliency, cfg.lam, cfg.mu, cfg.gain * 1e-4)
-            V0, _ = self._solve(p0)
-            z0 = self._last_z
-            if self._foldovers(mesh, V0, sx, sy):
+            for stiff in (1.0, 16.0, 256.0):
+                p0, _ = self._assemble(mesh, elements_s, (W_U, H_U), saliency, cfg.lam * stiff, cfg.mu * stiff,
+                                       cfg.gain * 1e-4)
+                V0, _ = self._solve(p0)
+                z0 = self._last_z
+                if not self._foldovers(mesh, V0, sx, sy):
+                    break
+            else:
                 V0, z0 = uniform, self._blend_z(prob, uniform, z_best, 0.0, sx, sy)
             options = []
             t = self._max_step(mesh, V0, V_U, sx, sy)

@@ -1,0 +1,149 @@
+"""One frame through the whole chain: elements, crop (§5), warp (§6) and render."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from ._validate import as_bgr8
+from .crop import CropConfig, CropSolver
+from .elements import Elements
+from .render import WarpRenderer
+from .types import CropResult
+from .warp import WarpConfig, WarpResult, WarpSolver, elements_in_window
+
+__all__ = ["RecomposeResult", "Recomposer", "output_size"]
+
+
+@dataclass(frozen=True, eq=False)
+class RecomposeResult:
+    """What one frame gave: its elements (input pixels), the crop, the warp and I_U."""
+
+    elements: Elements
+    crop: CropResult
+    source_size_wh: tuple[int, int]
+    warp: WarpResult | None
+    image: np.ndarray
+    reason: str | None = None
+    timings_ms: dict = field(default_factory=dict)
+
+
+def output_size(source_size_wh: tuple[int, int], *, width_scale: float | None = None,
+                size_wh: tuple[int, int] | None = None) -> tuple[int, int]:
+    """(W_U, H_U): I_S's size, its width scaled (retargeting, Fig. 7), or a given size.
+
+    Examples
+    --------
+    >>> output_size((640, 480), width_scale=0.8)
+    (512, 480)
+    """
+    W, H = source_size_wh
+    if size_wh is not None and width_scale is not None:
+        raise ValueError("give width_scale or size_wh, not both")
+    if size_wh is not None:
+        w, h = (int(v) for v in size_wh)
+        if w < 1 or h < 1:
+            raise ValueError(f"size_wh must be positive, got {size_wh}")
+        return (w, h)
+    if width_scale is not None:
+        if not (np.isfinite(width_scale) and width_scale > 0):
+            raise ValueError(f"width_scale must be positive, got {width_scale}")
+        return (max(1, int(round(W * width_scale))), H)
+    return (W, H)
+
+
+def _source_size(frame_wh: tuple[int, int], window) -> tuple[int, int]:
+    """I_S: the window resampled to the input's width (its own aspect kept)."""
+    W, _ = frame_wh
+    return (W, max(1, int(round(W * window.h / window.w))))
+
+
+class Recomposer:
+    """The chain of the paper on one frame, with every stage kept alive for the next.
+
+    Parameters
+    ----------
+    detector : callable, optional
+        Frame -> ``DetectResult`` (an :class:`engine.detect.ElementDetector`); built
+        on first use when elements are not given.
+    crop_config, warp_config : optional
+        Configurations of the two operators.
+    """
+
+    def __init__(self, *, detector=None, crop_config: CropConfig | None = None,
+                 warp_config: WarpConfig | None = None) -> None:
+        self.detector = detector
+        self.crop = CropSolver(crop_config)
+        self.warp = WarpSolver(warp_config)
+        self.renderer = WarpRenderer()
+
+    def run(self, frame: np.ndarray, *, elements: Elements | None = None, width_scale: float | None = None,
+            size_wh: tuple[int, int] | None = None, warp: bool = True) -> RecomposeResult:
+        """Recompose one frame.
+
+        Parameters
+        ----------
+        frame : ndarray
+            The input picture (BGR, grey or BGRA; uint8 or uint16).
+        elements : Elements, optional
+            The frame's elements; detected when not given.
+        width_scale, size_wh : optional
+            The output size (see :func:`output_size`).
+        warp : bool
+            False stops after the crop: I_U is the crop resampled to the output size.
+        """
+        img = as_bgr8(frame)
+        H, W = img.shape[:2]
+        timings: dict[str, float] = {}
+        saliency = None
+        reason = None
+        if elements is None:
+            if self.detector is None:
+                from .detect import ElementDetector
+
+                self.detector = ElementDetector()
+            det = self.detector.detect(img)
+            elements, reason = det.elements, det.reason
+            timings.update(det.timings_ms)
+            saliency = det.saliency
+        elif (int(round(elements.width)), int(round(elements.height))) != (W, H):
+            raise ValueError(f"elements are for a {elements.width:g}x{elements.height:g} frame, "
+                             f"the picture is {W}x{H}")
+
+        t0 = time.perf_counter()
+        crop = self.crop.update(elements)
+        self.crop.reset()
+        timings["crop"] = (time.perf_counter() - t0) * 1e3
+        win = crop.window
+        size_s = _source_size((W, H), win)
+        size_u = output_size(size_s, width_scale=width_scale, size_wh=size_wh)
+
+        x0, y0 = int(np.floor(win.x)), int(np.floor(win.y))
+        x1, y1 = int(np.ceil(win.x + win.w)), int(np.ceil(win.y + win.h))
+        if not warp:
+            t0 = time.perf_counter()
+            out = cv2.resize(img[y0:y1, x0:x1], size_u, interpolation=cv2.INTER_AREA if size_u[0] < x1 - x0
+                             else cv2.INTER_LINEAR)
+            timings["render"] = (time.perf_counter() - t0) * 1e3
+            return RecomposeResult(elements, crop, size_s, None, out, reason or crop.reason, timings)
+
+        t0 = time.perf_counter()
+        el_s = elements_in_window(elements, win, size_s)
+        s_img = cv2.resize(img[y0:y1, x0:x1], size_s, interpolation=cv2.INTER_AREA)
+        sal_s = None
+        if saliency is not None:
+            sh, sw = saliency.shape
+            kx, ky = sw / W, sh / H
+            sal_s = saliency[int(y0 * ky):max(int(y0 * ky) + 1, int(np.ceil(y1 * ky))),
+                             int(x0 * kx):max(int(x0 * kx) + 1, int(np.ceil(x1 * kx)))]
+        result = self.warp.update(el_s, size_u, gray=cv2.cvtColor(s_img, cv2.COLOR_BGR2GRAY), saliency=sal_s)
+        timings["mesh"] = result.stats.get("mesh_ms", 0.0)
+        timings["warp"] = result.stats.get("warp_ms", 0.0)
+        t0 = time.perf_counter()
+        out = self.renderer.render(img, result.source_vertices, result.target_vertices, result.triangles, size_u,
+                                   window=win, source_size_wh=size_s)
+        timings["render"] = (time.perf_counter() - t0) * 1e3
+        return RecomposeResult(elements, crop, size_s, result, out, reason or crop.reason, timings)
