@@ -381,9 +381,9 @@ class WarpSolver:
             # uniform scaling, which never does). From it, the longest fold-free step
             # toward this solution, or a stiffer solve (or the longest step toward that);
             # the option that leaves the composition energy lowest wins.
-            for stiff in (1.0, 16.0, 256.0):
+            for stiff, shrink in ((1.0, 1.0), (16.0, 1.0), (16.0, 0.9), (16.0, 0.75)):
                 p0, _ = self._assemble(mesh, elements_s, (W_U, H_U), saliency, cfg.lam * stiff, cfg.mu * stiff,
-                                       cfg.gain * 1e-4)
+                                       cfg.gain * 1e-4, beta_scale=shrink)
                 V0, _ = self._solve(p0)
                 z0 = self._last_z
                 if not self._foldovers(mesh, V0, sx, sy):
@@ -391,6 +391,21 @@ class WarpSolver:
             else:
                 V0, z0 = uniform, self._blend_z(prob, uniform, z_best, 0.0, sx, sy)
             options = []
+            # stiffen just where it folds (and around), a few rounds
+            stiff_t = np.ones(len(mesh.triangles))
+            V_loc = V_U
+            for _ in range(4):
+                bad = self._folded(mesh, V_loc, sx, sy)
+                if not bad.any():
+                    break
+                near = np.isin(mesh.triangles, np.unique(mesh.triangles[bad])).any(1)
+                stiff_t[near] *= 10.0
+                p3, _ = self._assemble(mesh, elements_s, (W_U, H_U), saliency, cfg.lam, cfg.mu, cfg.gain,
+                                       tri_stiff=stiff_t)
+                V_loc, _ = self._solve(p3)
+            z_loc = self._last_z
+            if not self._foldovers(mesh, V_loc, sx, sy):
+                options.append(("stiffer deformation where the mesh folded", V_loc, z_loc))
             t = self._max_step(mesh, V0, V_U, sx, sy)
             options.append((f"shorter step ({t:.0%} of the way to the solution)", V0 + t * (V_U - V0),
                             z0 + t * (z_best - z0)))
@@ -431,7 +446,8 @@ class WarpSolver:
                           mesh.line_edges, stats)
 
     # -- assembly ------------------------------------------------------------------
-    def _assemble(self, mesh: Mesh, el: Elements, out_wh, saliency, lam, mu, gain):
+    def _assemble(self, mesh: Mesh, el: Elements, out_wh, saliency, lam, mu, gain, beta_scale: float = 1.0,
+                  tri_stiff: np.ndarray | None = None):
         cfg = self.config
         V, T = mesh.vertices, mesh.triangles
         N, M = len(V), len(T)
@@ -463,7 +479,8 @@ class WarpSolver:
         Minv = _tri_inverse_edges(V, T)  # (M, 2, 2)
         i0, i1, i2 = T[:, 0], T[:, 1], T[:, 2]
         # object triangles hold their shape (J ≈ β·I, eq. 13): their scaling rows are stiffer
-        wsc = np.sqrt(lam * sbar * np.where(mesh.object_of >= 0, cfg.object_stiffness, 1.0))
+        wsc = np.sqrt(lam * sbar * np.where(mesh.object_of >= 0, cfg.object_stiffness, 1.0)
+                      * (1.0 if tri_stiff is None else tri_stiff))
         start = rows.count
         for a, base, scol in ((0, X, SX), (1, Y, SY)):  # row a of J (x or y of the output)
             for bcol in (0, 1):  # column of J
@@ -593,7 +610,7 @@ class WarpSolver:
             tri = np.flatnonzero(on.sum(1) >= 2)
             fixed[var + tri] = True
             values[var + tri] = val
-        beta = self._beta(el, W_S, H_S, sx, sy)
+        beta = self._beta(el, W_S, H_S, sx, sy) * beta_scale
         in_obj = np.flatnonzero(mesh.object_of >= 0)
         for var in (SX, SY):
             fixed[var + in_obj] = True
@@ -738,11 +755,15 @@ class WarpSolver:
         r = prob.w * (prob.A @ z - prob.c)
         return float(r @ r)
 
-    def _foldovers(self, mesh: Mesh, V_U, sx, sy) -> int:
-        """Inverted or degenerate output triangles."""
+    def _folded(self, mesh: Mesh, V_U, sx, sy) -> np.ndarray:
+        """Which output triangles are inverted or degenerate."""
         a_s = triangle_areas(mesh.vertices, mesh.triangles) * sx * sy
         a_u = triangle_areas(V_U, mesh.triangles)
-        return int(np.count_nonzero(a_u <= self.config.min_area_ratio * a_s))
+        return a_u <= self.config.min_area_ratio * a_s
+
+    def _foldovers(self, mesh: Mesh, V_U, sx, sy) -> int:
+        """How many output triangles are inverted or degenerate."""
+        return int(np.count_nonzero(self._folded(mesh, V_U, sx, sy)))
 
     def _max_step(self, mesh: Mesh, V0, V1, sx, sy) -> float:
         """Largest t in [0, 1] (on a grid of 1/256) such that V0 + t (V1 − V0) keeps
