@@ -37,7 +37,7 @@ class MeshConfig:
     canny_thresholds: tuple[float, float] = (60.0, 160.0)
 
     def __post_init__(self) -> None:
-        if not 4.0 <= self.edge_length <= 500.0:
+        if not 4.0 <= self.edge_length <= 500.0:  # noqa: PLR2004
             raise ValueError(f"edge_length must lie in [4, 500] px, got {self.edge_length}")
 
 

@@ -61,8 +61,12 @@ class WarpConfig:
 
     Parameters
     ----------
-    edge_length : float
-        Average mesh edge length in I_S pixels (15–35 in the paper).
+    edge_length : float or None
+        Average mesh edge length in I_S pixels (15–35 in the paper). None picks the
+        length that gives about ``target_vertices`` vertices (28 px at 640×480), so
+        the solve costs the same at any resolution.
+    target_vertices : int
+        The mesh size aimed at when ``edge_length`` is None.
     weights : tuple of float
         ``(ω_ob, ω_li, ω_vb)`` of eq. 8.
     lam, mu : float
@@ -92,7 +96,8 @@ class WarpConfig:
         ``object_stiffness``.
     """
 
-    edge_length: float = 28.0
+    edge_length: float | None = None
+    target_vertices: int = 450
     weights: tuple[float, float, float] = (0.1, 0.1, 0.03)
     lam: float = 1.0
     mu: float = 0.5
@@ -116,7 +121,18 @@ class WarpConfig:
             raise ValueError(f"background_saliency must lie in [0, 1], got {self.background_saliency}")
         if not 0.0 < self.simplify_threshold < 1.0:
             raise ValueError(f"simplify_threshold must lie in (0, 1), got {self.simplify_threshold}")
-        MeshConfig(edge_length=self.edge_length)  # validates it
+        if self.edge_length is not None:
+            MeshConfig(edge_length=self.edge_length)  # validates it
+        if not 16 <= self.target_vertices <= 100_000:
+            raise ValueError(f"target_vertices must lie in [16, 100000], got {self.target_vertices}")
+
+    def edge_for(self, width: float, height: float) -> float:
+        """The mesh edge length for an I_S of this size."""
+        if self.edge_length is not None:
+            return float(self.edge_length)
+        # a regular triangle mesh has one vertex per (√3/2)·L² of area
+        L = math.sqrt(width * height / (0.866 * self.target_vertices))
+        return float(min(max(L, 6.0), 120.0))
 
 
 @dataclass(frozen=True, eq=False)
@@ -353,7 +369,8 @@ class WarpSolver:
             raise ValueError(f"out_size_wh must be positive, got {out_size_wh}")
         t0 = time.perf_counter()
         if mesh is None:
-            mesh = build_mesh(elements_s, gray=gray, config=MeshConfig(edge_length=cfg.edge_length, canny=cfg.canny))
+            edge = cfg.edge_for(elements_s.width, elements_s.height)
+            mesh = build_mesh(elements_s, gray=gray, config=MeshConfig(edge_length=edge, canny=cfg.canny))
         t_mesh = time.perf_counter()
         W_S, H_S = mesh.width, mesh.height
         sx, sy = W_U / W_S, H_U / H_S
@@ -366,7 +383,7 @@ class WarpSolver:
         V_U, solve_stats = self._solve(prob)
         stats.update(solve_stats)
         if simplify:
-            m2 = self._simplify(mesh, V_U, cfg.simplify_threshold * cfg.edge_length)
+            m2 = self._simplify(mesh, V_U, cfg.simplify_threshold * cfg.edge_for(mesh.width, mesh.height))
             if m2 is not None:
                 repairs.append(f"simplified the mesh ({mesh.n_vertices} -> {m2.n_vertices} vertices, §6.4)")
                 mesh = m2
@@ -729,7 +746,8 @@ class WarpSolver:
         b = Au.T @ rhs
         t1 = time.perf_counter()
         # COLAMD orders this system with a third of the fill of MMD(AᵀA + A) (benchmarked)
-        lu = spla.splu(K, permc_spec="COLAMD", options=dict(SymmetricMode=True))
+        # (K is symmetric positive definite: no pivoting needed)
+        lu = spla.splu(K, permc_spec="COLAMD", options=dict(SymmetricMode=True, DiagPivotThresh=0.0))
         t2 = time.perf_counter()
         u = lu.solve(b)
         t3 = time.perf_counter()
