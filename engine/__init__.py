@@ -1,4 +1,4 @@
-"""recompose engine: visual elements, the optimal crop (§5) and, later, the warp (§6).
+"""recompose engine: visual elements (§4.2), the optimal crop (§5) and the warp (§6).
 
 Pure computation: arrays and dataclasses in, dataclasses out.
 """
@@ -6,8 +6,29 @@ Pure computation: arrays and dataclasses in, dataclasses out.
 from .crop import CropConfig, CropSolver, crop_energy, optimal_crop, parse_aspect
 from .elements import Elements, ElementsError, FeatureLine, LineKind, SalientObject, line_kind
 from .types import CropCandidate, CropResult, CropWindow, EngineWarning
+from .detect import DetectConfig, DetectResult, ElementDetector, detect_elements
+from .mesh import Mesh, MeshConfig, build_mesh
+from .pipeline import Recomposer, RecomposeResult
+from .render import WarpRenderer, inverse_map, render_warp
+from .warp import WarpConfig, WarpResult, WarpSolver, elements_in_window
 
 __all__ = [
+    "DetectConfig",
+    "DetectResult",
+    "ElementDetector",
+    "Mesh",
+    "MeshConfig",
+    "RecomposeResult",
+    "Recomposer",
+    "WarpConfig",
+    "WarpRenderer",
+    "WarpResult",
+    "WarpSolver",
+    "build_mesh",
+    "detect_elements",
+    "elements_in_window",
+    "inverse_map",
+    "render_warp",
     "CropCandidate",
     "CropConfig",
     "CropResult",
