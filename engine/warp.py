@@ -24,7 +24,13 @@ area-weighted Jacobian errors, so their balance depends on the picture size. Her
   deformation costs as much as what is left. The acceptance figures in the tests
   (median remaining distance ≤ 40 %) are measured at this default;
 - the soft constraints (12) and (14) weigh ``hard_weight`` (default 100) times the
-  gain, on residuals also divided by D.
+  gain, on residuals also divided by D;
+- ω_vb is 0.01 in the warp, a third of the paper's 0.03 (which the crop keeps). For one
+  object the composition term's optimum lies at ω_vb / (ω_ob + ω_vb) of the way from its
+  power point to the frame centre: 23 % with 0.03, which is about where the optimal crop
+  already put it, so the warp would hardly move anything. With 0.01 (9 %) elements
+  travel: on generated scenes and the sample frames the median distance to the nearest
+  power point falls from ~50 % to ~37 % of the input frame's (``tools/eval_warp.py``).
 
 Fold-overs
 ----------
@@ -68,7 +74,10 @@ class WarpConfig:
     target_vertices : int
         The mesh size aimed at when ``edge_length`` is None.
     weights : tuple of float
-        ``(ω_ob, ω_li, ω_vb)`` of eq. 8.
+        ``(ω_ob, ω_li, ω_vb)`` of eq. 8. The balance weight is a third of the paper's
+        0.03 (see the module notes): the crop has already traded balance against the
+        thirds with the paper's weights, and with 0.03 again the warp would hold a lone
+        object a quarter of the way back toward the centre, where the crop left it.
     lam, mu : float
         λ and μ of eq. 11.
     gain : float
@@ -98,7 +107,7 @@ class WarpConfig:
 
     edge_length: float | None = None
     target_vertices: int = 450
-    weights: tuple[float, float, float] = (0.1, 0.1, 0.03)
+    weights: tuple[float, float, float] = (0.1, 0.1, 0.01)
     lam: float = 1.0
     mu: float = 0.5
     gain: float = 60.0

@@ -121,11 +121,12 @@ def test_retargeting_gives_the_exact_size(warps):
 
 
 def test_objects_move_toward_their_power_points(warps):
-    """Through the mesh, crop and warp together leave objects closer to their nearest
-    power point than they were in the input frame, in the median case by a lot."""
+    """Measured through the mesh (the centroid's barycentric position in M_S carried to
+    M_U): in the median case the distance to the nearest power point is at most 40 % in
+    the output of what it was in the input frame."""
     ratios = np.concatenate([m["ratios_in"] for *_, m in warps if m["ratios_in"]])
     assert len(ratios) > 20
-    assert np.median(ratios) < 0.6
+    assert np.median(ratios) <= 0.4, np.median(ratios)
 
 
 def test_the_solve_lowers_its_energy(warps):
@@ -141,13 +142,15 @@ def test_the_solve_lowers_its_energy(warps):
 # ----------------------------------------------------------------------------------
 def test_a_lone_object_settles_between_its_power_point_and_the_centre():
     """With one small object the composition term (8) has a closed-form optimum:
-    (0.1·P + 0.03·C) / 0.13 per axis; a stiff enough push gets there."""
+    (ω_ob·P + ω_vb·C) / (ω_ob + ω_vb) per axis; a stiff enough push gets there."""
     W, H = 640, 480
     el = Elements(W, H, objects=(SalientObject.from_bbox((236, 196, 276, 236), 0.9),))
-    r = WarpSolver(WarpConfig(gain=3000)).update(el, (W, H))
+    cfg = WarpConfig(gain=3000)
+    r = WarpSolver(cfg).update(el, (W, H))
     tri, b = locate(r.source_vertices, r.triangles, np.array([[256.0, 216.0]]))
     cu = (b[0][:, None] * r.target_vertices[r.triangles[tri[0]]]).sum(0)
-    expect = (0.1 * np.array([W / 3, H / 3]) + 0.03 * np.array([W / 2, H / 2])) / 0.13
+    w_ob, _, w_vb = cfg.weights
+    expect = (w_ob * np.array([W / 3, H / 3]) + w_vb * np.array([W / 2, H / 2])) / (w_ob + w_vb)
     assert np.hypot(*(cu - expect)) < 2.0, (cu, expect)
 
 
