@@ -501,6 +501,9 @@ def _active_set_optimum(P, q, A, l, u, lo, hi):
     multipliers must have OSQP's signs (``y ≥ 0`` on an upper bound, ``≤ 0`` on a lower
     one). Where the active rows are dependent (a degenerate vertex where more than three
     constraints meet) the multipliers are not unique, and NNLS looks for valid ones.
+
+    Returns ``(z, lo, hi)`` with the rows that carry the certificate (a non-degenerate
+    subset, worth reusing next frame), or None.
     """
     rows = np.flatnonzero(lo | hi)
     target = np.where(hi[rows], u[rows], l[rows])
@@ -523,34 +526,42 @@ def _active_set_optimum(P, q, A, l, u, lo, hi):
     if np.any(Az < l - _FEAS_TOL) or np.any(Az > u + _FEAS_TOL):
         return None
     if m == 0:
-        return z
+        return z, lo, hi
     y = sol[3:]
     sign = np.where(lo[rows] & hi[rows], 0.0, np.where(hi[rows], 1.0, -1.0))  # 0: l = u, any sign
     if unique:
-        return z if np.all(sign * y >= -1e-9) else None
+        return (z, lo, hi) if np.all(sign * y >= -1e-9) else None
     # −(Pz + q) must lie in the cone of the active outward normals (both signs where l = u)
-    normals = np.concatenate([A[rows] * np.where(sign == 0, 1.0, sign)[:, None], -A[rows][sign == 0]])
+    eq = sign == 0
+    normals = np.concatenate([A[rows] * np.where(eq, 1.0, sign)[:, None], -A[rows][eq]])
     grad = P @ z + q
-    resid = nnls(normals.T, -grad)[1]
-    return z if resid <= 1e-8 * (1.0 + np.abs(grad).max()) else None
+    lam, resid = nnls(normals.T, -grad)
+    if resid > 1e-8 * (1.0 + np.abs(grad).max()):
+        return None
+    used = lam[:m] > 1e-12
+    used[np.flatnonzero(eq)] |= lam[m:] > 1e-12
+    lo_min, hi_min = np.zeros_like(lo), np.zeros_like(hi)
+    lo_min[rows[used]] = lo[rows[used]]
+    hi_min[rows[used]] = hi[rows[used]]
+    return z, lo_min, hi_min
 
 
-def _refine(P, q, A, l, u, x) -> np.ndarray | None:
-    """Exact optimum on the active set that OSQP's iterate points to."""
+def _refine(P, q, A, l, u, x):
+    """Exact optimum on the active set that OSQP's iterate points to: (z, lo, hi) or None."""
     if x is None or not np.all(np.isfinite(x)):
         return None
     Az = A @ x
     for tol in (1e-5, 1e-7, 1e-4):
         hi = (u - Az < tol) & (u < _BIG / 2)
         lo = (Az - l < tol) & (l > -_BIG / 2)
-        z = _active_set_optimum(P, q, A, l, u, lo, hi)
-        if z is not None:
-            return z
+        got = _active_set_optimum(P, q, A, l, u, lo, hi)
+        if got is not None:
+            return got
     return None
 
 
-def _enumerate_active_sets(P, q, A, l, u) -> np.ndarray:
-    """Exact optimum by trying active sets of up to three bounds: the last resort."""
+def _enumerate_active_sets(P, q, A, l, u):
+    """Exact optimum by trying active sets of up to three bounds, the last resort: (z, lo, hi)."""
     faces = [(r, 0) for r in range(len(l)) if l[r] > -_BIG / 2] + [(r, 1) for r in range(len(u)) if u[r] < _BIG / 2]
     for m in range(4):
         for combo in itertools.combinations(faces, m):
@@ -558,9 +569,9 @@ def _enumerate_active_sets(P, q, A, l, u) -> np.ndarray:
             hi = np.zeros(len(l), bool)
             for r, side in combo:
                 (hi if side else lo)[r] = True
-            z = _active_set_optimum(P, q, A, l, u, lo, hi)
-            if z is not None:
-                return z
+            got = _active_set_optimum(P, q, A, l, u, lo, hi)
+            if got is not None:
+                return got
     raise RuntimeError("no active set certifies the crop region QP")  # the emptiness check rules this out
 
 
@@ -756,10 +767,12 @@ class CropSolver:
         warm = self._warm.get(key)
         if shortcuts and warm is not None:
             # the active set this region had last frame, solved exactly and certified
-            z = _active_set_optimum(P, q, A, l, u, warm[2], warm[3])
-            if z is not None:
+            got = _active_set_optimum(P, q, A, l, u, warm[2], warm[3])
+            if got is not None:
                 self.stats["reused_active_set"] += 1
-                return z
+                if got[1] is not warm[2]:  # a degenerate set shrank to the rows that matter
+                    self._warm[key] = (got[0], warm[1], got[1], got[2])
+                return got[0]
         zf = reg.z_free[r]
         qp = self._osqp(A)
         qp.update(Px=P[_PX_ROWS, _PX_COLS], q=q, l=l, u=u)
@@ -770,13 +783,12 @@ class CropSolver:
         res = qp.solve(raise_error=False)
         self.stats["qp"] += 1
         self.stats["qp_iters"] += int(res.info.iter)
-        z = _refine(P, q, A, l, u, res.x)
-        if z is None:
+        got = _refine(P, q, A, l, u, res.x)
+        if got is None:
             self.stats["enumerated"] += 1
-            z = _enumerate_active_sets(P, q, A, l, u)
-        Az = A @ z
-        self._warm[key] = (z.copy(), np.asarray(res.y, dtype=np.float64).copy(),
-                           (Az - l < 1e-9) & (l > -_BIG / 2), (u - Az < 1e-9) & (u < _BIG / 2))
+            got = _enumerate_active_sets(P, q, A, l, u)
+        z, lo, hi = got
+        self._warm[key] = (z.copy(), np.asarray(res.y, dtype=np.float64).copy(), lo, hi)
         return z
 
     def _osqp(self, A: np.ndarray) -> osqp.OSQP:
