@@ -266,6 +266,10 @@ def _temp_beside(p: Path, kind: str) -> str:
     except OSError as e:
         raise OutputError(f"{p}: cannot write {kind} here ({_reason(e)})") from None
     os.close(fd)
+    # mkstemp makes 0600; the output should get the mode a plain open() would give it
+    mask = os.umask(0)
+    os.umask(mask)
+    os.chmod(tmp, 0o666 & ~mask)
     return tmp
 
 
