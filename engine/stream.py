@@ -1,0 +1,889 @@
+"""The streaming engine: one frame after another, with the state that carries over.
+
+:class:`StreamEngine` runs saliency, elements, the crop (§5) and a camera hint on each
+frame of a stream (``mode='hints'``), or the whole chain with the warp (§6) and the
+rendered picture (``mode='recompose'``). Pure computation: frames in, dataclasses out.
+
+What is kept from frame to frame (DESIGN.md, "What persists from frame to frame")
+----------------------------------------------------------------------------------
+- the :class:`~engine.crop.CropSolver`: one OSQP object, warm starts, the last winning
+  region solved first and pruning (never reset between frames of one stream, so the
+  answer is still the global optimum, only found faster);
+- the element detector with the saliency backend's constant parts (GBVS caches them
+  per size);
+- a grey thumbnail of the last frame: the global camera motion between two frames is
+  measured on it by phase correlation, and the change of the picture *after* that
+  motion (mean absolute grey-level difference) decides what may be reused:
+
+  * the last saliency map, moved with the camera, while the change stays under
+    ``saliency_reuse`` (and it is at most ``saliency_every - 1`` frames old);
+  * the last objects and lines, moved with the camera, while the change stays under
+    ``detect_reuse`` (re-detected at least every ``detect_every`` frames);
+  * face boxes, moved with the camera, between runs of the face detector (every
+    ``face_every`` frames);
+
+- element tracks: objects matched by box overlap or centroid distance, lines by angle
+  and offset, after the camera motion; every object and line carries a stable integer
+  ``extra["id"]`` (a new one for a new element; a lost track is remembered for a few
+  frames);
+- the shown framing and a One-Euro filter on its window ``(cx, cy, w)``, in
+  content-locked coordinates (the filter's state moves with the camera), with
+  hysteresis: a framing of another region replaces the shown one only when its energy
+  is lower by the relative margin ``hysteresis``;
+- in ``'recompose'`` mode the :class:`~engine.warp.WarpSolver` and the
+  :class:`~engine.render.WarpRenderer`; the last warp is reused (only re-rendered
+  through the new window) while the elements, seen in the cropped picture I_S, have
+  moved less than ``warp_reuse`` pixels since it was solved.
+
+A colour-histogram distance above ``scene_cut`` or a change of frame size resets all of
+it (``FrameResult.reset`` says why).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, replace
+
+import cv2
+import numpy as np
+
+from ._validate import as_bgr8
+from .crop import CropConfig, CropSolver
+from .detect import DetectConfig, ElementDetector, _resize_long, detect_faces
+from .elements import Elements, FeatureLine, LineKind, SalientObject
+from .pipeline import _source_size, output_size
+from .types import CropResult, CropWindow
+from .warp import WarpConfig, WarpSolver, elements_in_window
+
+__all__ = ["CameraHint", "FrameResult", "SmoothingConfig", "StreamConfig", "StreamEngine", "camera_hint"]
+
+_MODES = ("hints", "recompose")
+_THUMB_SIDE = 160  # long side of the thumbnail used for motion, change and scene cuts
+_STAGES = ("saliency", "objects", "faces", "lines", "crop", "filter", "warp", "render", "total")
+
+
+# ----------------------------------------------------------------------------------
+# Configuration
+# ----------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class SmoothingConfig:
+    """The One-Euro filter (Casiez, Roussel and Vogel, CHI 2012) on the window.
+
+    The window's centre ``(cx, cy)`` and width ``w`` are filtered, in fractions of the
+    frame width. A first-order low-pass whose cut-off rises with the speed:
+    ``cutoff = min_cutoff + beta·|speed|`` (speed in frame widths per second, itself
+    low-passed at ``d_cutoff``). At rest the window hardly moves (the hand-shake and
+    the detection noise are filtered at ``min_cutoff``); a real change of framing is
+    followed quickly.
+
+    Parameters
+    ----------
+    fps : float
+        The stream's frame rate (the filter's time step is ``1 / fps``).
+    min_cutoff : float
+        Cut-off at rest, in Hz.
+    beta : float
+        How much the cut-off rises with the speed, in Hz per (frame width / s).
+    d_cutoff : float
+        Cut-off of the speed estimate, in Hz.
+    """
+
+    fps: float = 30.0
+    min_cutoff: float = 0.4
+    beta: float = 3.0
+    d_cutoff: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("fps", "min_cutoff", "d_cutoff"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be a positive number, got {v!r}")
+        if not (isinstance(self.beta, (int, float)) and math.isfinite(self.beta) and self.beta >= 0):
+            raise ValueError(f"beta must be a non-negative number, got {self.beta!r}")
+
+
+@dataclass(frozen=True)
+class StreamConfig:
+    """Parameters of the streaming engine.
+
+    Parameters
+    ----------
+    mode : {'hints', 'recompose'}
+        ``'hints'``: saliency, elements, the crop and the camera hint, no warp.
+        ``'recompose'``: also the warp and the rendered picture.
+    crop : CropConfig, optional
+        The crop operator's parameters. ``top_k`` (default 2) alternatives are what the
+        hysteresis compares the shown framing against.
+    warp : WarpConfig, optional
+        The warp operator's parameters (``'recompose'`` mode).
+    smoothing : SmoothingConfig, optional
+        The temporal filter on the window.
+    hysteresis : float
+        Relative energy margin: a framing of another region replaces the shown one only
+        when ``E_new < (1 - hysteresis)·E_shown``.
+    match_iou : float
+        A candidate whose window overlaps the shown one by this IoU is the same framing.
+    scene_cut : float
+        Bhattacharyya distance between the colour histograms of two consecutive frames
+        above which the state is reset (0 = same colours, 1 = disjoint).
+    fov_deg : float
+        Horizontal field of view, for the pan in degrees.
+    face_every : int
+        Run the face detector every N frames and move its boxes with the camera in
+        between; 0 turns faces off. Used when the engine builds its own detector.
+    saliency_reuse : float
+        Mean absolute grey-level change (0–255, after the camera motion) under which
+        the last saliency map, moved with the camera, is reused; 0 never reuses.
+    saliency_every : int
+        Compute the saliency map at least every N frames.
+    detect_reuse : float
+        Change under which the last objects and lines, moved with the camera, are
+        reused; 0 detects on every frame.
+    detect_every : int
+        Detect the objects and lines at least every N frames.
+    warp_reuse : float
+        ``'recompose'``: the last warp is reused while no element (in I_S pixels) has
+        moved more than this since it was solved; 0 solves every frame.
+    width_scale, out_size_wh : optional
+        Output size in ``'recompose'`` mode (see :func:`engine.pipeline.output_size`);
+        by default the input's.
+    track_memory : int
+        Frames a lost element track is remembered (so that its id comes back).
+    pan_deadzone : float
+        The hint says nothing about a pan under this fraction of the frame.
+    zoom_deadzone : float
+        ... nor about a zoom factor under this.
+    tilt_min_deg : float
+        ... nor about a horizon tilted by less than this.
+    horizon_weight : float
+        A horizontal line is a horizon when its saliency times its length is at least
+        this fraction of the frame width.
+    """
+
+    mode: str = "hints"
+    crop: CropConfig | None = None
+    warp: WarpConfig | None = None
+    smoothing: SmoothingConfig | None = None
+    hysteresis: float = 0.15
+    match_iou: float = 0.6
+    scene_cut: float = 0.5
+    fov_deg: float = 66.0
+    face_every: int = 10
+    saliency_reuse: float = 6.0
+    saliency_every: int = 5
+    detect_reuse: float = 4.0
+    detect_every: int = 3
+    warp_reuse: float = 3.0
+    width_scale: float | None = None
+    out_size_wh: tuple[int, int] | None = None
+    track_memory: int = 15
+    pan_deadzone: float = 0.04
+    zoom_deadzone: float = 1.08
+    tilt_min_deg: float = 1.0
+    horizon_weight: float = 0.3
+
+    def __post_init__(self) -> None:
+        if self.mode not in _MODES:
+            raise ValueError(f"mode must be one of {_MODES}, got {self.mode!r}")
+        if self.crop is not None and not isinstance(self.crop, CropConfig):
+            raise ValueError(f"crop must be a CropConfig or None, got {type(self.crop).__name__}")
+        if self.warp is not None and not isinstance(self.warp, WarpConfig):
+            raise ValueError(f"warp must be a WarpConfig or None, got {type(self.warp).__name__}")
+        if self.smoothing is not None and not isinstance(self.smoothing, SmoothingConfig):
+            raise ValueError(f"smoothing must be a SmoothingConfig or None, got {type(self.smoothing).__name__}")
+
+        def number(name, lo, hi, lo_open=False):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ValueError(f"{name} must be a number, got {v!r}")
+            if v < lo or v > hi or (lo_open and v == lo):
+                raise ValueError(f"{name} must lie in {'(' if lo_open else '['}{lo}, {hi}], got {v}")
+
+        number("hysteresis", 0.0, 0.99)
+        number("match_iou", 0.0, 1.0, lo_open=True)
+        number("scene_cut", 0.0, 1.0, lo_open=True)
+        number("fov_deg", 0.0, 179.0, lo_open=True)
+        number("saliency_reuse", 0.0, 255.0)
+        number("detect_reuse", 0.0, 255.0)
+        number("warp_reuse", 0.0, 1e6)
+        number("pan_deadzone", 0.0, 1.0)
+        number("zoom_deadzone", 1.0, 1e3)
+        number("tilt_min_deg", 0.0, 90.0)
+        number("horizon_weight", 0.0, 1e3)
+        for name, lo in (("face_every", 0), ("saliency_every", 1), ("detect_every", 1), ("track_memory", 0)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
+                raise ValueError(f"{name} must be an int >= {lo}, got {v!r}")
+        if self.width_scale is not None and self.out_size_wh is not None:
+            raise ValueError("give width_scale or out_size_wh, not both")
+        if self.width_scale is not None:
+            number("width_scale", 0.0, 100.0, lo_open=True)
+        if self.out_size_wh is not None:
+            s = self.out_size_wh
+            if len(s) != 2 or not all(isinstance(v, (int, np.integer)) and v >= 1 for v in s):
+                raise ValueError(f"out_size_wh must be two positive ints, got {s!r}")
+
+
+# ----------------------------------------------------------------------------------
+# Results
+# ----------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class CameraHint:
+    """What to tell the photographer.
+
+    Attributes
+    ----------
+    pan : tuple of float
+        ``(dx, dy)`` as fractions of the frame's width and height: where to move the
+        camera so that the proposed crop's centre comes to the frame's centre
+        (+x right, +y down).
+    pan_deg : tuple of float
+        The same in degrees (pinhole camera with ``fov_deg`` horizontally; the vertical
+        field of view follows from the aspect).
+    zoom : float
+        Frame width over crop width (``>= 1``: zoom in).
+    tilt_deg : float or None
+        The dominant horizon's tilt in image coordinates (positive: its right end is
+        lower, it looks turned clockwise); level it by turning the camera clockwise
+        by ``tilt_deg`` (the picture turns by ``-tilt_deg``). None without a horizon.
+    text : str
+        Short advice, e.g. ``"move left, zoom in 1.3x"`` or ``"hold still"``.
+    """
+
+    pan: tuple[float, float]
+    pan_deg: tuple[float, float]
+    zoom: float
+    tilt_deg: float | None
+    text: str
+
+    def to_dict(self) -> dict:
+        return {"pan": list(self.pan), "pan_deg": list(self.pan_deg), "zoom": self.zoom, "tilt_deg": self.tilt_deg,
+                "text": self.text}
+
+
+@dataclass(frozen=True, eq=False)
+class FrameResult:
+    """What one frame of the stream gave.
+
+    Attributes
+    ----------
+    index : int
+        The frame's index in the stream (0 after :meth:`StreamEngine.reset`).
+    elements : Elements
+        The frame's elements; each object's and line's ``extra["id"]`` is its track.
+    crop : CropWindow
+        The temporally filtered window, in frame pixels.
+    raw : CropResult
+        This frame's exact optimum (and its alternatives).
+    region : int
+        A stable id of the framing shown; it changes only with the hysteresis.
+    hint : CameraHint
+    image : ndarray of shape (H_U, W_U, 3), uint8, or None
+        The recomposed frame in ``'recompose'`` mode.
+    reset : str or None
+        Why the state was reset on this frame: ``'first frame'``, ``'scene cut'`` or
+        ``'frame size changed'``.
+    timings_ms : dict
+        Milliseconds per stage: saliency, objects, faces, lines, crop, filter, warp,
+        render and total (0 for a stage skipped or reused).
+    stats : dict
+        What was reused (``saliency``, ``elements``, ``faces``, ``warp``: ``'computed'``
+        or ``'reused'``), the camera motion ``motion_px`` and the picture ``change``.
+    """
+
+    index: int
+    elements: Elements
+    crop: CropWindow
+    raw: CropResult
+    region: int
+    hint: CameraHint
+    image: np.ndarray | None = None
+    reset: str | None = None
+    timings_ms: dict = field(default_factory=dict)
+    stats: dict = field(default_factory=dict)
+
+
+# ----------------------------------------------------------------------------------
+# The hint (stateless)
+# ----------------------------------------------------------------------------------
+def _horizon_tilt(elements: Elements, min_weight: float) -> float | None:
+    best, tilt = 0.0, None
+    for ln in elements.lines:
+        if ln.kind is not LineKind.HORIZONTAL or ln.weight < min_weight * elements.width:
+            continue
+        if ln.weight > best:
+            (x0, y0), (x1, y1) = ln.p0, ln.p1
+            if x1 < x0:
+                x0, y0, x1, y1 = x1, y1, x0, y0
+            best, tilt = ln.weight, math.degrees(math.atan2(y1 - y0, x1 - x0))
+    return tilt
+
+
+def camera_hint(window: CropWindow, elements: Elements, *, config: StreamConfig | None = None) -> CameraHint:
+    """The camera move that brings ``window`` to the whole frame, and the horizon's tilt.
+
+    Examples
+    --------
+    >>> el = Elements(640, 480)
+    >>> h = camera_hint(CropWindow(0, 60, 480, 360), el)
+    >>> h.text, round(h.zoom, 3), h.pan[0] < 0
+    ('move left, zoom in 1.3x', 1.333, True)
+    """
+    cfg = config or StreamConfig()
+    W, H = elements.width, elements.height
+    cx, cy = window.center
+    dx, dy = (cx - W / 2.0) / W, (cy - H / 2.0) / H
+    f = (W / 2.0) / math.tan(math.radians(cfg.fov_deg) / 2.0)  # focal length in pixels
+    pan_deg = (math.degrees(math.atan(dx * W / f)), math.degrees(math.atan(dy * H / f)))
+    zoom = W / window.w
+    tilt = _horizon_tilt(elements, cfg.horizon_weight)
+    words = []
+    moves = []
+    if abs(dx) >= cfg.pan_deadzone:
+        moves.append("left" if dx < 0 else "right")
+    if abs(dy) >= cfg.pan_deadzone:
+        moves.append("up" if dy < 0 else "down")
+    if moves:
+        words.append("move " + " and ".join(moves))
+    if zoom >= cfg.zoom_deadzone:
+        words.append(f"zoom in {zoom:.1f}x")
+    if tilt is not None and abs(tilt) >= cfg.tilt_min_deg:
+        words.append(f"level the horizon {abs(tilt):.0f}° {'clockwise' if tilt > 0 else 'counter-clockwise'}")
+    return CameraHint((float(dx), float(dy)), (float(pan_deg[0]), float(pan_deg[1])), float(zoom),
+                      None if tilt is None else float(tilt), ", ".join(words) if words else "hold still")
+
+
+# ----------------------------------------------------------------------------------
+# Pieces of state
+# ----------------------------------------------------------------------------------
+class _OneEuro:
+    """One-Euro filter on a vector; ``shift`` moves its state (camera motion)."""
+
+    def __init__(self, cfg: SmoothingConfig) -> None:
+        self.cfg = cfg
+        self.x = None
+        self.dx = None
+
+    @staticmethod
+    def _alpha(cutoff: np.ndarray, te: float) -> np.ndarray:
+        tau = 1.0 / (2.0 * math.pi * cutoff)
+        return 1.0 / (1.0 + tau / te)
+
+    def shift(self, d: np.ndarray) -> None:
+        if self.x is not None:
+            self.x = self.x + d
+
+    def set(self, x: np.ndarray) -> None:
+        self.x = np.asarray(x, dtype=np.float64).copy()
+        self.dx = np.zeros_like(self.x)
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        x = np.asarray(x, dtype=np.float64)
+        if self.x is None:
+            self.set(x)
+            return self.x.copy()
+        te = 1.0 / self.cfg.fps
+        d = (x - self.x) / te
+        self.dx = self.dx + self._alpha(np.full_like(x, self.cfg.d_cutoff), te) * (d - self.dx)
+        cutoff = self.cfg.min_cutoff + self.cfg.beta * np.abs(self.dx)
+        self.x = self.x + self._alpha(cutoff, te) * (x - self.x)
+        return self.x.copy()
+
+
+def _shift_object(o: SalientObject, d: np.ndarray, W: float, H: float) -> SalientObject | None:
+    try:
+        if o.polygon is not None:
+            return SalientObject.from_polygon(np.clip(o.polygon + d, 0, [W, H]), o.saliency, extra=o.extra)
+        if o.mask is not None:
+            ox, oy = int(round(o.mask_origin[0] + d[0])), int(round(o.mask_origin[1] + d[1]))
+            return None if ox < 0 or oy < 0 or ox + o.mask.shape[1] > W or oy + o.mask.shape[0] > H else \
+                SalientObject.from_mask(o.mask, o.saliency, origin_xy=(ox, oy), extra=o.extra)
+        x0, y0, x1, y1 = np.clip(np.asarray(o.bbox) + np.tile(d, 2), 0, [W, H, W, H])
+        return SalientObject.from_bbox((x0, y0, x1, y1), o.saliency, extra=o.extra)
+    except ValueError:  # nothing of it is left in the frame
+        return None
+
+
+def _shift_line(ln: FeatureLine, d: np.ndarray, W: float, H: float) -> FeatureLine | None:
+    from .mesh import _clip_segment
+
+    c = _clip_segment(np.add(ln.p0, d), np.add(ln.p1, d), W, H)
+    if c is None or np.hypot(*(c[1] - c[0])) < 2.0:
+        return None
+    return FeatureLine.from_points(np.clip(c[0], 0, [W, H]), np.clip(c[1], 0, [W, H]), ln.saliency, extra=ln.extra)
+
+
+def _shift_elements(el: Elements, d: np.ndarray) -> Elements:
+    if not np.any(d):
+        return el
+    W, H = el.width, el.height
+    objects = [o for o in (_shift_object(o, d, W, H) for o in el.objects) if o is not None]
+    lines = [ln for ln in (_shift_line(ln, d, W, H) for ln in el.lines) if ln is not None]
+    return Elements(W, H, objects=tuple(objects), lines=tuple(lines), min_scale=el.min_scale, extra=el.extra)
+
+
+def _box_iou(a, b) -> float:
+    ix = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
+    iy = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
+    inter = ix * iy
+    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
+    return inter / union if union > 0 else 0.0
+
+
+class _Tracks:
+    """Element identities across frames: greedy matching after the camera motion."""
+
+    def __init__(self, memory: int) -> None:
+        self.memory = memory
+        self.reset()
+
+    def reset(self) -> None:
+        self.next_id = 0
+        self.objects: dict[int, list] = {}  # id -> [bbox (4,), centroid (2,), missed]
+        self.lines: dict[int, list] = {}  # id -> [p0, p1, angle, missed]
+
+    def shift(self, d: np.ndarray) -> None:
+        for t in self.objects.values():
+            t[0] = t[0] + np.tile(d, 2)
+            t[1] = t[1] + d
+        for t in self.lines.values():
+            t[0] = t[0] + d
+            t[1] = t[1] + d
+
+    def _new(self) -> int:
+        self.next_id += 1
+        return self.next_id - 1
+
+    @staticmethod
+    def _greedy(scores: list[tuple[float, int, int]]) -> dict[int, int]:
+        out, used = {}, set()
+        for _, i, tid in sorted(scores, key=lambda s: -s[0]):
+            if i in out or tid in used:
+                continue
+            out[i] = tid
+            used.add(tid)
+        return out
+
+    def assign(self, el: Elements) -> Elements:
+        W = el.width
+        scores = []
+        for i, o in enumerate(el.objects):
+            box, c = np.asarray(o.bbox), np.asarray(o.centroid)
+            for tid, (tbox, tc, _) in self.objects.items():
+                iou = _box_iou(box, tbox)
+                dist = float(np.hypot(*(c - tc))) / W
+                if iou >= 0.3 or dist < 0.06:
+                    scores.append((iou + max(0.0, 0.06 - dist), i, tid))
+        match = self._greedy(scores)
+        objects = []
+        for i, o in enumerate(el.objects):
+            tid = match.get(i)
+            if tid is None:
+                tid = self._new()
+            self.objects[tid] = [np.asarray(o.bbox, float), np.asarray(o.centroid, float), -1]
+            objects.append(replace(o, extra={**o.extra, "id": tid}))
+
+        scores = []
+        for i, ln in enumerate(el.lines):
+            p0, p1 = np.asarray(ln.p0), np.asarray(ln.p1)
+            ang = math.atan2(p1[1] - p0[1], p1[0] - p0[0]) % math.pi
+            mid = (p0 + p1) / 2
+            for tid, (q0, q1, tang, _) in self.lines.items():
+                dang = abs(ang - tang)
+                dang = min(dang, math.pi - dang)
+                e = q1 - q0
+                n = np.array([-e[1], e[0]]) / max(1e-9, float(np.hypot(*e)))
+                off = abs(float((mid - q0) @ n)) / W
+                along = float(np.hypot(*(mid - (q0 + q1) / 2))) / W
+                if dang < math.radians(8.0) and off < 0.04 and along < 0.3:
+                    scores.append((-(dang / math.radians(8.0) + off / 0.04 + along / 0.3), i, tid))
+        match = self._greedy(scores)
+        lines = []
+        for i, ln in enumerate(el.lines):
+            tid = match.get(i)
+            if tid is None:
+                tid = self._new()
+            p0, p1 = np.asarray(ln.p0, float), np.asarray(ln.p1, float)
+            self.lines[tid] = [p0, p1, math.atan2(p1[1] - p0[1], p1[0] - p0[0]) % math.pi, -1]
+            lines.append(replace(ln, extra={**ln.extra, "id": tid}))
+
+        for tracks in (self.objects, self.lines):  # age the tracks, forget the long lost
+            for tid in list(tracks):
+                tracks[tid][-1] += 1
+                if tracks[tid][-1] > self.memory:
+                    del tracks[tid]
+        return Elements(el.width, el.height, objects=tuple(objects), lines=tuple(lines), min_scale=el.min_scale,
+                        extra=el.extra)
+
+
+def _merge_faces(el: Elements, faces: np.ndarray, max_objects: int) -> Elements:
+    """Faces into the objects, as :class:`ElementDetector` does (a face inside an object
+    raises its saliency; elsewhere it is an object of its own)."""
+    if len(faces) == 0:
+        return el
+    objects = list(el.objects)
+    W, H = el.width, el.height
+    for box in faces:
+        box = np.clip(box, 0, [W, H, W, H])
+        if box[2] - box[0] < 1 or box[3] - box[1] < 1:
+            continue
+        c = ((box[0] + box[2]) / 2, (box[1] + box[3]) / 2)
+        hit = None
+        for k, o in enumerate(objects):
+            if o.polygon is not None:
+                inside = cv2.pointPolygonTest(o.polygon.astype(np.float32), c, False) >= 0
+            else:
+                inside = o.bbox[0] <= c[0] <= o.bbox[2] and o.bbox[1] <= c[1] <= o.bbox[3]
+            if inside:
+                hit = k
+                break
+        if hit is not None:
+            o = objects[hit]
+            objects[hit] = replace(o, saliency=max(o.saliency, 0.95), extra={**o.extra, "face": True})
+        else:
+            objects.insert(0, SalientObject.from_bbox(tuple(box), 1.0, extra={"face": True}))
+    objects = sorted(objects, key=lambda o: -o.weight)[:max_objects]
+    return Elements(W, H, objects=tuple(objects), lines=el.lines, min_scale=el.min_scale, extra=el.extra)
+
+
+def _window_array(win: CropWindow, W: float) -> np.ndarray:
+    cx, cy = win.center
+    return np.array([cx, cy, win.w]) / W
+
+
+def _clamp_window(v: np.ndarray, W: float, H: float, R: float, w_min: float) -> CropWindow:
+    w_max = min(W, H / R)
+    w = float(np.clip(v[2] * W, min(w_min, w_max), w_max))
+    h = R * w
+    x = float(np.clip(v[0] * W - w / 2, 0.0, W - w))
+    y = float(np.clip(v[1] * W - h / 2, 0.0, H - h))
+    return CropWindow(x, y, w, h)
+
+
+# ----------------------------------------------------------------------------------
+# The engine
+# ----------------------------------------------------------------------------------
+class StreamEngine:
+    """Camera-assist hints (or recomposed frames) for a stream of frames.
+
+    Parameters
+    ----------
+    config : StreamConfig, optional
+    detector : ElementDetector, optional
+        Used as given (faces included, if its config runs them). By default the engine
+        builds one without faces and runs the face detector itself every
+        ``face_every`` frames.
+    saliency : callable or str, optional
+        Frame -> map backend, or a name for :func:`engine.saliency.make_saliency`
+        (``'gbvs'``, ``'onnx'`` …). Default: the detector's (GBVS).
+
+    Examples
+    --------
+    >>> frame = np.full((120, 160, 3), 40, np.uint8); frame[40:80, 20:60] = (40, 40, 230)
+    >>> engine = StreamEngine()
+    >>> results = [engine.update(frame) for _ in range(3)]
+    >>> results[0].reset, results[1].reset, results[2].region == results[0].region
+    ('first frame', None, True)
+    """
+
+    def __init__(self, config: StreamConfig | None = None, *, detector=None, saliency=None) -> None:
+        self.config = config or StreamConfig()
+        if isinstance(saliency, str):
+            from .saliency import make_saliency
+
+            saliency = make_saliency(saliency)
+        if saliency is not None and not callable(saliency):
+            raise ValueError(f"saliency must be a callable or a backend name, got {type(saliency).__name__}")
+        self._own_faces = detector is None
+        if detector is None:
+            detector = ElementDetector(saliency, DetectConfig(faces=False))
+        elif not hasattr(detector, "detect"):
+            raise ValueError(f"detector must have a detect(frame) method, got {type(detector).__name__}")
+        self.detector = detector
+        self.saliency = saliency if saliency is not None else getattr(detector, "saliency", None)
+        self.crop_solver = CropSolver(self.config.crop or CropConfig(top_k=2))
+        self.warp_solver = WarpSolver(self.config.warp) if self.config.mode == "recompose" else None
+        from .render import WarpRenderer
+
+        self.renderer = WarpRenderer() if self.config.mode == "recompose" else None
+        self._tracks = _Tracks(self.config.track_memory)
+        self._filter = _OneEuro(self.config.smoothing or SmoothingConfig())
+        self._hann = None
+        self._index = 0
+        self._clear()
+
+    # -- state -----------------------------------------------------------------------
+    def reset(self) -> None:
+        """Forget everything about the stream (the next frame is a first frame)."""
+        self._index = 0
+        self._clear()
+
+    def _clear(self) -> None:
+        self.crop_solver.reset()
+        if self.warp_solver is not None:
+            self.warp_solver.reset()
+            self.renderer.reset()
+        self._tracks.reset()
+        self._filter = _OneEuro(self._filter.cfg)
+        self._size = None
+        self._thumb = None  # float32 grey thumbnail of the last frame
+        self._hist = None
+        self._sal = None  # last saliency map (detector's working size), moved with the camera
+        self._sal_age = 0
+        self._sal_scale = 1.0
+        self._sal_pending = np.zeros(2)  # camera motion not yet applied to it (work pixels)
+        self._elements = None  # last frame's elements (with ids)
+        self._el_age = 0
+        self._faces = np.zeros((0, 4))
+        self._face_age = 0
+        self._shown = None  # the shown framing's target window (frame pixels), moved with the camera
+        self._region = -1
+        self._warp = None  # (WarpResult, signature of I_S elements, out size)
+        self._pending_reset = "first frame"
+
+    # -- helpers -----------------------------------------------------------------------
+    @staticmethod
+    def _thumbnail(img: np.ndarray):
+        small, s = _resize_long(img, _THUMB_SIDE)
+        grey = cv2.cvtColor(small, cv2.COLOR_BGR2GRAY).astype(np.float32)
+        hist = cv2.calcHist([small], [0, 1, 2], None, [8, 8, 8], [0, 256, 0, 256, 0, 256])
+        cv2.normalize(hist, hist, 1.0, 0.0, cv2.NORM_L1)
+        return grey, hist, s
+
+    def _motion(self, grey: np.ndarray, s: float) -> tuple[np.ndarray, float]:
+        """Camera motion of the content (frame pixels) and the change left after it."""
+        prev = self._thumb
+        if self._hann is None or self._hann.shape != grey.shape:
+            self._hann = cv2.createHanningWindow(grey.shape[::-1], cv2.CV_32F)
+        (sx, sy), _ = cv2.phaseCorrelate(prev, grey, self._hann)
+        h, w = grey.shape
+        if abs(sx) > 0.25 * w or abs(sy) > 0.25 * h:
+            sx = sy = 0.0
+        moved = cv2.warpAffine(prev, np.float32([[1, 0, sx], [0, 1, sy]]), (w, h), flags=cv2.INTER_LINEAR,
+                               borderMode=cv2.BORDER_REPLICATE)
+        m = int(math.ceil(max(abs(sx), abs(sy)))) + 2
+        if 2 * m < min(h, w):
+            change = float(np.abs(moved[m:h - m, m:w - m] - grey[m:h - m, m:w - m]).mean())
+        else:
+            change = float(np.abs(moved - grey).mean())
+        return np.array([sx, sy]) / s, change
+
+    @staticmethod
+    def _moved(sal: np.ndarray, d: np.ndarray) -> np.ndarray:
+        if not np.any(d):
+            return sal
+        h, w = sal.shape
+        return cv2.warpAffine(sal, np.float32([[1, 0, d[0]], [0, 1, d[1]]]), (w, h), flags=cv2.INTER_LINEAR,
+                              borderMode=cv2.BORDER_REPLICATE)
+
+    def _saliency_map(self, work: np.ndarray, d_work: np.ndarray, change: float, stats: dict) -> np.ndarray | None:
+        cfg = self.config
+        if self.saliency is None:
+            return None
+        if (self._sal is not None and self._sal.shape == work.shape[:2] and change < cfg.saliency_reuse
+                and self._sal_age + 1 < cfg.saliency_every):
+            self._sal = self._moved(self._sal, d_work)
+            self._sal_age += 1
+            stats["saliency"] = "reused"
+            return self._sal
+        if int(work.max()) - int(work.min()) < 4:  # the detector gives up on a uniform frame
+            return None
+        self._sal = np.clip(np.asarray(self.saliency(work), dtype=np.float32), 0.0, 1.0)
+        if self._sal.shape != work.shape[:2]:
+            self._sal = cv2.resize(self._sal, (work.shape[1], work.shape[0]), interpolation=cv2.INTER_LINEAR)
+        self._sal_age = 0
+        stats["saliency"] = "computed"
+        return self._sal
+
+    def _faces_now(self, img: np.ndarray, d: np.ndarray, stats: dict) -> np.ndarray:
+        cfg = self.config
+        if not self._own_faces or cfg.face_every == 0:
+            return np.zeros((0, 4))
+        if self._face_age % cfg.face_every == 0:
+            gray = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
+            fg, fs = _resize_long(gray, self.detector.config.face_side)
+            self._faces = detect_faces(fg) / fs
+            stats["faces"] = "computed"
+        else:
+            self._faces = self._faces + np.tile(d, 2)
+            stats["faces"] = "reused"
+        self._face_age += 1
+        return self._faces
+
+    def _choose(self, raw: CropResult, W: float) -> CropWindow:
+        """The framing to show: the last one, unless another wins by the hysteresis."""
+        cands = [(raw.window, raw.energy)] + [(c.window, c.energy) for c in raw.alternatives]
+        if self._shown is None:
+            self._region += 1
+            return raw.window
+        ious = [w.iou(self._shown) for w, _ in cands]
+        if ious[0] >= self.config.match_iou:  # the best is the shown framing, moved
+            return raw.window
+        k = int(np.argmax(ious))
+        if ious[k] >= self.config.match_iou and raw.energy >= (1.0 - self.config.hysteresis) * cands[k][1]:
+            return cands[k][0]  # the shown framing holds: the best does not win by the margin
+        self._region += 1
+        return raw.window
+
+    # -- the frame -----------------------------------------------------------------------
+    def update(self, frame: np.ndarray) -> FrameResult:
+        """Process the next frame of the stream.
+
+        Parameters
+        ----------
+        frame : ndarray
+            (H, W, 3) BGR, grey or BGRA; uint8, uint16 or float in [0, 1].
+
+        Returns
+        -------
+        result : FrameResult
+
+        Raises
+        ------
+        ValueError
+            On a malformed frame (wrong shape or dtype, NaN or infinite values).
+        """
+        t_all = time.perf_counter()
+        cfg = self.config
+        img = as_bgr8(frame)
+        H, W = img.shape[:2]
+        timings = dict.fromkeys(_STAGES, 0.0)
+        stats: dict = {}
+
+        grey, hist, ts = self._thumbnail(img)
+        reset = None
+        if self._size is not None and self._size != (W, H):
+            self._clear()
+            reset = "frame size changed"
+        elif self._hist is not None:
+            dist = float(cv2.compareHist(self._hist, hist, cv2.HISTCMP_BHATTACHARYYA))
+            stats["scene_distance"] = dist
+            if dist > cfg.scene_cut:
+                self._clear()
+                reset = "scene cut"
+        if self._pending_reset is not None:
+            reset = reset or self._pending_reset
+            self._pending_reset = None
+        if self._thumb is not None:
+            d, change = self._motion(grey, ts)
+        else:
+            d, change = np.zeros(2), math.inf
+        self._size, self._thumb, self._hist = (W, H), grey, hist
+        stats["motion_px"] = (float(d[0]), float(d[1]))
+        stats["change"] = change
+        self._tracks.shift(d)
+        self._filter.shift(np.array([d[0], d[1], 0.0]) / W)
+        if self._shown is not None:
+            s = self._shown
+            self._shown = CropWindow(s.x + d[0], s.y + d[1], s.w, s.h)
+
+        # elements: carried with the camera, or detected
+        det_cfg = getattr(self.detector, "config", None)
+        if (self._elements is not None and change < cfg.detect_reuse and self._el_age + 1 < cfg.detect_every):
+            elements = _shift_elements(self._elements, d)
+            self._el_age += 1
+            stats["elements"] = "reused"
+            if self._sal is not None:
+                self._sal_age += 1  # moved lazily, when it is used again
+                self._sal_pending = self._sal_pending + d * self._sal_scale
+        else:
+            max_side = det_cfg.max_side if det_cfg is not None else 1024
+            work, ws = _resize_long(img, max_side)
+            t0 = time.perf_counter()
+            self._sal_scale = ws
+            sal = self._saliency_map(work, self._sal_pending + d * ws, change, stats)
+            self._sal_pending = np.zeros(2)
+            timings["saliency"] = (time.perf_counter() - t0) * 1e3
+            det = self.detector.detect(img, saliency_map=sal) if sal is not None else self.detector.detect(img)
+            if sal is None and self.saliency is not None:
+                self._sal = None
+            for k in ("objects", "faces", "lines"):
+                timings[k] = float(det.timings_ms.get(k, 0.0))
+            elements = det.elements
+            self._el_age = 0
+            stats["elements"] = "computed"
+            if det.saliency is not None and det.saliency.shape == work.shape[:2] and self.saliency is None:
+                self._sal = det.saliency
+        t0 = time.perf_counter()
+        faces = self._faces_now(img, d, stats)
+        if len(faces):
+            raw_objs = [o for o in elements.objects if not (o.extra.get("face") and o.shape == "bbox")]
+            base = Elements(W, H, objects=tuple(raw_objs), lines=elements.lines, min_scale=elements.min_scale)
+            max_obj = det_cfg.max_objects if det_cfg is not None else 4
+            elements = _merge_faces(base, faces, max_obj)
+        timings["faces"] += (time.perf_counter() - t0) * 1e3
+        elements = self._tracks.assign(elements)
+        self._elements = elements
+
+        t0 = time.perf_counter()
+        raw = self.crop_solver.update(elements)
+        timings["crop"] = (time.perf_counter() - t0) * 1e3
+
+        t0 = time.perf_counter()
+        target = self._choose(raw, W)
+        self._shown = target
+        R = raw.window.h / raw.window.w
+        w_min = min(raw.window.w, *(c.window.w for c in raw.alternatives)) if raw.alternatives else raw.window.w
+        smoothed = self._filter(_window_array(target, W))
+        crop = _clamp_window(smoothed, W, H, R, min(w_min, 0.5 * W))
+        hint = camera_hint(crop, elements, config=cfg)
+        timings["filter"] = (time.perf_counter() - t0) * 1e3
+
+        image = None
+        if cfg.mode == "recompose":
+            image = self._recompose(img, elements, crop, timings, stats)
+        index = self._index
+        self._index += 1
+        timings["total"] = (time.perf_counter() - t_all) * 1e3
+        return FrameResult(index, elements, crop, raw, self._region, hint, image, reset, timings, stats)
+
+    # -- 'recompose' mode --------------------------------------------------------------
+    @staticmethod
+    def _signature(el_s: Elements) -> dict:
+        sig = {}
+        for o in el_s.objects:
+            sig[("o", o.extra.get("id"))] = np.asarray(o.bbox, float)
+        for ln in el_s.lines:
+            sig[("l", ln.extra.get("id"))] = np.concatenate([ln.p0, ln.p1]).astype(float)
+        return sig
+
+    def _recompose(self, img, elements, win: CropWindow, timings, stats) -> np.ndarray:
+        cfg = self.config
+        H, W = img.shape[:2]
+        size_s = _source_size((W, H), win)
+        size_u = output_size(size_s, width_scale=cfg.width_scale, size_wh=cfg.out_size_wh)
+        t0 = time.perf_counter()
+        el_s = elements_in_window(elements, win, size_s)
+        sig = self._signature(el_s)
+        reuse = False
+        if self._warp is not None and cfg.warp_reuse > 0:
+            last, last_sig, last_size = self._warp
+            reuse = (last_size == (size_s, size_u) and last_sig.keys() == sig.keys()
+                     and all(np.abs(sig[k] - last_sig[k]).max() <= cfg.warp_reuse for k in sig))
+        if reuse:
+            result = self._warp[0]
+            stats["warp"] = "reused"
+        else:
+            x0, y0 = int(np.floor(win.x)), int(np.floor(win.y))
+            x1, y1 = int(np.ceil(win.x + win.w)), int(np.ceil(win.y + win.h))
+            s_img = cv2.resize(img[y0:y1, x0:x1], size_s, interpolation=cv2.INTER_AREA)
+            sal_s = None
+            if self._sal is not None:
+                self._sal = sal = self._moved(self._sal, self._sal_pending)
+                self._sal_pending = np.zeros(2)
+                sh, sw = sal.shape
+                kx, ky = sw / W, sh / H
+                sal_s = sal[int(y0 * ky):max(int(y0 * ky) + 1, int(np.ceil(y1 * ky))),
+                            int(x0 * kx):max(int(x0 * kx) + 1, int(np.ceil(x1 * kx)))]
+            result = self.warp_solver.update(el_s, size_u, gray=cv2.cvtColor(s_img, cv2.COLOR_BGR2GRAY),
+                                             saliency=sal_s)
+            self._warp = (result, sig, (size_s, size_u))
+            stats["warp"] = "computed"
+        timings["warp"] = (time.perf_counter() - t0) * 1e3
+        t0 = time.perf_counter()
+        out = self.renderer.render(img, result.source_vertices, result.target_vertices, result.triangles, size_u,
+                                   window=win, source_size_wh=size_s)
+        timings["render"] = (time.perf_counter() - t0) * 1e3
+        return out
+
