@@ -15,7 +15,6 @@ orderings instead.
 
 from __future__ import annotations
 
-import cv2
 import numpy as np
 import pytest
 import scipy.sparse as sp

@@ -674,70 +674,38 @@ class WarpSolver:
         return float(beta)
 
     @staticmethod
-    def _conflicts(el, mesh, obj_anchor, line_targets, W_S, H_S, W_U, H_U, self_gap_rule=False):
+    def _conflicts(el, mesh, obj_anchor, line_targets, W_S, H_S, W_U, H_U):
         """Pairs of elements whose pushes could cross (eq. 14), with the axes to keep.
 
         The paper calls two elements conflicted when they share a target (two objects on
         one power point, two lines on one power line) or when a line runs through an
-        object. Beyond those, any two elements that lie apart along an axis and whose
-        own pushes (each straight to its target) would close more than half of the gap
-        between them are held together along that axis: that is where the mesh between
-        them would otherwise be squashed flat (``self_gap_rule``; off by default: it
-        holds so much together that elements hardly travel).
+        object. (Also holding together elements whose pushes would close the gap between
+        them was tried: it held so much that elements hardly travelled; the fold-over
+        repairs handle those meshes instead.)
         """
-        sx, sy = W_U / W_S, H_U / H_S
         diag = math.hypot(W_U, H_U)
         normal = {"h": (0.0, 1.0), "v": (1.0, 0.0), "d+": (H_U / diag, -W_U / diag), "d-": (H_U / diag, W_U / diag)}
-        items = []  # (anchor, extent along x, extent along y, push in output px, target key, kind)
+        items = []  # (anchor, target, kind)
         for k, o in enumerate(el.objects):
-            a = _nearest_third(o.centroid[0], W_S)
-            b = _nearest_third(o.centroid[1], H_S)
-            push = np.array([a * W_U - o.centroid[0] * sx, b * H_U - o.centroid[1] * sy])
-            x0, y0, x1, y1 = o.bbox
-            items.append(((obj_anchor[0][k], obj_anchor[1][k], np.array(o.centroid)),
-                          (x0 * sx, x1 * sx), (y0 * sy, y1 * sy), push, ("o", a, b), "o"))
+            target = ("o", _nearest_third(o.centroid[0], W_S), _nearest_third(o.centroid[1], H_S))
+            items.append(((obj_anchor[0][k], obj_anchor[1][k], np.array(o.centroid)), target, "o"))
         if el.lines:
-            mids = np.array([ln.midpoint for ln in el.lines])
-            lv, lb = _element_anchor(mesh, mids)
+            lv, lb = _element_anchor(mesh, np.array([ln.midpoint for ln in el.lines]))
         for i, ln in enumerate(el.lines):
-            kind, frac = line_targets[i]
-            m = np.array(ln.midpoint) * [sx, sy]
-            if kind == "h":
-                push = np.array([0.0, frac * H_U - m[1]])
-            elif kind == "v":
-                push = np.array([frac * W_U - m[0], 0.0])
-            else:
-                n = np.array(normal[kind])
-                off = n @ m - (0.0 if kind == "d+" else W_U * H_U / diag)
-                push = -off * n
-            xs = sorted((ln.p0[0] * sx, ln.p1[0] * sx))
-            ys = sorted((ln.p0[1] * sy, ln.p1[1] * sy))
-            items.append(((lv[i], lb[i], np.array(ln.midpoint)), tuple(xs), tuple(ys), push, (kind, frac), kind))
-
+            items.append(((lv[i], lb[i], np.array(ln.midpoint)), line_targets[i], line_targets[i][0]))
         out = []
+        n_obj = len(el.objects)
         for i in range(len(items)):
             for j in range(i + 1, len(items)):
-                ai, xi, yi, pi, ti, ki = items[i]
-                aj, xj, yj, pj, tj, kj = items[j]
+                (ai, ti, ki), (aj, tj, kj) = items[i], items[j]
                 axes = []
-                if ti == tj:  # the paper's case: one target for both
+                if ti == tj:  # one target for both
                     axes = [(1.0, 0.0), (0.0, 1.0)] if ki == "o" else [normal[ki]]
-                elif "o" in (ki, kj) and ki != kj:
-                    o_i = i if ki == "o" else j
-                    l_i = j if o_i == i else i
-                    ln = el.lines[l_i - len(el.objects)]
+                elif (ki == "o") != (kj == "o"):  # an object and a line through it
+                    o_i, l_i = (i, j) if ki == "o" else (j, i)
+                    ln = el.lines[l_i - n_obj]
                     if _segment_hits_box(ln.p0, ln.p1, el.objects[o_i].bbox):
-                        axes = [normal[items[l_i][5]]]
-                if not axes and self_gap_rule:
-                    for axis, (ei, ej) in enumerate(((xi, xj), (yi, yj))):
-                        if ei[1] <= ej[0]:
-                            gap, closing = ej[0] - ei[1], pi[axis] - pj[axis]
-                        elif ej[1] <= ei[0]:
-                            gap, closing = ei[0] - ej[1], pj[axis] - pi[axis]
-                        else:
-                            continue
-                        if closing > 0.5 * gap:
-                            axes.append((1.0, 0.0) if axis == 0 else (0.0, 1.0))
+                        axes = [normal[items[l_i][2]]]
                 if axes:
                     out.append((ai, aj, axes))
         return out
