@@ -11,7 +11,7 @@ import numpy as np
 
 from engine import CropResult, CropWindow, Elements, LineKind
 
-__all__ = ["draw_crop_overlay", "draw_mesh", "blank_canvas"]
+__all__ = ["draw_crop_overlay", "draw_hint_overlay", "draw_mesh", "blank_canvas"]
 
 # BGR
 _CROP = (60, 220, 60)
@@ -143,4 +143,52 @@ def draw_mesh(image: np.ndarray, vertices: np.ndarray, triangles: np.ndarray, *,
     if thirds:
         H, W = img.shape[:2]
         _thirds(img, CropWindow(0, 0, W - 1, H - 1), (60, 220, 60), 1)
+    return img
+
+
+def draw_hint_overlay(frame: np.ndarray, result, *, elements: bool = True) -> np.ndarray:
+    """The viewfinder overlay of one streamed frame: the proposed crop with its thirds
+    grid, an arrow from the frame centre toward where the camera should point, a level
+    line when the horizon is tilted, and the hint's text.
+
+    Parameters
+    ----------
+    frame : ndarray of shape (H, W, 3), uint8
+    result : engine.stream.FrameResult
+        Anything with ``crop`` (a CropWindow), ``hint`` (pan, zoom, tilt_deg, text) and
+        ``elements``.
+    """
+    img = frame.copy()
+    H, W = img.shape[:2]
+    t = max(1, round(min(W, H) / 300))
+    scale = max(0.45, min(W, H) / 800)
+    win = result.crop
+    x0, y0, x1, y1 = (int(round(v)) for v in win.xyxy)
+    shade = img.copy()
+    mask = np.ones((H, W), bool)
+    mask[max(0, y0):max(0, y1), max(0, x0):max(0, x1)] = False
+    shade[mask] = (shade[mask] * 0.55).astype(np.uint8)
+    img = shade
+    if elements and getattr(result, "elements", None) is not None:
+        for o in result.elements.objects:
+            bx0, by0, bx1, by1 = (int(round(v)) for v in o.bbox)
+            cv2.rectangle(img, (bx0, by0), (bx1, by1), _OBJECT, 1, cv2.LINE_AA)
+        for ln in result.elements.lines:
+            cv2.line(img, tuple(int(round(v)) for v in ln.p0), tuple(int(round(v)) for v in ln.p1), _LINE[ln.kind],
+                     1, cv2.LINE_AA)
+    _thirds(img, win, (230, 230, 230), max(1, t - 1))
+    cv2.rectangle(img, (x0, y0), (x1 - 1, y1 - 1), _CROP, t + 1, cv2.LINE_AA)
+    hint = result.hint
+    cx, cy = W / 2.0, H / 2.0
+    dx, dy = hint.pan[0] * W, hint.pan[1] * H
+    if np.hypot(dx, dy) > 0.01 * W:
+        cv2.arrowedLine(img, (int(cx), int(cy)), (int(cx + dx), int(cy + dy)), (0, 220, 255), t + 1, cv2.LINE_AA,
+                        tipLength=0.2)
+    if hint.tilt_deg is not None and abs(hint.tilt_deg) >= 1.0:
+        a = np.radians(-hint.tilt_deg)
+        L = 0.3 * W
+        p0 = (int(cx - L * np.cos(a)), int(cy - L * np.sin(a)))
+        p1 = (int(cx + L * np.cos(a)), int(cy + L * np.sin(a)))
+        cv2.line(img, p0, p1, (255, 255, 0), t, cv2.LINE_AA)
+    _label(img, hint.text, (int(10 * scale), H - int(14 * scale)), (255, 255, 255), scale)
     return img
