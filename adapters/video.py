@@ -260,8 +260,13 @@ def _reason(e: OSError) -> str:
 
 def _temp_beside(p: Path, kind: str) -> str:
     """Make the folder if need be and a hidden temporary file in it; fail with one line."""
+    if p.is_dir():
+        raise OutputError(f"{p}: is a directory, expected a file name")
     try:
         p.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise OutputError(f"{p}: cannot write {kind} here: cannot make the folder ({_reason(e)})") from None
+    try:
         fd, tmp = tempfile.mkstemp(prefix=f".{p.stem}.", suffix=f".part{p.suffix}", dir=p.parent)
     except OSError as e:
         raise OutputError(f"{p}: cannot write {kind} here ({_reason(e)})") from None

@@ -1,0 +1,506 @@
+"""Video files, sinks, the camera and the newest-frame hand-over (adapters.video, adapters.camera)."""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import threading
+import time
+from contextlib import nullcontext
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from adapters.camera import CameraError, CameraStream, LatestFrame, iter_camera
+from adapters.files import InputError
+from adapters.video import (
+    NO_AUDIO_MESSAGE,
+    JsonlSink,
+    OutputError,
+    Progress,
+    VideoSink,
+    probe_video,
+    read_frames,
+    track,
+)
+
+REPO = Path(__file__).resolve().parents[1]
+CLIPS = REPO / "sample_frames" / "clips"
+
+
+def make_frames(n: int, size_wh=(96, 64)) -> list[np.ndarray]:
+    """A gradient with a bright square moving across, plus a little seeded noise."""
+    w, h = size_wh
+    rng = np.random.RandomState(2376609660)
+    ramp = np.linspace(30, 200, w, dtype=np.float32)[None, :, None]
+    frames = []
+    for i in range(n):
+        f = np.broadcast_to(ramp, (h, w, 3)).copy()
+        f[:, :, 1] = 255 - f[:, :, 1]
+        x = 4 + (i * 5) % (w - 24)
+        f[20:40, x:x + 20] = (250, 250, 40)
+        f += rng.normal(0, 2, f.shape).astype(np.float32)
+        frames.append(np.clip(f, 0, 255).astype(np.uint8))
+    return frames
+
+
+def write_video(path: Path, frames, fps=15.0) -> VideoSink:
+    with VideoSink(path, fps=fps) as sink:
+        for f in frames:
+            sink.write(f)
+    return sink
+
+
+def leftovers(folder: Path) -> list[str]:
+    return sorted(p.name for p in folder.iterdir())
+
+
+# ----------------------------------------------------------------------------------
+# round trip
+# ----------------------------------------------------------------------------------
+@pytest.mark.parametrize("suffix, codec", [(".avi", "MJPG"), (".mp4", "FMP4")])
+def test_round_trip(tmp_path, suffix, codec):
+    frames = make_frames(20)
+    out = tmp_path / f"clip{suffix}"
+    sink = write_video(out, frames)
+    assert sink.frames_written == 20 and sink.resized == 0 and sink.size_wh == (96, 64)
+    assert leftovers(tmp_path) == [out.name]  # the temporary file was renamed, not copied
+
+    info = probe_video(out)
+    assert (info.width, info.height, info.frame_count, info.codec) == (96, 64, 20, codec)
+    assert info.fps == pytest.approx(15.0)
+
+    reader = read_frames(out)
+    got = list(reader)
+    assert [i for i, _ in got] == list(range(20))
+    assert not reader.truncated and reader.frames_read == 20
+    for (_, back), sent in zip(got, frames):
+        assert back.shape == (64, 96, 3) and back.dtype == np.uint8
+        # lossy codecs: close, not equal
+        assert np.abs(back.astype(int) - sent.astype(int)).mean() < 6
+
+
+def test_round_trip_content_is_checked(tmp_path):
+    """The tolerance above is tight enough to tell frames apart (the check can fail)."""
+    frames = make_frames(6)
+    out = tmp_path / "clip.avi"
+    write_video(out, frames)
+    back = [f for _, f in read_frames(out)]
+    assert np.abs(back[0].astype(int) - frames[3].astype(int)).mean() > 6
+
+
+def test_max_frames(tmp_path):
+    out = tmp_path / "clip.avi"
+    write_video(out, make_frames(10))
+    reader = read_frames(out, max_frames=4)
+    assert len(list(reader)) == 4
+    assert not reader.truncated
+
+
+def test_sink_resizes_frames_of_another_size(tmp_path):
+    out = tmp_path / "mixed.avi"
+    frames = make_frames(3, (96, 64)) + make_frames(2, (120, 80)) + make_frames(1, (96, 64))
+    sink = write_video(out, frames)
+    assert sink.resized == 2 and sink.frames_written == 6
+    sizes = {f.shape for _, f in read_frames(out)}
+    assert sizes == {(64, 96, 3)}
+
+
+def test_sink_odd_size_and_grey(tmp_path):
+    out = tmp_path / "odd.avi"
+    with VideoSink(out, fps=10) as sink:
+        sink.write(np.full((49, 65), 128, np.uint8))  # grey, odd: written 64 x 48
+        sink.write(np.full((49, 65, 3), 128, np.uint8))
+    assert sink.size_wh == (64, 48) and sink.resized == 0
+    frames = [f for _, f in read_frames(out)]
+    assert len(frames) == 2 and frames[0].shape == (48, 64, 3)
+    assert abs(frames[0].mean() - 128) < 3
+
+
+@pytest.mark.parametrize("frame, expectation", [
+    (np.zeros((48, 64, 3), np.uint8), nullcontext()),
+    (np.zeros((48, 64, 3), np.float32), pytest.raises(ValueError, match="uint8")),
+    (np.zeros((48, 64, 5), np.uint8), pytest.raises(ValueError, match=r"\(H, W, 3\)")),
+])
+def test_sink_checks_frames(tmp_path, frame, expectation):
+    with VideoSink(tmp_path / "x.avi") as sink:
+        with expectation:
+            sink.write(frame)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"path": "out.gif"}, "must end in"),
+    ({"path": "out.avi", "fps": 0}, "fps"),
+    ({"path": "out.avi", "fps": float("nan")}, "fps"),
+    ({"path": "out.avi", "size_wh": (1, 1)}, "size_wh"),
+    ({"path": "out.avi", "fourcc": "MJPEG"}, "fourcc"),
+])
+def test_sink_rejects_bad_arguments(tmp_path, kwargs, match):
+    kwargs = dict(kwargs, path=tmp_path / kwargs["path"])
+    with pytest.raises(ValueError, match=match):
+        VideoSink(**kwargs)
+    assert leftovers(tmp_path) == []
+
+
+def test_sink_with_no_frame_leaves_no_file(tmp_path):
+    with VideoSink(tmp_path / "empty.avi") as sink:
+        pass
+    assert sink.frames_written == 0 and leftovers(tmp_path) == []
+
+
+# ----------------------------------------------------------------------------------
+# bad and truncated input
+# ----------------------------------------------------------------------------------
+def test_truncated_avi_stops_early_and_says_so(tmp_path):
+    out = tmp_path / "clip.avi"
+    write_video(out, make_frames(30))
+    data = out.read_bytes()
+    cut = tmp_path / "cut.avi"
+    cut.write_bytes(data[: len(data) // 2])
+
+    reader = read_frames(cut)
+    got = list(reader)  # no exception
+    assert 0 < reader.frames_read < 30 and len(got) == reader.frames_read
+    assert reader.truncated
+    assert f"of 30 frames" in reader.reason and "\n" not in reader.reason
+    assert all(f.shape == (64, 96, 3) for _, f in got)
+
+
+def test_truncated_mp4_is_bad_input(tmp_path):
+    """An MP4 keeps its index at the end: half a file cannot be opened at all."""
+    out = tmp_path / "clip.mp4"
+    write_video(out, make_frames(10))
+    data = out.read_bytes()
+    out.write_bytes(data[: len(data) // 2])
+    with pytest.raises(InputError, match="cannot be opened as a video"):
+        read_frames(out)
+
+
+@pytest.mark.parametrize("make, match", [
+    (lambda p: None, "no such file"),
+    (lambda p: p.write_bytes(b""), "empty"),
+    (lambda p: p.write_text("this is not a video\n" * 50), "cannot be opened as a video"),
+    (lambda p: p.write_bytes(np.random.RandomState(7).bytes(5000)), "cannot be opened as a video"),
+    (lambda p: p.mkdir(), "directory"),
+])
+@pytest.mark.parametrize("opener", [read_frames, probe_video])
+def test_bad_video_is_input_error(tmp_path, make, match, opener):
+    p = tmp_path / "input.avi"
+    make(p)
+    with pytest.raises(InputError, match=match) as info:
+        opener(p)
+    msg = str(info.value)
+    assert "\n" not in msg and msg.startswith(str(p))
+
+
+def test_picture_is_not_a_video():
+    with pytest.raises(InputError, match="picture"):
+        read_frames(REPO / "sample_frames" / "coffee.png")
+
+
+# ----------------------------------------------------------------------------------
+# unwritable output and atomic close
+# ----------------------------------------------------------------------------------
+def _under_a_file(tmp_path):
+    (tmp_path / "plain").write_text("x")
+    return tmp_path / "plain" / "out"
+
+
+def _read_only_dir(tmp_path):
+    d = tmp_path / "ro"
+    d.mkdir()
+    d.chmod(0o555)
+    return d / "out"
+
+
+@pytest.mark.parametrize("sink_cls, suffix", [(VideoSink, ".avi"), (JsonlSink, ".jsonl")])
+@pytest.mark.parametrize("where", [
+    _under_a_file,
+    pytest.param(_read_only_dir, marks=pytest.mark.skipif(
+        hasattr(os, "geteuid") and os.geteuid() == 0, reason="root writes into read-only folders")),
+    lambda tmp_path: tmp_path / "is_a_dir",
+])
+def test_unwritable_output_fails_at_open(tmp_path, sink_cls, suffix, where):
+    target = where(tmp_path)
+    if target.name == "is_a_dir":
+        target = target.with_suffix(suffix)
+        target.mkdir()
+    else:
+        target = target.with_suffix(suffix)
+    before = sorted(p.name for p in tmp_path.rglob("*"))
+    with pytest.raises(OutputError) as info:
+        with sink_cls(target):
+            pytest.fail("the with block must not run")
+    assert isinstance(info.value, OSError)
+    msg = str(info.value)
+    assert "\n" not in msg and str(target) in msg
+    assert sorted(p.name for p in tmp_path.rglob("*")) == before
+
+
+def test_unmakeable_folder_fails_at_open():
+    if not Path("/proc/self").is_dir():
+        pytest.skip("no /proc")
+    with pytest.raises(OutputError, match="cannot make the folder"):
+        with VideoSink("/proc/recompose-test/out.avi"):
+            pass
+
+
+def test_exception_in_video_sink_leaves_no_file(tmp_path):
+    out = tmp_path / "clip.avi"
+    with pytest.raises(RuntimeError, match="boom"):
+        with VideoSink(out, fps=15) as sink:
+            for f in make_frames(5):
+                sink.write(f)
+            assert len(leftovers(tmp_path)) == 1  # the hidden temporary file
+            assert not out.exists()
+            raise RuntimeError("boom")
+    assert leftovers(tmp_path) == []
+
+
+def test_exception_keeps_the_previous_output(tmp_path):
+    out = tmp_path / "clip.avi"
+    write_video(out, make_frames(4))
+    before = out.read_bytes()
+    with pytest.raises(KeyboardInterrupt):
+        with VideoSink(out) as sink:
+            sink.write(make_frames(1)[0])
+            raise KeyboardInterrupt
+    assert out.read_bytes() == before and leftovers(tmp_path) == [out.name]
+
+
+def test_jsonl_sink_writes_atomically(tmp_path):
+    out = tmp_path / "frames.jsonl"
+    with JsonlSink(out) as sink:
+        sink.write({"frame": 0, "score": 0.5})
+        sink.write({"frame": 1, "score": float("nan")})  # strict JSON: null
+        assert not out.exists()
+    assert sink.lines_written == 2
+    lines = out.read_text().splitlines()
+    assert [json.loads(ln) for ln in lines] == [{"frame": 0, "score": 0.5}, {"frame": 1, "score": None}]
+    assert leftovers(tmp_path) == [out.name]
+
+
+def test_jsonl_sink_exception_leaves_no_file(tmp_path):
+    out = tmp_path / "frames.jsonl"
+    with pytest.raises(ValueError, match="boom"):
+        with JsonlSink(out) as sink:
+            sink.write({"frame": 0})
+            raise ValueError("boom")
+    assert leftovers(tmp_path) == []
+
+
+def test_jsonl_sink_empty_run_makes_an_empty_file(tmp_path):
+    out = tmp_path / "none.jsonl"
+    with JsonlSink(out):
+        pass
+    assert out.read_text() == "" and leftovers(tmp_path) == [out.name]
+
+
+def test_jsonl_sink_stdout(capsys, tmp_path):
+    with JsonlSink("-") as sink:
+        sink.write({"frame": 3})
+    assert capsys.readouterr().out == '{"frame": 3}\n'
+    assert leftovers(tmp_path) == []
+
+
+# ----------------------------------------------------------------------------------
+# camera
+# ----------------------------------------------------------------------------------
+def test_no_camera_is_a_clear_error():
+    with pytest.raises(CameraError, match=r"^no camera 99\b") as info:
+        iter_camera(99)
+    assert isinstance(info.value, InputError) and "\n" not in str(info.value)
+
+
+class FakeCapture:
+    """A camera that sends ``n_good`` frames, then fails ``n_bad`` reads, then maybe more."""
+
+    def __init__(self, pattern: str) -> None:
+        self.pattern = list(pattern)  # "g" a frame, "x" a failed read
+        self.released = False
+
+    def isOpened(self):
+        return not self.released
+
+    def read(self):
+        if self.pattern and self.pattern.pop(0) == "g":
+            return True, np.zeros((4, 6, 3), np.uint8)
+        return False, None
+
+    def release(self):
+        self.released = True
+
+
+@pytest.mark.parametrize("pattern, n_frames, lost", [
+    ("ggg", 3, True),            # unplugged after 3 frames
+    ("ggxgg", 4, True),          # one dropped read is not the end
+    ("g" + "x" * 5 + "g", 1, True),  # five failures in a row are
+])
+def test_camera_that_disappears_ends_the_stream(pattern, n_frames, lost):
+    cap = FakeCapture(pattern)
+    stream = CameraStream(cap, max_failures=5)
+    frames = list(stream)
+    assert len(frames) == n_frames and stream.frames_read == n_frames
+    assert stream.lost is lost and "stopped sending frames" in stream.reason
+    assert cap.released
+
+
+def test_closed_capture_is_no_camera():
+    cap = FakeCapture("g")
+    cap.released = True
+    with pytest.raises(CameraError, match="no camera"):
+        CameraStream(cap)
+
+
+# ----------------------------------------------------------------------------------
+# LatestFrame: the newest frame wins
+# ----------------------------------------------------------------------------------
+def fast_producer(n: int, period_s: float = 0.0005):
+    for i in range(n):
+        time.sleep(period_s)
+        yield i, np.full((2, 2, 3), i % 256, np.uint8)
+
+
+@pytest.mark.parametrize("maxsize", [1, 2])
+def test_latest_frame_drops_stale_frames(maxsize):
+    got = []
+    with LatestFrame(fast_producer(150), maxsize=maxsize) as latest:
+        for index, frame in latest:
+            got.append(index)
+            time.sleep(0.01)  # a slow consumer: ~20x slower than the camera
+    assert latest.received == 150
+    assert latest.dropped > 50
+    assert len(got) + latest.dropped == latest.received
+    assert got == sorted(set(got))  # in order, none twice
+    assert got[-1] == 149  # the newest frame is never the one dropped
+
+
+def test_latest_frame_fast_consumer_drops_nothing():
+    with LatestFrame(fast_producer(20, period_s=0.005)) as latest:
+        got = [i for i, _ in latest]
+    assert got == list(range(20)) and latest.dropped == 0
+
+
+def test_latest_frame_hands_over_producer_errors():
+    def broken():
+        yield 0
+        raise OSError("camera fell off")
+
+    with LatestFrame(broken()) as latest:
+        with pytest.raises(OSError, match="fell off"):
+            list(latest)
+
+
+def test_latest_frame_close_stops_an_endless_producer():
+    closed = threading.Event()
+
+    def endless():
+        try:
+            i = 0
+            while True:
+                yield i
+                i += 1
+        finally:
+            closed.set()
+
+    latest = LatestFrame(endless()).start()
+    assert latest.get(timeout=2) is not None
+    latest.close()
+    assert closed.wait(2)
+
+
+def test_latest_frame_timeout():
+    def slow():
+        time.sleep(1)
+        yield 0
+
+    with LatestFrame(slow()) as latest:
+        with pytest.raises(TimeoutError):
+            latest.get(timeout=0.05)
+
+
+@pytest.mark.parametrize("maxsize", [0, 3])
+def test_latest_frame_maxsize(maxsize):
+    with pytest.raises(ValueError, match="maxsize"):
+        LatestFrame([], maxsize=maxsize)
+
+
+# ----------------------------------------------------------------------------------
+# progress and sound
+# ----------------------------------------------------------------------------------
+def test_progress_not_a_terminal_is_quiet_for_short_runs():
+    stream = io.StringIO()  # not a TTY, like CI
+    items = list(track(range(50), total=50, desc="clip", stream=stream))
+    assert items == list(range(50)) and stream.getvalue() == ""
+
+
+def test_progress_lines_are_sparse():
+    stream = io.StringIO()
+    with Progress(100, desc="clip", stream=stream, mode="lines", interval=0.0) as bar:
+        for _ in range(3):
+            bar.update()
+    lines = stream.getvalue().splitlines()
+    assert len(lines) == 4 and lines[-1].startswith("clip: 3% 3/100")
+    assert "\r" not in stream.getvalue()
+
+
+def test_progress_bar_on_a_terminal():
+    class Tty(io.StringIO):
+        def isatty(self):
+            return True
+
+    stream = Tty()
+    with Progress(10, desc="clip", stream=stream) as bar:
+        assert bar.mode == "bar"
+        for _ in range(10):
+            bar.update()
+    text = stream.getvalue()
+    assert text.startswith("\r") and text.endswith("\n") and "100% |" in text and "10/10" in text
+
+
+def test_no_audio_message():
+    assert "sound" in NO_AUDIO_MESSAGE and "\n" not in NO_AUDIO_MESSAGE
+
+
+# ----------------------------------------------------------------------------------
+# the sample clip
+# ----------------------------------------------------------------------------------
+def test_sample_clip_matches_its_truth_file():
+    clip, truth_path = CLIPS / "pan.avi", CLIPS / "pan.truth.json"
+    assert clip.stat().st_size < 2_000_000
+    truth = json.loads(truth_path.read_text())
+    windows = np.array([f["window_xywh"] for f in truth["frames"]])
+    assert len(windows) == truth["frame_count"] >= 30
+    assert [f["index"] for f in truth["frames"]] == list(range(len(windows)))
+
+    info = probe_video(clip)
+    assert (info.width, info.height) == tuple(truth["size_wh"])
+    assert info.frame_count == truth["frame_count"] and info.fps == pytest.approx(truth["fps"])
+
+    photo = cv2.imread(str(REPO / "sample_frames" / truth["source"]))
+    ph, pw = photo.shape[:2]
+    assert [pw, ph] == truth["source_size_wh"]
+    x, y, w, h = windows.T
+    assert (x >= 0).all() and (y >= 0).all() and (x + w <= pw).all() and (y + h <= ph).all()
+    assert np.allclose(w / h, info.width / info.height, rtol=1e-3)
+
+    reader = read_frames(clip)
+    frames = [f for _, f in reader]
+    assert len(frames) == truth["frame_count"] and not reader.truncated
+
+    # the truth is the motion: each frame is its window of the photo (MJPG aside),
+    # and not a neighbouring frame's window (the camera moved and shook)
+    def view(win):
+        wx, wy, ww, wh = win
+        sx, sy = ww / info.width, wh / info.height
+        m = np.array([[sx, 0, wx + 0.5 * sx - 0.5], [0, sy, wy + 0.5 * sy - 0.5]])
+        return cv2.warpAffine(photo, m, (info.width, info.height),
+                              flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_REFLECT)
+
+    for i in (0, len(frames) // 2, len(frames) - 1):
+        err_own = np.abs(frames[i].astype(int) - view(windows[i]).astype(int)).mean()
+        err_far = np.abs(frames[i].astype(int) - view(windows[(i + 10) % len(frames)]).astype(int)).mean()
+        assert err_own < 4 < err_far
