@@ -601,13 +601,13 @@ class CropSolver:
         self._qp: osqp.OSQP | None = None
         self._qp_aspect: float | None = None
         self._warm: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
-        self._last_key: tuple | None = None
+        self._last_keys: list[tuple] = []  # regions of the last frame's winner and alternatives
         self.stats: dict[str, int] = {}
 
     def reset(self) -> None:
         """Forget the warm starts and the last winning region."""
         self._warm.clear()
-        self._last_key = None
+        self._last_keys = []
 
     def update(self, elements: Elements, *, config: CropConfig | None = None) -> CropResult:
         """Find the optimal window for one frame's elements.
@@ -643,19 +643,25 @@ class CropSolver:
         stats["feasible"] = len(reg.idx)
         queue = np.argsort(reg.lower, kind="stable").tolist()  # positions f in reg's arrays
         keys = [self._key(reg, f) for f in queue]
-        if self._last_key in keys:  # the last winner first: its energy prunes the most
-            pos = keys.index(self._last_key)
+        # last frame's winner and alternatives first: their energies prune the most
+        front = [k for k in self._last_keys if k in keys]
+        for k in reversed(front):
+            pos = keys.index(k)
             queue.insert(0, queue.pop(pos))
             keys.insert(0, keys.pop(pos))
+        n_front = len(front)
 
         A = _a_dense(sc.aspect)
         found_z, found_e, found_r = [], [], []
         threshold = math.inf
         for pos, (r, key) in enumerate(zip(queue, keys)):
-            # queue[1:] is sorted by bound: once one cannot beat the framings found,
-            # none after it can (queue[0] meets threshold = inf)
+            # queue[n_front:] is sorted by bound: once one cannot beat the framings
+            # found, none after it can
             if reg.lower[r] >= threshold * (1 + 1e-12):
-                stats["pruned"] = len(queue) - pos
+                if pos < n_front:
+                    stats["pruned"] += 1
+                    continue
+                stats["pruned"] += len(queue) - pos
                 break
             z = self._nudge(sc, reg, r, self._solve_region(reg, r, key, A, cfg.shortcuts))
             e = float(z @ reg.G[r] @ z + 2.0 * reg.b[r] @ z + reg.k[r])  # region's own
@@ -671,7 +677,7 @@ class CropSolver:
         energy = sum(terms.values())
         ranked = self._distinct(sc, Z, energy, cfg)
         best = ranked[0]
-        self._last_key = keys[queue.index(found_r[best])]
+        self._last_keys = [keys[queue.index(found_r[i])] for i in ranked]
         s2 = sc.scale**2
         alts = tuple(
             CropCandidate(self._window(sc, Z[i]), float(energy[i]) * s2, self._region(reg, found_r[i]),
@@ -699,31 +705,35 @@ class CropSolver:
         i, j, k = reg.idx[f]
         return (reg.x_right[i].tobytes(), reg.y_bottom[j].tobytes(), reg.peak_idx[k].tobytes())
 
-    def _distinct(self, sc: _Scene, Z: np.ndarray, energy: np.ndarray, cfg: CropConfig) -> list[int]:
-        """Indices of the optima by rising energy, dropping any that repeats a better framing."""
-        order = np.argsort(energy, kind="stable")
-        x0, y0, w = Z[:, 0], Z[:, 1], Z[:, 2]
-        h = sc.aspect * w
+    @staticmethod
+    def _distinct(sc: _Scene, Z, energy, cfg: CropConfig) -> list[int]:
+        """Indices of the optima by rising energy, dropping any that repeats a better
+        framing (IoU ≥ ``distinct_iou``); at most ``top_k + 1``. Plain Python: the
+        lists are a handful long, where numpy's per-call cost dominates."""
+        R = sc.aspect
+        boxes = [(float(z[0]), float(z[1]), float(z[2]), R * float(z[2])) for z in Z]
         keep: list[int] = []
-        for i in order:
-            if keep:
-                kk = np.array(keep)
-                ix = np.clip(np.minimum(x0[i] + w[i], x0[kk] + w[kk]) - np.maximum(x0[i], x0[kk]), 0, None)
-                iy = np.clip(np.minimum(y0[i] + h[i], y0[kk] + h[kk]) - np.maximum(y0[i], y0[kk]), 0, None)
-                inter = ix * iy
-                iou = inter / (w[i] * h[i] + w[kk] * h[kk] - inter)
-                if np.any(iou >= cfg.distinct_iou):
-                    continue
-            keep.append(int(i))
-            if len(keep) > cfg.top_k:
-                break
+        for i in sorted(range(len(boxes)), key=lambda k: energy[k]):
+            x, y, w, h = boxes[i]
+            for j in keep:
+                xj, yj, wj, hj = boxes[j]
+                ix = min(x + w, xj + wj) - max(x, xj)
+                iy = min(y + h, yj + hj) - max(y, yj)
+                if ix > 0 and iy > 0:
+                    inter = ix * iy
+                    if inter >= cfg.distinct_iou * (w * h + wj * hj - inter):
+                        break
+            else:
+                keep.append(i)
+                if len(keep) > cfg.top_k:
+                    break
         return keep
 
     def _threshold(self, sc: _Scene, found_z, found_e, cfg: CropConfig) -> float:
         """Energy of the (top_k + 1)-th distinct framing found: nothing above it matters."""
         if cfg.top_k == 0:
             return min(found_e)
-        keep = self._distinct(sc, np.array(found_z), np.array(found_e), cfg)
+        keep = self._distinct(sc, found_z, found_e, cfg)
         return found_e[keep[cfg.top_k]] if len(keep) > cfg.top_k else math.inf
 
     def _window(self, sc: _Scene, z: np.ndarray) -> CropWindow:
