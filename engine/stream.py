@@ -87,20 +87,27 @@ class SmoothingConfig:
         How much the cut-off rises with the speed, in Hz per (frame width / s).
     d_cutoff : float
         Cut-off of the speed estimate, in Hz.
+    max_speed : float
+        The filtered window moves (relative to the scene) by at most this many frame
+        widths per second, in each of cx, cy and w: a change of framing is a glide,
+        never a jump. 0 leaves the speed free.
     """
 
     fps: float = 30.0
-    min_cutoff: float = 0.4
-    beta: float = 3.0
+    min_cutoff: float = 0.3
+    beta: float = 1.0
     d_cutoff: float = 1.0
+    max_speed: float = 0.2
 
     def __post_init__(self) -> None:
         for name in ("fps", "min_cutoff", "d_cutoff"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be a positive number, got {v!r}")
-        if not (isinstance(self.beta, (int, float)) and math.isfinite(self.beta) and self.beta >= 0):
-            raise ValueError(f"beta must be a non-negative number, got {self.beta!r}")
+        for name in ("beta", "max_speed"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ValueError(f"{name} must be a non-negative number, got {v!r}")
 
 
 @dataclass(frozen=True)
@@ -148,8 +155,13 @@ class StreamConfig:
     width_scale, out_size_wh : optional
         Output size in ``'recompose'`` mode (see :func:`engine.pipeline.output_size`);
         by default the input's.
+    track_confirm : int
+        Detections a new object or line needs before it counts (at once right after
+        a reset).
+    track_hold : int
+        Detections a lost object or line is still reported, moved with the camera.
     track_memory : int
-        Frames a lost element track is remembered (so that its id comes back).
+        Detections a lost track's id is remembered (so that it comes back).
     pan_deadzone : float
         The hint says nothing about a pan under this fraction of the frame.
     zoom_deadzone : float
@@ -177,7 +189,9 @@ class StreamConfig:
     warp_reuse: float = 3.0
     width_scale: float | None = None
     out_size_wh: tuple[int, int] | None = None
-    track_memory: int = 15
+    track_confirm: int = 2
+    track_hold: int = 2
+    track_memory: int = 6
     pan_deadzone: float = 0.04
     zoom_deadzone: float = 1.08
     tilt_min_deg: float = 1.0
@@ -211,7 +225,8 @@ class StreamConfig:
         number("zoom_deadzone", 1.0, 1e3)
         number("tilt_min_deg", 0.0, 90.0)
         number("horizon_weight", 0.0, 1e3)
-        for name, lo in (("face_every", 0), ("saliency_every", 1), ("detect_every", 1), ("track_memory", 0)):
+        for name, lo in (("face_every", 0), ("saliency_every", 1), ("detect_every", 1),
+                        ("track_confirm", 1), ("track_hold", 0), ("track_memory", 0)):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
                 raise ValueError(f"{name} must be an int >= {lo}, got {v!r}")
@@ -387,7 +402,10 @@ class _OneEuro:
         d = (x - self.x) / te
         self.dx = self.dx + self._alpha(np.full_like(x, self.cfg.d_cutoff), te) * (d - self.dx)
         cutoff = self.cfg.min_cutoff + self.cfg.beta * np.abs(self.dx)
-        self.x = self.x + self._alpha(cutoff, te) * (x - self.x)
+        step = self._alpha(cutoff, te) * (x - self.x)
+        if self.cfg.max_speed > 0:
+            step = np.clip(step, -self.cfg.max_speed * te, self.cfg.max_speed * te)
+        self.x = self.x + step
         return self.x.copy()
 
 
@@ -432,24 +450,29 @@ def _box_iou(a, b) -> float:
 
 
 class _Tracks:
-    """Element identities across frames: greedy matching after the camera motion."""
+    """Element identities across frames, and their persistence.
 
-    def __init__(self, memory: int) -> None:
-        self.memory = memory
+    After the camera motion, detected objects are matched to the tracks by box overlap
+    or centroid distance, lines by angle, offset and midpoint distance (greedy, best
+    pairs first). A new element counts once it has been detected ``confirm`` times
+    (right after a reset at once); a lost one is still reported, moved with the
+    camera, for ``hold`` detections, and its id is remembered for ``memory``
+    detections. This keeps one flickering segment from throwing the crop around.
+    """
+
+    def __init__(self, *, confirm: int, hold: int, memory: int) -> None:
+        self.confirm, self.hold, self.memory = confirm, hold, max(memory, hold)
         self.reset()
 
     def reset(self) -> None:
         self.next_id = 0
-        self.objects: dict[int, list] = {}  # id -> [bbox (4,), centroid (2,), missed]
-        self.lines: dict[int, list] = {}  # id -> [p0, p1, angle, missed]
+        self.fresh = True
+        self.objects: dict[int, dict] = {}  # id -> {el, d (camera motion since), hits, missed}
+        self.lines: dict[int, dict] = {}
 
     def shift(self, d: np.ndarray) -> None:
-        for t in self.objects.values():
-            t[0] = t[0] + np.tile(d, 2)
-            t[1] = t[1] + d
-        for t in self.lines.values():
-            t[0] = t[0] + d
-            t[1] = t[1] + d
+        for t in (*self.objects.values(), *self.lines.values()):
+            t["d"] = t["d"] + d
 
     def _new(self) -> int:
         self.next_id += 1
@@ -465,32 +488,30 @@ class _Tracks:
             used.add(tid)
         return out
 
-    def assign(self, el: Elements) -> Elements:
-        W = el.width
+    @staticmethod
+    def _angle(ln) -> float:
+        return math.atan2(ln.p1[1] - ln.p0[1], ln.p1[0] - ln.p0[0]) % math.pi
+
+    def _match_objects(self, objects, W) -> dict[int, int]:
         scores = []
-        for i, o in enumerate(el.objects):
+        for i, o in enumerate(objects):
             box, c = np.asarray(o.bbox), np.asarray(o.centroid)
-            for tid, (tbox, tc, _) in self.objects.items():
+            for tid, t in self.objects.items():
+                tbox = np.asarray(t["el"].bbox) + np.tile(t["d"], 2)
                 iou = _box_iou(box, tbox)
-                dist = float(np.hypot(*(c - tc))) / W
+                dist = float(np.hypot(*(c - np.asarray(t["el"].centroid) - t["d"]))) / W
                 if iou >= 0.3 or dist < 0.06:
                     scores.append((iou + max(0.0, 0.06 - dist), i, tid))
-        match = self._greedy(scores)
-        objects = []
-        for i, o in enumerate(el.objects):
-            tid = match.get(i)
-            if tid is None:
-                tid = self._new()
-            self.objects[tid] = [np.asarray(o.bbox, float), np.asarray(o.centroid, float), -1]
-            objects.append(replace(o, extra={**o.extra, "id": tid}))
+        return self._greedy(scores)
 
+    def _match_lines(self, lines, W) -> dict[int, int]:
         scores = []
-        for i, ln in enumerate(el.lines):
-            p0, p1 = np.asarray(ln.p0), np.asarray(ln.p1)
-            ang = math.atan2(p1[1] - p0[1], p1[0] - p0[0]) % math.pi
-            mid = (p0 + p1) / 2
-            for tid, (q0, q1, tang, _) in self.lines.items():
-                dang = abs(ang - tang)
+        for i, ln in enumerate(lines):
+            ang = self._angle(ln)
+            mid = np.asarray(ln.midpoint)
+            for tid, t in self.lines.items():
+                q0, q1 = np.asarray(t["el"].p0) + t["d"], np.asarray(t["el"].p1) + t["d"]
+                dang = abs(ang - self._angle(t["el"]))
                 dang = min(dang, math.pi - dang)
                 e = q1 - q0
                 n = np.array([-e[1], e[0]]) / max(1e-9, float(np.hypot(*e)))
@@ -498,23 +519,49 @@ class _Tracks:
                 along = float(np.hypot(*(mid - (q0 + q1) / 2))) / W
                 if dang < math.radians(8.0) and off < 0.04 and along < 0.3:
                     scores.append((-(dang / math.radians(8.0) + off / 0.04 + along / 0.3), i, tid))
-        match = self._greedy(scores)
-        lines = []
-        for i, ln in enumerate(el.lines):
+        return self._greedy(scores)
+
+    def _update(self, tracks: dict, found, match: dict[int, int]) -> None:
+        seen = set()
+        for i, e in enumerate(found):
             tid = match.get(i)
             if tid is None:
                 tid = self._new()
-            p0, p1 = np.asarray(ln.p0, float), np.asarray(ln.p1, float)
-            self.lines[tid] = [p0, p1, math.atan2(p1[1] - p0[1], p1[0] - p0[0]) % math.pi, -1]
-            lines.append(replace(ln, extra={**ln.extra, "id": tid}))
-
-        for tracks in (self.objects, self.lines):  # age the tracks, forget the long lost
-            for tid in list(tracks):
-                tracks[tid][-1] += 1
-                if tracks[tid][-1] > self.memory:
+                tracks[tid] = {"hits": 0}
+            t = tracks[tid]
+            t.update(el=e, d=np.zeros(2), hits=t["hits"] + 1, missed=0)
+            seen.add(tid)
+        for tid in list(tracks):
+            if tid not in seen:
+                tracks[tid]["missed"] += 1
+                if tracks[tid]["missed"] > self.memory:
                     del tracks[tid]
-        return Elements(el.width, el.height, objects=tuple(objects), lines=tuple(lines), min_scale=el.min_scale,
-                        extra=el.extra)
+
+    def _live(self, tracks: dict, W, H, shift):
+        out = []
+        for tid, t in tracks.items():
+            if t["missed"] > self.hold or t["hits"] < (1 if self.fresh_ok(t) else self.confirm):
+                continue
+            e = shift(t["el"], t["d"], W, H) if np.any(t["d"]) else t["el"]
+            if e is not None:
+                out.append(replace(e, extra={**e.extra, "id": tid}))
+        return out
+
+    def fresh_ok(self, t: dict) -> bool:
+        return t.get("fresh", False)
+
+    def assign(self, el: Elements) -> Elements:
+        """The tracked elements after one detection ``el``."""
+        W, H = el.width, el.height
+        self._update(self.objects, el.objects, self._match_objects(el.objects, W))
+        self._update(self.lines, el.lines, self._match_lines(el.lines, W))
+        if self.fresh:  # right after a reset, what is detected counts at once
+            for t in (*self.objects.values(), *self.lines.values()):
+                t["fresh"] = True
+            self.fresh = False
+        objects = sorted(self._live(self.objects, W, H, _shift_object), key=lambda o: -o.weight)
+        lines = sorted(self._live(self.lines, W, H, _shift_line), key=lambda ln: -ln.weight)
+        return Elements(W, H, objects=tuple(objects), lines=tuple(lines), min_scale=el.min_scale, extra=el.extra)
 
 
 def _merge_faces(el: Elements, faces: np.ndarray, max_objects: int) -> Elements:
@@ -607,7 +654,8 @@ class StreamEngine:
         from .render import WarpRenderer
 
         self.renderer = WarpRenderer() if self.config.mode == "recompose" else None
-        self._tracks = _Tracks(self.config.track_memory)
+        c = self.config
+        self._tracks = _Tracks(confirm=c.track_confirm, hold=c.track_hold, memory=c.track_memory)
         self._filter = _OneEuro(self.config.smoothing or SmoothingConfig())
         self._hann = None
         self._index = 0
@@ -636,7 +684,7 @@ class StreamEngine:
         self._elements = None  # last frame's elements (with ids)
         self._el_age = 0
         self._faces = np.zeros((0, 4))
-        self._face_age = 0
+        self._face_age = None  # frames since the face detector ran
         self._shown = None  # the shown framing's target window (frame pixels), moved with the camera
         self._region = -1
         self._warp = None  # (WarpResult, signature of I_S elements, out size)
@@ -696,19 +744,21 @@ class StreamEngine:
         stats["saliency"] = "computed"
         return self._sal
 
-    def _faces_now(self, img: np.ndarray, d: np.ndarray, stats: dict) -> np.ndarray:
+    def _faces_now(self, img: np.ndarray, stats: dict) -> np.ndarray:
+        """Face boxes: detected when ``face_every`` frames have passed since the last
+        run (on a frame whose elements are detected), else the last ones moved with the
+        camera (``_faces`` is moved on every frame)."""
         cfg = self.config
         if not self._own_faces or cfg.face_every == 0:
             return np.zeros((0, 4))
-        if self._face_age % cfg.face_every == 0:
+        if self._face_age is None or self._face_age >= cfg.face_every:
             gray = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
             fg, fs = _resize_long(gray, self.detector.config.face_side)
             self._faces = detect_faces(fg) / fs
+            self._face_age = 0
             stats["faces"] = "computed"
         else:
-            self._faces = self._faces + np.tile(d, 2)
             stats["faces"] = "reused"
-        self._face_age += 1
         return self._faces
 
     def _choose(self, raw: CropResult, W: float) -> CropWindow:
@@ -773,6 +823,9 @@ class StreamEngine:
         stats["motion_px"] = (float(d[0]), float(d[1]))
         stats["change"] = change
         self._tracks.shift(d)
+        self._faces = self._faces + np.tile(d, 2)
+        if self._face_age is not None:
+            self._face_age += 1
         self._filter.shift(np.array([d[0], d[1], 0.0]) / W)
         if self._shown is not None:
             s = self._shown
@@ -805,15 +858,13 @@ class StreamEngine:
             stats["elements"] = "computed"
             if det.saliency is not None and det.saliency.shape == work.shape[:2] and self.saliency is None:
                 self._sal = det.saliency
-        t0 = time.perf_counter()
-        faces = self._faces_now(img, d, stats)
-        if len(faces):
-            raw_objs = [o for o in elements.objects if not (o.extra.get("face") and o.shape == "bbox")]
-            base = Elements(W, H, objects=tuple(raw_objs), lines=elements.lines, min_scale=elements.min_scale)
-            max_obj = det_cfg.max_objects if det_cfg is not None else 4
-            elements = _merge_faces(base, faces, max_obj)
-        timings["faces"] += (time.perf_counter() - t0) * 1e3
-        elements = self._tracks.assign(elements)
+            t0 = time.perf_counter()
+            faces = self._faces_now(img, stats)
+            if len(faces):
+                max_obj = det_cfg.max_objects if det_cfg is not None else 4
+                elements = _merge_faces(elements, faces, max_obj)
+            timings["faces"] += (time.perf_counter() - t0) * 1e3
+            elements = self._tracks.assign(elements)
         self._elements = elements
 
         t0 = time.perf_counter()
