@@ -11,6 +11,7 @@ from .mesh import Mesh, MeshConfig, build_mesh
 from .pipeline import Recomposer, RecomposeResult
 from .render import WarpRenderer, inverse_map, render_warp
 from .warp import WarpConfig, WarpResult, WarpSolver, elements_in_window
+from .stream import CameraHint, FrameResult, SmoothingConfig, StreamConfig, StreamEngine
 
 __all__ = [
     "DetectConfig",
@@ -44,4 +45,9 @@ __all__ = [
     "line_kind",
     "optimal_crop",
     "parse_aspect",
+    "CameraHint",
+    "FrameResult",
+    "SmoothingConfig",
+    "StreamConfig",
+    "StreamEngine",
 ]

@@ -150,8 +150,9 @@ class StreamConfig:
     detect_every : int
         Detect the objects and lines at least every N frames.
     warp_reuse : float
-        ``'recompose'``: the last warp is reused while no element (in I_S pixels) has
-        moved more than this since it was solved; 0 solves every frame.
+        ``'recompose'``: the last warp is reused (re-rendered through the new window)
+        while no element of I_S has moved by more than this fraction of I_S's width
+        since it was solved (0.01: 6 px at 640 px); 0 solves every frame.
     width_scale, out_size_wh : optional
         Output size in ``'recompose'`` mode (see :func:`engine.pipeline.output_size`);
         by default the input's.
@@ -186,7 +187,7 @@ class StreamConfig:
     saliency_every: int = 5
     detect_reuse: float = 4.0
     detect_every: int = 3
-    warp_reuse: float = 3.0
+    warp_reuse: float = 0.01
     width_scale: float | None = None
     out_size_wh: tuple[int, int] | None = None
     track_confirm: int = 2
@@ -220,7 +221,7 @@ class StreamConfig:
         number("fov_deg", 0.0, 179.0, lo_open=True)
         number("saliency_reuse", 0.0, 255.0)
         number("detect_reuse", 0.0, 255.0)
-        number("warp_reuse", 0.0, 1e6)
+        number("warp_reuse", 0.0, 1.0)
         number("pan_deadzone", 0.0, 1.0)
         number("zoom_deadzone", 1.0, 1e3)
         number("tilt_min_deg", 0.0, 90.0)
@@ -911,7 +912,7 @@ class StreamEngine:
         if self._warp is not None and cfg.warp_reuse > 0:
             last, last_sig, last_size = self._warp
             reuse = (last_size == (size_s, size_u) and last_sig.keys() == sig.keys()
-                     and all(np.abs(sig[k] - last_sig[k]).max() <= cfg.warp_reuse for k in sig))
+                     and all(np.abs(sig[k] - last_sig[k]).max() <= cfg.warp_reuse * size_s[0] for k in sig))
         if reuse:
             result = self._warp[0]
             stats["warp"] = "reused"

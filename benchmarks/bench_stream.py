@@ -1,0 +1,83 @@
+"""The streaming engine, warm, one core: a whole 640×480 frame per round.
+
+Run with::
+
+    python -m pytest benchmarks/bench_stream.py --benchmark-enable -q \
+        --benchmark-columns=median,mean,min,max,rounds
+
+The stream is a hand-held clip (a virtual camera panning and zooming over
+``sample_frames/astronaut.png`` with seeded hand-shake, 30 fps), played in a loop;
+the engine is warmed up on its first frames, then each round is one
+``StreamEngine.update``. The reuse the engine does on such a stream (saliency map and
+elements moved with the camera while the picture changes little, faces every
+``face_every`` frames, the warp while the elements keep still in the crop) is what a
+camera delivers, so it is measured, not switched off; ``extra_info`` records how often
+each stage really ran, and mean and max show the frames that run everything.
+Targets (p50): hints ≤ 20 ms with GBVS, ≤ 10 ms with the ONNX model, recompose ≤ 33 ms.
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from engine.saliency import GBVS, make_saliency
+from engine.stream import StreamConfig, StreamEngine
+
+cv2.setNumThreads(1)
+
+PHOTO = Path(__file__).resolve().parents[1] / "sample_frames" / "astronaut.png"
+
+
+def _clip(n=90, frame_wh=(640, 480), jitter=1.5, seed=2376609660):
+    photo = cv2.imread(str(PHOTO))
+    rng = np.random.RandomState(seed)
+    W, H = frame_wh
+    start, end = (20.0, 60.0, 360.0), (150.0, 120.0, 300.0)
+    frames = []
+    for t in range(n):
+        a = 0.5 - 0.5 * math.cos(math.pi * t / (n - 1))
+        x, y, w = (s + a * (e - s) for s, e in zip(start, end))
+        k = w / W
+        M = np.float64([[k, 0, x + rng.normal(0, jitter) * k], [0, k, y + rng.normal(0, jitter) * k]])
+        frames.append(cv2.warpAffine(photo, M, (W, H), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                                     borderMode=cv2.BORDER_REFLECT))
+    return frames + frames[::-1]  # back and forth: no jump when the loop restarts
+
+
+def _run(benchmark, engine, rounds=120):
+    frames = _clip()
+    it = iter(frames * 100)
+    for _ in range(10):
+        engine.update(next(it))
+    seen = collections.Counter()
+
+    def step():
+        res = engine.update(next(it))
+        for k, v in res.stats.items():
+            if isinstance(v, str):
+                seen[f"{k}:{v}"] += 1
+        return res
+
+    res = benchmark.pedantic(step, rounds=rounds, iterations=1, warmup_rounds=0)
+    benchmark.extra_info.update(dict(seen))
+    return res
+
+
+@pytest.mark.benchmark(group="stream-640x480")
+@pytest.mark.parametrize("backend", ["gbvs", "onnx"])
+def test_bench_stream_hints(benchmark, backend):
+    saliency = GBVS(n_threads=1) if backend == "gbvs" else make_saliency("onnx")
+    res = _run(benchmark, StreamEngine(StreamConfig(mode="hints"), saliency=saliency))
+    assert res.image is None and res.crop.w > 0 and res.hint.text
+
+
+@pytest.mark.benchmark(group="stream-640x480")
+def test_bench_stream_recompose(benchmark):
+    res = _run(benchmark, StreamEngine(StreamConfig(mode="recompose"), saliency=GBVS(n_threads=1)))
+    assert res.image.shape == (480, 640, 3)
