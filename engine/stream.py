@@ -660,12 +660,14 @@ class StreamEngine:
         self._filter = _OneEuro(self.config.smoothing or SmoothingConfig())
         self._hann = None
         self._index = 0
+        self._region = -1  # ids of the shown framings: new after a reset too
         self._clear()
 
     # -- state -----------------------------------------------------------------------
     def reset(self) -> None:
         """Forget everything about the stream (the next frame is a first frame)."""
         self._index = 0
+        self._region = -1
         self._clear()
 
     def _clear(self) -> None:
@@ -687,7 +689,6 @@ class StreamEngine:
         self._faces = np.zeros((0, 4))
         self._face_age = None  # frames since the face detector ran
         self._shown = None  # the shown framing's target window (frame pixels), moved with the camera
-        self._region = -1
         self._warp = None  # (WarpResult, signature of I_S elements, out size)
         self._pending_reset = "first frame"
 

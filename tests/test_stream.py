@@ -1,0 +1,362 @@
+"""The streaming engine over frame sequences: stability, exactness, hints, tracks, resets.
+
+The clips are generated: a virtual camera pans and zooms over a sample photo, with
+seeded hand-shake (i.i.d. jitter of the cut window), at 30 fps. The camera's true
+window is known, so the proposed crop can be expressed in the photo's coordinates.
+"""
+
+from __future__ import annotations
+
+import math
+from contextlib import nullcontext
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from engine import CropConfig, CropSolver, CropWindow, Elements, FeatureLine, SalientObject
+from engine.stream import CameraHint, SmoothingConfig, StreamConfig, StreamEngine, camera_hint
+
+SAMPLES = Path(__file__).resolve().parents[1] / "sample_frames"
+FRAME_WH = (640, 480)
+FPS = 30
+
+
+def _photo(name: str) -> np.ndarray:
+    img = cv2.imread(str(SAMPLES / f"{name}.png"))
+    assert img is not None, name
+    return img
+
+
+def camera_clip(photo, start, end, *, n=120, jitter=1.5, seed=2376609660):
+    """Frames cut from ``photo`` by a camera going from ``start`` to ``end`` (``(x, y, w)``
+    of its window in photo pixels, eased in and out), with Gaussian hand-shake of
+    ``jitter`` frame pixels; returns the frames and the true windows."""
+    rng = np.random.RandomState(seed)
+    W, H = FRAME_WH
+    frames, windows = [], []
+    for t in range(n):
+        a = 0.5 - 0.5 * math.cos(math.pi * t / max(1, n - 1))
+        x, y, w = (s + a * (e - s) for s, e in zip(start, end))
+        k = w / W
+        x += rng.normal(0, jitter) * k
+        y += rng.normal(0, jitter) * k
+        M = np.float64([[k, 0, x], [0, k, y]])
+        frames.append(cv2.warpAffine(photo, M, (W, H), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                                     borderMode=cv2.BORDER_REFLECT))
+        windows.append((x, y, w))
+    return frames, windows
+
+
+CLIPS = {
+    "astronaut-pan": ("astronaut", (20, 60, 360), (150, 120, 300)),  # pan right and down, zoom in
+    "rocket-pan": ("rocket", (10, 10, 400), (180, 60, 340)),
+    "astronaut-still": ("astronaut", (80, 80, 360), (80, 80, 360)),  # hand-shake only
+    "rocket-still": ("rocket", (60, 40, 380), (60, 40, 380)),
+}
+_CACHE: dict = {}
+
+
+def _played(name: str):
+    """The clip and the engine's results on it (default config), computed once."""
+    if name not in _CACHE:
+        photo, start, end = CLIPS[name]
+        frames, windows = camera_clip(_photo(photo), start, end)
+        engine = StreamEngine()
+        _CACHE[name] = (frames, windows, [engine.update(f) for f in frames])
+    return _CACHE[name]
+
+
+def _in_photo(results, windows):
+    """The proposed crops as (cx, cy, w) in photo pixels, and the camera's width."""
+    W = FRAME_WH[0]
+    out = []
+    for r, (x, y, w) in zip(results, windows):
+        k = w / W
+        cx, cy = r.crop.center
+        out.append((x + cx * k, y + cy * k, r.crop.w * k, w))
+    return np.array(out)
+
+
+def motion_rms(results, windows) -> float:
+    """RMS frame-to-frame motion of the proposed window relative to the scene (the photo),
+    i.e. beyond the camera's own motion, as a fraction of the frame width: the centre's
+    displacement and the width's change, both in photo pixels, over the camera's width."""
+    P = _in_photo(results, windows)
+    d = np.diff(P[:, :3], axis=0) / P[1:, 3:4]
+    return float(np.sqrt((d**2).sum(1).mean()))
+
+
+# ----------------------------------------------------------------------------------
+# Configuration and bad input
+# ----------------------------------------------------------------------------------
+@pytest.mark.parametrize("kwargs, expectation", [
+    ({}, nullcontext()),
+    ({"mode": "recompose", "width_scale": 0.8}, nullcontext()),
+    ({"mode": "warp"}, pytest.raises(ValueError, match="mode")),
+    ({"hysteresis": -0.1}, pytest.raises(ValueError, match="hysteresis")),
+    ({"scene_cut": 0.0}, pytest.raises(ValueError, match="scene_cut")),
+    ({"face_every": -1}, pytest.raises(ValueError, match="face_every")),
+    ({"detect_every": 0}, pytest.raises(ValueError, match="detect_every")),
+    ({"saliency_reuse": float("nan")}, pytest.raises(ValueError, match="saliency_reuse")),
+    ({"width_scale": 0.8, "out_size_wh": (320, 240)}, pytest.raises(ValueError, match="not both")),
+    ({"out_size_wh": (0, 240)}, pytest.raises(ValueError, match="out_size_wh")),
+    ({"crop": {"top_k": 1}}, pytest.raises(ValueError, match="crop")),
+])
+def test_config_is_checked(kwargs, expectation):
+    with expectation:
+        StreamConfig(**kwargs)
+
+
+@pytest.mark.parametrize("kwargs", [{"fps": 0}, {"min_cutoff": -1}, {"beta": float("inf")}, {"max_speed": -0.1}])
+def test_smoothing_config_is_checked(kwargs):
+    with pytest.raises(ValueError, match=next(iter(kwargs))):
+        SmoothingConfig(**kwargs)
+
+
+@pytest.mark.parametrize("frame, expectation", [
+    (np.full((48, 64, 3), 0.5, np.float32), nullcontext()),
+    (np.full((48, 64, 3), np.nan, np.float32), pytest.raises(ValueError, match="NaN")),
+    (np.zeros((48, 64, 2), np.uint8), pytest.raises(ValueError, match="frame")),
+])
+def test_frame_is_checked(frame, expectation):
+    with expectation:
+        res = StreamEngine().update(frame)
+        assert res.crop.w > 0
+
+
+def test_nan_after_good_frames_is_an_error_and_the_stream_goes_on():
+    frames, _ = camera_clip(_photo("rocket"), (60, 40, 380), (60, 40, 380), n=3)
+    engine = StreamEngine()
+    engine.update(frames[0])
+    bad = frames[1].astype(np.float32) / 255
+    bad[10, 10, 1] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        engine.update(bad)
+    assert engine.update(frames[2]).index == 1
+
+
+# ----------------------------------------------------------------------------------
+# Stability: the acceptance figures
+# ----------------------------------------------------------------------------------
+@pytest.mark.parametrize("name", ["astronaut-pan", "rocket-pan", "astronaut-still", "rocket-still"])
+def test_proposed_window_moves_little_beyond_the_camera(name):
+    frames, windows, results = _played(name)
+    rms = motion_rms(results, windows)
+    assert rms <= 0.01, f"{name}: RMS motion {rms:.2%} of the frame width per frame"
+
+
+@pytest.mark.parametrize("name", ["astronaut-still", "rocket-still"])
+def test_shown_region_changes_at_most_once_a_second_on_a_steady_scene(name):
+    frames, windows, results = _played(name)
+    changes = int(np.sum(np.diff([r.region for r in results]) != 0))
+    assert changes <= len(frames) / FPS, f"{name}: {changes} region changes in {len(frames) / FPS:.0f} s"
+
+
+def test_a_framing_switch_needs_the_hysteresis_margin():
+    """Two framings nearly equal in energy: with no margin the shown region follows
+    every flip of the optimum, with the margin it holds."""
+    frames, windows = camera_clip(_photo("astronaut"), (80, 80, 360), (80, 80, 360), n=60)
+    flips = []
+    for h in (0.0, 0.5):
+        engine = StreamEngine(StreamConfig(hysteresis=h, detect_every=1, saliency_every=1))
+        regions = [engine.update(f).region for f in frames]
+        flips.append(int(np.sum(np.diff(regions) != 0)))
+    assert flips[1] <= flips[0]
+    assert flips[1] <= 2
+
+
+# ----------------------------------------------------------------------------------
+# Exactness: the warm-started solver still finds the global optimum
+# ----------------------------------------------------------------------------------
+def test_raw_crop_is_the_global_optimum_of_the_frame_elements():
+    frames, windows, results = _played("astronaut-pan")
+    checked = 0
+    for r in results[5::7]:
+        fresh = CropSolver(CropConfig(top_k=2)).update(r.elements)
+        assert r.raw.energy == pytest.approx(fresh.energy, rel=1e-6, abs=1e-6)
+        a, b = r.raw.window, fresh.window
+        assert np.allclose([a.x, a.y, a.w], [b.x, b.y, b.w], atol=1e-3 * FRAME_WH[0])
+        checked += 1
+    assert checked >= 10
+    # and the warm start pays: later frames solve fewer QPs than the first
+    assert sum(r.raw.stats.get("qp", 0) for r in results[60:70]) <= 10 * max(1, results[0].raw.stats.get("qp", 0))
+
+
+def test_crop_stays_inside_the_frame():
+    for name in ("astronaut-pan", "rocket-pan"):
+        for r in _played(name)[2]:
+            c = r.crop
+            assert c.x >= -1e-9 and c.y >= -1e-9 and c.x + c.w <= 640 + 1e-6 and c.y + c.h <= 480 + 1e-6
+            assert c.w >= 0.3 * 640
+
+
+# ----------------------------------------------------------------------------------
+# The hint
+# ----------------------------------------------------------------------------------
+def _left_subject_frame():
+    frame = np.full((480, 640, 3), 50, np.uint8)
+    rng = np.random.RandomState(2376609660)
+    frame = np.clip(frame + rng.normal(0, 3, frame.shape), 0, 255).astype(np.uint8)
+    cv2.rectangle(frame, (40, 180), (120, 280), (40, 40, 230), -1)
+    return frame
+
+
+def test_hint_points_at_a_crop_left_of_centre():
+    frame = _left_subject_frame()
+    engine = StreamEngine()
+    for _ in range(5):
+        res = engine.update(frame)
+    W, H = FRAME_WH
+    cx, cy = res.crop.center
+    assert cx < W / 2 - 0.05 * W  # the best crop lies left of centre
+    h = res.hint
+    assert isinstance(h, CameraHint)
+    assert h.pan[0] == pytest.approx((cx - W / 2) / W) and h.pan[0] < -0.05
+    assert h.pan[1] == pytest.approx((cy - H / 2) / H)
+    f = (W / 2) / math.tan(math.radians(66.0) / 2)
+    assert h.pan_deg[0] == pytest.approx(math.degrees(math.atan((cx - W / 2) / f)))
+    assert h.pan_deg[0] < 0
+    assert h.zoom == pytest.approx(W / res.crop.w) and h.zoom >= 1
+    assert "move left" in h.text
+    if h.zoom >= 1.08:
+        assert f"zoom in {h.zoom:.1f}x" in h.text
+
+
+@pytest.mark.parametrize("angle, words", [(3.0, "level the horizon 3° clockwise"),
+                                          (-4.0, "level the horizon 4° counter-clockwise")])
+def test_hint_levels_a_tilted_horizon(angle, words):
+    t = math.radians(angle)
+    mid = np.array([320.0, 250.0])
+    d = 260 * np.array([math.cos(t), math.sin(t)])
+    el = Elements(640, 480, lines=(FeatureLine.from_points(mid - d, mid + d, 0.9),
+                                   FeatureLine.from_points((300, 100), (330, 105), 0.2)))  # short: not the horizon
+    h = camera_hint(CropWindow(0, 0, 640, 480), el)
+    assert h.tilt_deg == pytest.approx(angle, abs=1e-9)
+    assert h.text == words
+    # the same segment given right to left
+    el2 = Elements(640, 480, lines=(FeatureLine.from_points(mid + d, mid - d, 0.9),))
+    assert camera_hint(CropWindow(0, 0, 640, 480), el2).tilt_deg == pytest.approx(angle, abs=1e-9)
+
+
+def test_hint_without_a_horizon_and_centred_says_hold_still():
+    el = Elements(640, 480, objects=(SalientObject.from_bbox((300, 200, 340, 260)),),
+                  lines=(FeatureLine.from_points((100, 100), (140, 400), 1.0),))  # vertical, not a horizon
+    h = camera_hint(CropWindow(5, 4, 630, 472.5), el)
+    assert h.tilt_deg is None and h.text == "hold still" and h.zoom == pytest.approx(640 / 630)
+
+
+def test_tilted_horizon_of_a_generated_scene_is_measured():
+    from engine.synthetic import make_scene
+
+    rng = np.random.RandomState(7)
+    for _ in range(20):
+        frame, truth = make_scene(rng, size_wh=FRAME_WH)
+        if abs(truth.horizon_angle_deg) > 2.5:
+            break
+    engine = StreamEngine()
+    res = [engine.update(frame) for _ in range(3)][-1]
+    assert res.hint.tilt_deg is not None
+    assert res.hint.tilt_deg == pytest.approx(truth.horizon_angle_deg, abs=1.0)
+    assert "level the horizon" in res.hint.text
+
+
+# ----------------------------------------------------------------------------------
+# Tracks
+# ----------------------------------------------------------------------------------
+def test_track_ids_are_stable_across_a_pan():
+    frames, windows, results = _played("astronaut-pan")
+    W = FRAME_WH[0]
+    where: dict[int, list] = {}
+    for r, (x, y, w) in zip(results, windows):
+        k = w / W
+        ids = [o.extra["id"] for o in r.elements.objects] + [ln.extra["id"] for ln in r.elements.lines]
+        assert len(ids) == len(set(ids))
+        for o in r.elements.objects:
+            where.setdefault(o.extra["id"], []).append((x + o.centroid[0] * k, y + o.centroid[1] * k))
+    # the main objects keep one id through the whole clip ...
+    longest = sorted(where.values(), key=len, reverse=True)
+    assert len(longest[0]) >= 0.9 * len(frames)
+    # ... and an id stays on one thing of the scene: from one frame to the next (the
+    # camera's own motion taken out, in photo pixels) it is nearer to where it was than
+    # to where any other id was, and it moves by under 20 % of the frame (what moves it
+    # at all is the segmentation: the body with or without the helmet, say)
+    prev = None
+    for r, (x, y, w) in zip(results, windows):
+        k = w / W
+        now = {o.extra["id"]: np.array([x + o.centroid[0] * k, y + o.centroid[1] * k]) for o in r.elements.objects}
+        if prev:
+            for i, p in now.items():
+                if i in prev:
+                    own = np.hypot(*(p - prev[i]))
+                    assert own < 0.2 * w
+                    assert all(own < np.hypot(*(p - q)) for j, q in prev.items() if j != i)
+        prev = now
+
+
+# ----------------------------------------------------------------------------------
+# Resets
+# ----------------------------------------------------------------------------------
+def test_scene_cut_resets_the_state():
+    a, _ = camera_clip(_photo("astronaut"), (80, 80, 360), (80, 80, 360), n=20)
+    b, _ = camera_clip(_photo("rocket"), (60, 40, 380), (60, 40, 380), n=20, seed=1)
+    engine = StreamEngine()
+    results = [engine.update(f) for f in a + b]
+    resets = {r.index: r.reset for r in results if r.reset}
+    assert resets == {0: "first frame", 20: "scene cut"}
+    after = results[20]
+    assert after.stats["elements"] == "computed" and after.stats["saliency"] == "computed"
+    assert all(o.extra["id"] < 20 for o in after.elements.objects)  # the tracks restarted from 0
+    assert after.region != results[19].region
+
+
+def test_frame_size_change_resets_the_state():
+    frames, _ = camera_clip(_photo("rocket"), (60, 40, 380), (60, 40, 380), n=4)
+    engine = StreamEngine()
+    r = [engine.update(f) for f in frames[:2]]
+    small = engine.update(cv2.resize(frames[2], (320, 240), interpolation=cv2.INTER_AREA))
+    assert small.reset == "frame size changed" and small.index == 2
+    assert small.crop.x + small.crop.w <= 320 + 1e-6
+    assert engine.update(frames[3]).reset == "frame size changed"
+    assert r[1].reset is None
+
+
+def test_reset_starts_a_new_stream():
+    frames, _ = camera_clip(_photo("rocket"), (60, 40, 380), (60, 40, 380), n=3)
+    engine = StreamEngine()
+    for f in frames:
+        engine.update(f)
+    engine.reset()
+    r = engine.update(frames[0])
+    assert r.index == 0 and r.reset == "first frame"
+
+
+def test_reuse_happens_on_a_steady_clip_and_reports_itself():
+    frames, windows, results = _played("rocket-still")
+    kinds = [r.stats["elements"] for r in results]
+    assert kinds[0] == "computed" and "reused" in kinds
+    # never more than detect_every - 1 frames in a row without a detection
+    run = 0
+    for k in kinds:
+        run = run + 1 if k == "reused" else 0
+        assert run <= StreamConfig().detect_every - 1
+    assert set(results[0].timings_ms) == {"saliency", "objects", "faces", "lines", "crop", "filter", "warp", "render",
+                                           "total"}
+
+
+# ----------------------------------------------------------------------------------
+# 'recompose' mode
+# ----------------------------------------------------------------------------------
+@pytest.mark.parametrize("kwargs, size", [({}, (640, 480)), ({"width_scale": 0.8}, (512, 480)),
+                                          ({"out_size_wh": (320, 200)}, (320, 200))])
+def test_recompose_mode_renders_frames(kwargs, size):
+    frames, _ = camera_clip(_photo("rocket"), (60, 40, 380), (70, 45, 370), n=6)
+    engine = StreamEngine(StreamConfig(mode="recompose", **kwargs))
+    results = [engine.update(f) for f in frames]
+    for r in results:
+        assert r.image is not None and r.image.shape == (size[1], size[0], 3) and r.image.dtype == np.uint8
+        assert r.stats["warp"] in ("computed", "reused")
+    assert results[0].stats["warp"] == "computed"
+    hints_only = StreamEngine().update(frames[0])
+    assert hints_only.image is None and hints_only.timings_ms["warp"] == 0.0
