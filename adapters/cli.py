@@ -11,6 +11,9 @@ bumped only for a breaking change):
     The visual elements of each picture, in the schema ``crop --elements`` reads.
 ``recompose image IN [IN ...] [-o OUT | --out-dir DIR] [--json PATH|-] [--width-scale S | --size WxH] [--no-warp] [--elements FILE] [--mesh-out PATH]``
     The whole chain; the recomposed pictures, and one JSON object per input.
+``recompose video IN -o OUT [--mode hints|recompose] [--jsonl PATH]``, ``recompose live [--camera N | --source FILE]``,
+``recompose bench [--source FILE|DIR] [--mode ...] [--frames N] [--json PATH]``
+    The streaming engine (see adapters/stream_cli.py).
 ``recompose demo [--frames DIR] [--out DIR]``
     The main job on ``sample_frames/``: pictures in ``out/``.
 
@@ -394,6 +397,10 @@ def build_parser() -> argparse.ArgumentParser:
     _add_crop_options(p)
     _add_detect_options(p)
     p.set_defaults(func=cmd_image)
+
+    from .stream_cli import add_parsers
+
+    add_parsers(sub, _add_detect_options, _width_scale)
 
     p = sub.add_parser("demo", help="run the main job on sample_frames/ and write pictures to out/",
                        description="Crop every elements file in the sample folder and draw the frame, "
