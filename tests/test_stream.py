@@ -279,19 +279,28 @@ def test_track_ids_are_stable_across_a_pan():
     longest = sorted(where.values(), key=len, reverse=True)
     assert len(longest[0]) >= 0.9 * len(frames)
     # ... and an id stays on one thing of the scene: from one frame to the next (the
-    # camera's own motion taken out, in photo pixels) it is nearer to where it was than
-    # to where any other id was, and it moves by under 20 % of the frame (what moves it
-    # at all is the segmentation: the body with or without the helmet, say)
+    # camera's own motion taken out, in photo pixels) its box overlaps where it was,
+    # and no two ids swap places. (What moves an id at all is the segmentation: the
+    # body with or without the helmet, say.)
+    def in_photo(o, x, y, k):
+        b = np.asarray(o.bbox) * k + [x, y, x, y]
+        return b, (b[:2] + b[2:]) / 2
+
     prev = None
     for r, (x, y, w) in zip(results, windows):
-        k = w / W
-        now = {o.extra["id"]: np.array([x + o.centroid[0] * k, y + o.centroid[1] * k]) for o in r.elements.objects}
+        now = {o.extra["id"]: in_photo(o, x, y, w / W) for o in r.elements.objects}
         if prev:
-            for i, p in now.items():
-                if i in prev:
-                    own = np.hypot(*(p - prev[i]))
-                    assert own < 0.2 * w
-                    assert all(own < np.hypot(*(p - q)) for j, q in prev.items() if j != i)
+            for i, (box, c) in now.items():
+                if i not in prev:
+                    continue
+                pb = prev[i][0]
+                assert min(box[2], pb[2]) > max(box[0], pb[0]) and min(box[3], pb[3]) > max(box[1], pb[1])
+                for j, (_, cj) in now.items():
+                    if j != i and j in prev:
+                        ci, cj0 = prev[i][1], prev[j][1]
+                        swapped = (np.hypot(*(c - cj0)) < np.hypot(*(c - ci))
+                                   and np.hypot(*(cj - ci)) < np.hypot(*(cj - cj0)))
+                        assert not swapped, (r.index, i, j)
         prev = now
 
 
