@@ -77,6 +77,16 @@ def test_bench_stream_hints(benchmark, backend):
     assert res.image is None and res.crop.w > 0 and res.hint.text
 
 
+@pytest.mark.benchmark(group="stream-640x480-no-element-reuse")
+@pytest.mark.parametrize("backend", ["gbvs", "onnx"])
+def test_bench_stream_hints_detect_every_frame(benchmark, backend):
+    """The same with objects and lines detected on every frame (saliency and face
+    reuse only): the cost of the frames that detect."""
+    saliency = GBVS(n_threads=1) if backend == "gbvs" else make_saliency("onnx")
+    res = _run(benchmark, StreamEngine(StreamConfig(mode="hints", detect_every=1), saliency=saliency), rounds=60)
+    assert res.stats["elements"] == "computed"
+
+
 @pytest.mark.benchmark(group="stream-640x480")
 def test_bench_stream_recompose(benchmark):
     res = _run(benchmark, StreamEngine(StreamConfig(mode="recompose"), saliency=GBVS(n_threads=1)))
