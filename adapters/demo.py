@@ -87,6 +87,33 @@ def _warp_pictures(stem: str, picture: np.ndarray, elements, out: Path, config: 
     return f"warp: {w.foldovers} fold-overs, E {w.energy_before:.4f} -> {w.energy:.4f} -> {stem}_warp.png, {stem}_retarget.png"
 
 
+def _overlay_clip(clip: Path, out: Path, log, err) -> int:
+    """The viewfinder overlay of a sample clip, through the streaming engine."""
+    from engine.stream import StreamEngine
+
+    from .draw import draw_hint_overlay
+    from .video import JsonlSink, VideoSink, read_frames
+
+    target = out / f"{clip.stem}_hints.avi"
+    try:
+        reader = read_frames(clip)
+    except InputError as e:
+        err(str(e))
+        return EXIT_BAD_INPUT
+    engine = StreamEngine()
+    ms = []
+    with reader, VideoSink(target, fps=reader.info.fps or 15.0) as sink, \
+            JsonlSink(out / f"{clip.stem}_hints.jsonl") as jl:
+        for i, frame in reader:
+            res = engine.update(frame)
+            ms.append(res.timings_ms.get("total", 0.0))
+            sink.write(draw_hint_overlay(frame, res))
+            jl.write({"frame": i, "crop": res.crop.to_dict(), "region": res.region, "hint": res.hint.to_dict()})
+    log(f"  {clip.name:<28} {reader.frames_read} frames through the streaming engine, median "
+        f"{np.median(ms):.1f} ms a frame -> {target}")
+    return EXIT_OK
+
+
 def _heat(saliency: np.ndarray, size_wh: tuple[int, int]) -> np.ndarray:
     grey = cv2.resize(np.clip(saliency, 0, 1), size_wh, interpolation=cv2.INTER_LINEAR)
     return cv2.applyColorMap(np.round(grey * 255).astype(np.uint8), cv2.COLORMAP_INFERNO)
@@ -162,6 +189,8 @@ def run_demo(frames: Path, out: Path, *, config: CropConfig | None = None, salie
         log(f"  {path.name:<28} found {len(det.elements.objects)} objects ({det.faces} faces), "
             f"{len(det.elements.lines)} lines in {t.get('elements', 0):5.1f} ms "
             f"(saliency {t.get('saliency', 0):4.1f} ms) -> {target}")
+    for clip in sorted((frames / "clips").glob("*.avi")) if (frames / "clips").is_dir() else []:
+        status = max(status, _overlay_clip(clip, out, log, err))
     if records:
         (out / "crop.jsonl").write_text("".join(json_line(r) + "\n" for r in records), encoding="utf-8")
         log(f"  crop JSON of every elements file -> {out / 'crop.jsonl'}")
