@@ -19,11 +19,16 @@ from .video import NO_AUDIO_MESSAGE, JsonlSink, OutputError, Progress, VideoSink
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
 
 
-def _engine(args):
+def _engine(args, err):
+    """The engine the flags ask for, or None (and one line on stderr) if the backend fails."""
     from engine.saliency.registry import make_saliency
     from engine.stream import StreamConfig, StreamEngine
 
-    saliency = make_saliency(args.saliency)
+    try:
+        saliency = make_saliency(args.saliency)
+    except (ValueError, OSError) as e:
+        err(f"--saliency {args.saliency}: {e}")
+        return None
     return StreamEngine(StreamConfig(mode=args.mode, width_scale=getattr(args, "width_scale", None)),
                         saliency=saliency)
 
@@ -47,10 +52,8 @@ def cmd_video(args, err) -> int:
     except InputError as e:
         err(str(e))
         return 2
-    try:
-        engine = _engine(args)
-    except (ValueError, OSError) as e:
-        err(f"--saliency {args.saliency}: {e}")
+    engine = _engine(args, err)
+    if engine is None:
         return 2
     info = reader.info
     fps = info.fps or 30.0
@@ -126,10 +129,8 @@ def cmd_live(args, err) -> int:
     except InputError as e:
         err(str(e))
         return 2
-    try:
-        engine = _engine(args)
-    except (ValueError, OSError) as e:
-        err(f"--saliency {args.saliency}: {e}")
+    engine = _engine(args, err)
+    if engine is None:
         return 2
     shown = 0
     t0 = time.perf_counter()
@@ -203,10 +204,8 @@ def cmd_bench(args, err) -> int:
     except InputError as e:
         err(str(e))
         return 2
-    try:
-        engine = _engine(args)
-    except (ValueError, OSError) as e:
-        err(f"--saliency {args.saliency}: {e}")
+    engine = _engine(args, err)
+    if engine is None:
         return 2
     warmup = min(5, len(frames) // 4)
     times: dict[str, list[float]] = {}
