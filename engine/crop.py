@@ -444,6 +444,9 @@ def _regions(sc: _Scene) -> _Regions:
     l[:, 4], u[:, 4] = 0.0, y0
     l[:, 5], u[:, 5] = x1, sc.width
     l[:, 6], u[:, 6] = y1, sc.height
+    # a region judged non-empty within the tolerance may have l a hair above u: OSQP
+    # refuses such data (and says so on stderr), so close the gap
+    np.maximum(u, l, out=u)
 
     # Lower bounds. The unconstrained minimum of a sum of squares is z = −G⁺b,
     # E = k + bᵀz (G may be singular, e.g. with horizontal lines only, but b lies in
