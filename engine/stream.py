@@ -930,9 +930,10 @@ class StreamEngine:
                 sal_s = sal[int(y0 * ky):max(int(y0 * ky) + 1, int(np.ceil(y1 * ky))),
                             int(x0 * kx):max(int(x0 * kx) + 1, int(np.ceil(x1 * kx)))]
             result = self.warp_solver.update(el_s, size_u, gray=cv2.cvtColor(s_img, cv2.COLOR_BGR2GRAY),
-                                             saliency=sal_s)
+                                             saliency=sal_s, warm=True)
             self._warp = (result, sig, (size_s, size_u))
-            stats["warp"] = "computed"
+            # warm: the last mesh and factorisation kept (a preconditioned CG solve)
+            stats["warp"] = "warm" if result.stats.get("warm") else "computed"
         timings["warp"] = (time.perf_counter() - t0) * 1e3
         t0 = time.perf_counter()
         out = self.renderer.render(img, result.source_vertices, result.target_vertices, result.triangles, size_u,

@@ -99,6 +99,9 @@ class WarpConfig:
         that object triangles really follow G_t = β·I and keep their shape.
     line_stiffness : float
         Extra weight of the straightness rows (12) over the other soft constraints.
+    mesh_reuse : float
+        In a stream (``update(..., warm=True)``): the mesh and the factorisation are
+        kept while no element moved more than this fraction of I_S's width.
     rigid_objects : bool
         Objects move as similarities v = β·p + τ (their triangles' J_t = G_t = β·I
         exactly); False keeps J_t ≈ G_t soft, as in the paper, weighted by
@@ -117,6 +120,7 @@ class WarpConfig:
     simplify_threshold: float = 0.4
     min_area_ratio: float = 0.02
     object_stiffness: float = 2000.0
+    mesh_reuse: float = 0.03
     line_stiffness: float = 40.0
     rigid_objects: bool = True
     canny: bool = True
@@ -347,16 +351,18 @@ class WarpSolver:
     def __init__(self, config: WarpConfig | None = None) -> None:
         self.config = config or WarpConfig()
         self._factor = None
-        self._factor_key = None
+        self._state = None  # (M_S, output size, element signature, (K, factor, solution)) for warm frames
+        self._beta_last = 1.0
         self.stats: dict = {}
 
     def reset(self) -> None:
+        """Forget the kept mesh and factorisation."""
         self._factor = None
-        self._factor_key = None
+        self._state = None
 
     # -- public --------------------------------------------------------------------
     def update(self, elements_s: Elements, out_size_wh: tuple[int, int], *, gray: np.ndarray | None = None,
-               saliency: np.ndarray | None = None, mesh: Mesh | None = None) -> WarpResult:
+               saliency: np.ndarray | None = None, mesh: Mesh | None = None, warm: bool = False) -> WarpResult:
         """Warp I_S (whose elements are ``elements_s``) to an output of ``out_size_wh``.
 
         Parameters
@@ -371,12 +377,19 @@ class WarpSolver:
             A saliency map of I_S for the triangle weights σ(t).
         mesh : Mesh, optional
             A mesh M_S to use instead of building one.
+        warm : bool
+            A frame of a stream: keep the last M_S and factorisation while the elements
+            barely moved (see ``mesh_reuse``); ``stats['warm']`` says whether it did.
         """
         cfg = self.config
         W_U, H_U = (int(v) for v in out_size_wh)
         if W_U < 1 or H_U < 1:
             raise ValueError(f"out_size_wh must be positive, got {out_size_wh}")
         t0 = time.perf_counter()
+        if warm and mesh is None:
+            got = self._warm_update(elements_s, (W_U, H_U), saliency, t0)
+            if got is not None:
+                return got
         if mesh is None:
             edge = cfg.edge_for(elements_s.width, elements_s.height)
             mesh = build_mesh(elements_s, gray=gray, config=MeshConfig(edge_length=edge, canny=cfg.canny))
@@ -401,6 +414,7 @@ class WarpSolver:
                 V_U, solve_stats = self._solve(prob)
                 stats.update(solve_stats)
         z_best = self._last_z
+        keep = (self._factor, 1.0, None)  # what a warm frame may reuse: factor, stiffness, local stiffness
         if self._foldovers(mesh, V_U, sx, sy):
             # Repairs. The base is the warp with (almost) no composition push: the pure
             # retargeting, objects isotropic, which does not fold in practice (else the
@@ -431,31 +445,44 @@ class WarpSolver:
                 V_loc, _ = self._solve(p3)
             z_loc = self._last_z
             if not self._foldovers(mesh, V_loc, sx, sy):
-                options.append(("stiffer deformation where the mesh folded", V_loc, z_loc))
+                options.append(("stiffer deformation where the mesh folded", V_loc, z_loc,
+                                (self._factor, 1.0, stiff_t.copy())))
             t = self._max_step(mesh, V0, V_U, sx, sy)
             options.append((f"shorter step ({t:.0%} of the way to the solution)", V0 + t * (V_U - V0),
-                            z0 + t * (z_best - z0)))
+                            z0 + t * (z_best - z0), None))
             for stiff in (4.0, 16.0):
                 p2, _ = self._assemble(mesh, elements_s, (W_U, H_U), saliency, cfg.lam * stiff, cfg.mu * stiff,
                                        cfg.gain)
                 V2, _ = self._solve(p2)
                 z2 = self._last_z
                 if not self._foldovers(mesh, V2, sx, sy):
-                    options.append((f"stiffer deformation (lambda, mu x{stiff:g})", V2, z2))
+                    options.append((f"stiffer deformation (lambda, mu x{stiff:g})", V2, z2, (self._factor, stiff, None)))
                     break
                 t2 = self._max_step(mesh, V0, V2, sx, sy)
                 options.append((f"stiffer deformation (lambda, mu x{stiff:g}) and a shorter step ({t2:.0%})",
-                                V0 + t2 * (V2 - V0), z0 + t2 * (z2 - z0)))
-            scores = [self._composition_energy(prob, V) for _, V, _ in options]
-            label, V_U, z_best = options[int(np.argmin(scores))]
+                                V0 + t2 * (V2 - V0), z0 + t2 * (z2 - z0), None))
+            scores = [self._composition_energy(prob, opt[1]) for opt in options]
+            label, V_U, z_best, keep = options[int(np.argmin(scores))]
             repairs.append(label)
         if self._foldovers(mesh, V_U, sx, sy):  # cannot happen: the step keeps every area positive
             repairs.append("fell back to uniform scaling")
             V_U, z_best = uniform, None
         self._last_z = z_best
-        energy = self._energy(prob, V_U, beta if z_best is not None else None, mesh, sx, sy)
-        energy_before = self._energy(prob, uniform, None, mesh, sx, sy)
+        # keep M_S and the factor (with the stiffness it was solved with) for the next
+        # frame, unless the result is a blend rather than a solve
+        self._state = None if keep is None or z_best is None else (
+            mesh, (W_U, H_U), self._signature(elements_s), keep[0], keep[1], keep[2])
+        stats["warm"] = False
+        stats["mesh_ms"] = (t_mesh - t0) * 1e3
+        stats["warp_ms"] = (time.perf_counter() - t_mesh) * 1e3
+        self.stats = stats
+        return self._result(mesh, V_U, (W_U, H_U), sx, sy, prob, beta if z_best is not None else None, uniform,
+                            repairs, stats)
 
+    def _result(self, mesh, V_U, size_u, sx, sy, prob, beta, uniform, repairs, stats) -> WarpResult:
+        W_U, H_U = size_u
+        energy = self._energy(prob, V_U, beta, mesh, sx, sy)
+        energy_before = self._energy(prob, uniform, None, mesh, sx, sy)
         # boundary vertices exactly on the output frame
         V_U = V_U.copy()
         b = mesh.boundary
@@ -463,12 +490,10 @@ class WarpSolver:
         V_U[(b & 2) > 0, 0] = W_U
         V_U[(b & 4) > 0, 1] = 0.0
         V_U[(b & 8) > 0, 1] = H_U
-        stats["mesh_ms"] = (t_mesh - t0) * 1e3
-        stats["warp_ms"] = (time.perf_counter() - t_mesh) * 1e3
-        self.stats = stats
-        return WarpResult((int(round(W_S)), int(round(H_S))), (W_U, H_U), mesh.vertices.copy(), V_U,
+        return WarpResult((int(round(mesh.width)), int(round(mesh.height))), (W_U, H_U), mesh.vertices.copy(), V_U,
                           mesh.triangles.copy(), float(energy_before), float(energy),
-                          self._foldovers(mesh, V_U, sx, sy), tuple(repairs), float(beta), mesh.object_of.copy(),
+                          self._foldovers(mesh, V_U, sx, sy), tuple(repairs),
+                          float(beta if beta is not None else self._beta_last), mesh.object_of.copy(),
                           mesh.line_edges, stats)
 
     # -- assembly ------------------------------------------------------------------
@@ -637,6 +662,7 @@ class WarpSolver:
             fixed[var + tri] = True
             values[var + tri] = val
         beta = self._beta(el, W_S, H_S, sx, sy) * beta_scale
+        self._beta_last = beta
         in_obj = np.flatnonzero(mesh.object_of >= 0)
         for var in (SX, SY):
             fixed[var + in_obj] = True
@@ -711,16 +737,21 @@ class WarpSolver:
         return out
 
     # -- solve ---------------------------------------------------------------------
-    def _solve(self, prob: _Problem):
-        """Minimise the energy over the unknowns that the hard constraints leave."""
-        t0 = time.perf_counter()
+    @staticmethod
+    def _normal(prob: _Problem):
+        """K u = b: the normal equations over the unknowns the hard constraints leave."""
         Aw = sp.diags(prob.w) @ prob.A
         Au = (Aw @ prob.map_T).tocsc()
         rhs = prob.w * prob.c - Aw @ prob.map_z0
         K = (Au.T @ Au).tocsc()
         # a whisper of regularisation keeps K definite when a scale is unconstrained
         K = K + sp.identity(K.shape[0], format="csc") * (1e-12 * K.diagonal().mean())
-        b = Au.T @ rhs
+        return K, Au.T @ rhs
+
+    def _solve(self, prob: _Problem):
+        """Minimise the energy over the unknowns that the hard constraints leave."""
+        t0 = time.perf_counter()
+        K, b = self._normal(prob)
         t1 = time.perf_counter()
         # COLAMD orders this system with a third of the fill of MMD(AᵀA + A) (benchmarked)
         # (K is symmetric positive definite: no pivoting needed)
@@ -728,13 +759,70 @@ class WarpSolver:
         t2 = time.perf_counter()
         u = lu.solve(b)
         t3 = time.perf_counter()
-        self._factor = lu
+        self._factor = (K, lu, u)
         z = prob.map_T @ u + prob.map_z0
         self._last_z = z
         N = prob.mesh.n_vertices
         V_U = np.stack([z[:N], z[N:2 * N]], 1)
         return V_U, {"unknowns": int(K.shape[0]), "assemble_ms": (t1 - t0) * 1e3, "factor_ms": (t2 - t1) * 1e3,
                      "solve_ms": (t3 - t2) * 1e3}
+
+    @staticmethod
+    def _signature(el: Elements) -> np.ndarray:
+        pts = [o.centroid for o in el.objects] + [p for ln in el.lines for p in (ln.p0, ln.p1)]
+        return np.asarray(pts, dtype=np.float64).reshape(-1, 2)
+
+    def _warm_update(self, el: Elements, out_wh, saliency, t0) -> WarpResult | None:
+        """The stream's warp: the last mesh M_S and the last factor, kept.
+
+        While the elements, seen in I_S, have moved less than ``mesh_reuse`` of its
+        width, the mesh is kept, the slightly changed system is assembled again, and
+        conjugate gradients solve it with the last factorisation as preconditioner,
+        from the last solution. A result that would fold, or a solve that does not
+        converge, returns None: the caller then builds everything anew.
+        """
+        st = self._state
+        if st is None:
+            return None
+        mesh, size_u, sig, (K0, lu, u0), stiff, tri_stiff = st
+        sig_now = self._signature(el)
+        if (tuple(out_wh) != size_u or (mesh.width, mesh.height) != (el.width, el.height)
+                or sig_now.shape != sig.shape or len(mesh.line_edges) != len(el.lines)
+                or (sig_now.size and np.abs(sig_now - sig).max() > self.config.mesh_reuse * el.width)):
+            return None
+        cfg = self.config
+        W_U, H_U = out_wh
+        sx, sy = W_U / mesh.width, H_U / mesh.height
+        prob, beta = self._assemble(mesh, el, out_wh, saliency, cfg.lam * stiff, cfg.mu * stiff, cfg.gain,
+                                    tri_stiff=tri_stiff)
+        t1 = time.perf_counter()
+        K, b = self._normal(prob)
+        if K.shape != K0.shape:
+            return None
+        t2 = time.perf_counter()
+        M = spla.LinearOperator(K.shape, matvec=lu.solve, dtype=np.float64)
+        iters = [0]
+
+        def count(_):
+            iters[0] += 1
+
+        u, info = spla.cg(K, b, x0=u0, rtol=1e-10, atol=0.0, maxiter=60, M=M, callback=count)
+        t3 = time.perf_counter()
+        if info != 0:
+            return None
+        z = prob.map_T @ u + prob.map_z0
+        N = mesh.n_vertices
+        V_U = np.stack([z[:N], z[N:2 * N]], 1)
+        if self._foldovers(mesh, V_U, sx, sy):
+            return None
+        self._last_z = z
+        self._state = (mesh, size_u, sig, (K0, lu, u), stiff, tri_stiff)
+        uniform = mesh.vertices * [sx, sy]
+        stats = {"warm": True, "pcg_iterations": iters[0], "unknowns": int(K.shape[0]),
+                 "assemble_ms": (t2 - t1) * 1e3 + (t1 - t0) * 1e3, "solve_ms": (t3 - t2) * 1e3, "mesh_ms": 0.0,
+                 "warp_ms": (time.perf_counter() - t0) * 1e3}
+        self.stats = stats
+        return self._result(mesh, V_U, (W_U, H_U), sx, sy, prob, beta, uniform, (), stats)
 
     def _energy(self, prob: _Problem, V_U, beta, mesh: Mesh, sx, sy) -> float:
         """E_wp (eq. 11, normalised) of the solved layout, or (``beta=None``) of the
