@@ -806,7 +806,7 @@ class WarpSolver:
         def count(_):
             iters[0] += 1
 
-        u, info = spla.cg(K, b, x0=u0, rtol=1e-10, atol=0.0, maxiter=60, M=M, callback=count)
+        u, info = spla.cg(K, b, x0=u0, rtol=1e-12, atol=0.0, maxiter=60, M=M, callback=count)
         t3 = time.perf_counter()
         if info != 0:
             return None

@@ -240,3 +240,31 @@ def test_image_command_no_warp_size_and_errors(tmp_path, capsys):
     with pytest.raises(SystemExit) as e:
         main(["image", str(img), "--width-scale", "9"])
     assert e.value.code == 2
+
+
+def test_stream_keeps_the_mesh_and_factor_and_agrees_with_a_fresh_solve():
+    """A frame whose elements barely moved is solved on the kept mesh by CG
+    preconditioned with the kept factor; the result equals a direct solve on that mesh."""
+    from engine.synthetic import jitter_elements
+
+    rng = np.random.RandomState(12)
+    el = Elements(640, 480, objects=(SalientObject.from_bbox((150, 120, 230, 220), 0.9),),
+                  lines=(FeatureLine.from_points((0, 330), (640, 322), 0.7),))
+    ws = WarpSolver()
+    first = ws.update(el, (640, 480), warm=True)
+    assert not first.stats["warm"]
+    moved = jitter_elements(el, rng, pixels=2.0)
+    warm = ws.update(moved, (640, 480), warm=True)
+    assert warm.stats["warm"] and warm.stats["pcg_iterations"] < 30
+    assert (warm.source_vertices == first.source_vertices).all()  # the same mesh M_S
+    from engine.mesh import Mesh
+
+    mesh = Mesh(640.0, 480.0, first.source_vertices, first.triangles,
+                ((first.source_vertices[:, 0] == 0) * 1 + (first.source_vertices[:, 0] == 640) * 2
+                 + (first.source_vertices[:, 1] == 0) * 4 + (first.source_vertices[:, 1] == 480) * 8).astype(np.int8),
+                first.line_edges, first.object_of)
+    direct = WarpSolver().update(moved, (640, 480), mesh=mesh)
+    assert direct.repairs == () and warm.foldovers == 0
+    assert np.abs(warm.target_vertices - direct.target_vertices).max() < 0.01  # px
+    far = ws.update(jitter_elements(moved, rng, pixels=60.0), (640, 480), warm=True)
+    assert not far.stats["warm"]  # moved too far: a new mesh
