@@ -52,7 +52,8 @@ def test_crop_prints_the_contract(tmp_path, capsys):
     assert len(rec["alternatives"]) <= 2
     for alt in rec["alternatives"]:
         assert set(alt) >= {"x", "y", "w", "h", "energy"} and alt["energy"] >= crop["energy"]
-    assert rec["timings_ms"]["crop"] > 0
+    stages = rec["timings_ms"]
+    assert stages["crop"] > 0
 
 
 def test_crop_options(tmp_path, capsys):
@@ -200,7 +201,8 @@ def test_elements_output_feeds_back_into_crop(tmp_path, capsys):
     assert code == 0
     assert direct["crop"] == pytest.approx(crop["crop"], rel=1e-6)
     assert direct["elements"]["objects"] == rec["objects"]
-    assert {"saliency", "objects", "lines", "crop"} <= direct["timings_ms"].keys()
+    stages = direct["timings_ms"].keys()
+    assert {"saliency", "objects", "lines", "crop"} <= stages
 
 
 def test_elements_backends_and_faces_flag(capsys):

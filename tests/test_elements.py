@@ -159,7 +159,7 @@ def test_hand_written_schema_reads_back():
     """
     el = Elements.from_dict(json.loads(text))
     assert (el.width, el.height, el.min_scale) == (640.0, 480.0, 0.5)
-    box, tri, msk = el.objects
+    box, tri, mobj = el.objects
     assert box.shape == "bbox" and box.saliency == 1.0
     assert box.area == 100 * 200 and box.centroid == (60.0, 120.0) and box.bbox == (10, 20, 110, 220)
     assert tri.shape == "polygon" and tri.saliency == 0.25
@@ -167,9 +167,9 @@ def test_hand_written_schema_reads_back():
     assert tri.centroid == pytest.approx((350.0, 400.0 / 3.0))
     assert tri.bbox == (300, 100, 400, 200)
     # rle [1, 2, 2, 1] over 3x2, row-major from a run of zeros: [[0, 1, 1], [0, 0, 1]]
-    assert msk.shape == "mask" and msk.saliency == 0.0 and msk.area == 3.0
-    assert msk.centroid == pytest.approx((5 + (1.5 + 2.5 + 2.5) / 3, 6 + (0.5 + 0.5 + 1.5) / 3))
-    assert msk.bbox == (6.0, 6.0, 8.0, 8.0)
+    assert mobj.shape == "mask" and mobj.saliency == 0.0 and mobj.area == 3.0
+    assert mobj.centroid == pytest.approx((5 + (1.5 + 2.5 + 2.5) / 3, 6 + (0.5 + 0.5 + 1.5) / 3))
+    assert mobj.bbox == (6.0, 6.0, 8.0, 8.0)
     h, v = el.lines
     assert h.saliency == 1.0 and h.kind is LineKind.HORIZONTAL
     assert h.midpoint == (320.0, 405.0) and h.length == pytest.approx(math.hypot(640, 10))
