@@ -28,7 +28,7 @@ import numpy as np
 from ._validate import as_bgr8
 from .elements import Elements, FeatureLine, SalientObject
 
-__all__ = ["DetectConfig", "DetectResult", "ElementDetector", "detect_elements", "detect_lines", "find_objects"]
+__all__ = ["resize_long", "DetectConfig", "DetectResult", "ElementDetector", "detect_elements", "detect_lines", "find_objects"]
 
 SaliencyFn = Callable[[np.ndarray], np.ndarray]
 
@@ -104,7 +104,7 @@ class DetectResult:
     timings_ms: dict = field(default_factory=dict)
 
 
-def _resize_long(img: np.ndarray, side: int, interpolation=cv2.INTER_AREA) -> tuple[np.ndarray, float]:
+def resize_long(img: np.ndarray, side: int, interpolation=cv2.INTER_AREA) -> tuple[np.ndarray, float]:
     h, w = img.shape[:2]
     s = min(1.0, side / max(h, w))
     if s >= 1.0:
@@ -133,7 +133,7 @@ def find_objects(frame: np.ndarray, saliency: np.ndarray, *, config: DetectConfi
     """
     cfg = config or DetectConfig()
     H, W = frame.shape[:2]
-    small, s = _resize_long(frame, cfg.segment_side)
+    small, s = resize_long(frame, cfg.segment_side)
     h, w = small.shape[:2]
     sal = cv2.resize(saliency.astype(np.float32), (w, h), interpolation=cv2.INTER_AREA)
     peak = float(sal.max())
@@ -442,7 +442,7 @@ class ElementDetector:
         img = as_bgr8(frame)
         H0, W0 = img.shape[:2]
         timings = {}
-        work, s = _resize_long(img, cfg.max_side)
+        work, s = resize_long(img, cfg.max_side)
         inv = 1.0 / s
         h, w = work.shape[:2]
         if min(h, w) < 8:
@@ -479,7 +479,7 @@ class ElementDetector:
         n_faces = 0
         if cfg.faces:
             t0 = time.perf_counter()
-            fg, fs = _resize_long(gray, cfg.face_side)
+            fg, fs = resize_long(gray, cfg.face_side)
             for box in detect_faces(fg) / fs:
                 n_faces += 1
                 cx, cy = (box[0] + box[2]) / 2, (box[1] + box[3]) / 2
@@ -504,7 +504,7 @@ class ElementDetector:
         lines: list[FeatureLine] = []
         if cfg.lines:
             t0 = time.perf_counter()
-            lg, ls = _resize_long(gray, cfg.line_side)
+            lg, ls = resize_long(gray, cfg.line_side)
             if self._fld is None or self._fld_side != max(lg.shape):
                 # Canny thresholds well above FLD's 50/50 default: texture gives hundreds of
                 # fragments there (4 ms at 640 px), real feature lines survive

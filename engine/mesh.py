@@ -15,7 +15,7 @@ import numpy as np
 
 from .elements import Elements
 
-__all__ = ["MeshConfig", "Mesh", "build_mesh", "locate", "triangle_areas", "mesh_edges"]
+__all__ = ["clip_segment", "MeshConfig", "Mesh", "build_mesh", "locate", "triangle_areas", "mesh_edges"]
 
 
 @dataclass(frozen=True)
@@ -144,7 +144,7 @@ def _thin(points: np.ndarray, spacing: float, taken: list[np.ndarray], width: fl
     return pts
 
 
-def _clip_segment(p0, p1, width, height):
+def clip_segment(p0, p1, width, height):
     """Clip a segment to the frame (Liang–Barsky); None when nothing is left."""
     x0, y0 = p0
     dx, dy = p1[0] - x0, p1[1] - y0
@@ -209,7 +209,7 @@ def build_mesh(elements: Elements, *, gray: np.ndarray | None = None, config: Me
 
     # feature lines: points every L/2, consecutive ones joined by forced edges
     for li, ln in enumerate(elements.lines):
-        clipped = _clip_segment(np.array(ln.p0), np.array(ln.p1), W, H)
+        clipped = clip_segment(np.array(ln.p0), np.array(ln.p1), W, H)
         if clipped is None:
             continue
         a, b = clipped

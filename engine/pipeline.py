@@ -15,7 +15,7 @@ from .render import WarpRenderer
 from .types import CropResult
 from .warp import WarpConfig, WarpResult, WarpSolver, elements_in_window
 
-__all__ = ["RecomposeResult", "Recomposer", "output_size"]
+__all__ = ["source_size", "RecomposeResult", "Recomposer", "output_size"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -55,7 +55,7 @@ def output_size(source_size_wh: tuple[int, int], *, width_scale: float | None = 
     return (W, H)
 
 
-def _source_size(frame_wh: tuple[int, int], window) -> tuple[int, int]:
+def source_size(frame_wh: tuple[int, int], window) -> tuple[int, int]:
     """I_S: the window resampled to the input's width (its own aspect kept)."""
     W, _ = frame_wh
     return (W, max(1, int(round(W * window.h / window.w))))
@@ -118,7 +118,7 @@ class Recomposer:
         self.crop.reset()
         timings["crop"] = (time.perf_counter() - t0) * 1e3
         win = crop.window
-        size_s = _source_size((W, H), win)
+        size_s = source_size((W, H), win)
         size_u = output_size(size_s, width_scale=width_scale, size_wh=size_wh)
 
         x0, y0 = int(np.floor(win.x)), int(np.floor(win.y))

@@ -50,9 +50,9 @@ import numpy as np
 
 from ._validate import as_bgr8
 from .crop import CropConfig, CropSolver
-from .detect import DetectConfig, ElementDetector, _resize_long, detect_faces
+from .detect import DetectConfig, ElementDetector, resize_long, detect_faces
 from .elements import Elements, FeatureLine, LineKind, SalientObject
-from .pipeline import _source_size, output_size
+from .pipeline import source_size, output_size
 from .types import CropResult, CropWindow
 from .warp import WarpConfig, WarpSolver, elements_in_window
 
@@ -425,9 +425,9 @@ def _shift_object(o: SalientObject, d: np.ndarray, W: float, H: float) -> Salien
 
 
 def _shift_line(ln: FeatureLine, d: np.ndarray, W: float, H: float) -> FeatureLine | None:
-    from .mesh import _clip_segment
+    from .mesh import clip_segment
 
-    c = _clip_segment(np.add(ln.p0, d), np.add(ln.p1, d), W, H)
+    c = clip_segment(np.add(ln.p0, d), np.add(ln.p1, d), W, H)
     if c is None or np.hypot(*(c[1] - c[0])) < 2.0:
         return None
     return FeatureLine.from_points(np.clip(c[0], 0, [W, H]), np.clip(c[1], 0, [W, H]), ln.saliency, extra=ln.extra)
@@ -695,7 +695,7 @@ class StreamEngine:
     # -- helpers -----------------------------------------------------------------------
     @staticmethod
     def _thumbnail(img: np.ndarray):
-        small, s = _resize_long(img, _THUMB_SIDE)
+        small, s = resize_long(img, _THUMB_SIDE)
         grey = cv2.cvtColor(small, cv2.COLOR_BGR2GRAY).astype(np.float32)
         hist = cv2.calcHist([small], [0, 1, 2], None, [8, 8, 8], [0, 256, 0, 256, 0, 256])
         cv2.normalize(hist, hist, 1.0, 0.0, cv2.NORM_L1)
@@ -755,7 +755,7 @@ class StreamEngine:
             return np.zeros((0, 4))
         if self._face_age is None or self._face_age >= cfg.face_every:
             gray = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
-            fg, fs = _resize_long(gray, self.detector.config.face_side)
+            fg, fs = resize_long(gray, self.detector.config.face_side)
             self._faces = detect_faces(fg) / fs
             self._face_age = 0
             stats["faces"] = "computed"
@@ -844,7 +844,7 @@ class StreamEngine:
                 self._sal_pending = self._sal_pending + d * self._sal_scale
         else:
             max_side = det_cfg.max_side if det_cfg is not None else 1024
-            work, ws = _resize_long(img, max_side)
+            work, ws = resize_long(img, max_side)
             t0 = time.perf_counter()
             self._sal_scale = ws
             sal = self._saliency_map(work, self._sal_pending + d * ws, change, stats)
@@ -904,7 +904,7 @@ class StreamEngine:
     def _recompose(self, img, elements, win: CropWindow, timings, stats) -> np.ndarray:
         cfg = self.config
         H, W = img.shape[:2]
-        size_s = _source_size((W, H), win)
+        size_s = source_size((W, H), win)
         size_u = output_size(size_s, width_scale=cfg.width_scale, size_wh=cfg.out_size_wh)
         t0 = time.perf_counter()
         el_s = elements_in_window(elements, win, size_s)

@@ -209,9 +209,9 @@ def elements_in_window(elements: Elements, window: CropWindow, size_wh: tuple[in
     lines = []
     for ln in elements.lines:
         a, b = tx(ln.p0), tx(ln.p1)
-        from .mesh import _clip_segment
+        from .mesh import clip_segment
 
-        c = _clip_segment(a, b, W, H)
+        c = clip_segment(a, b, W, H)
         if c is None or np.hypot(*(c[1] - c[0])) < 2.0:
             continue
         lines.append(FeatureLine.from_points(c[0], c[1], ln.saliency, extra=dict(ln.extra)))
@@ -936,10 +936,10 @@ class WarpSolver:
 
 
 def _segment_hits_box(p0, p1, box) -> bool:
-    from .mesh import _clip_segment
+    from .mesh import clip_segment
 
     x0, y0, x1, y1 = box
-    c = _clip_segment(np.array(p0, float) - [x0, y0], np.array(p1, float) - [x0, y0], x1 - x0, y1 - y0)
+    c = clip_segment(np.array(p0, float) - [x0, y0], np.array(p1, float) - [x0, y0], x1 - x0, y1 - y0)
     return c is not None
 
 

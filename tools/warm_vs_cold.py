@@ -25,7 +25,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 from bench_stream import _clip  # noqa: E402
 
 from engine.crop import CropSolver  # noqa: E402
-from engine.pipeline import _source_size  # noqa: E402
+from engine.pipeline import source_size  # noqa: E402
 from engine.saliency import GBVS  # noqa: E402
 from engine.stream import StreamConfig, StreamEngine  # noqa: E402
 from engine.warp import WarpSolver, elements_in_window  # noqa: E402
@@ -48,7 +48,7 @@ def main(argv=None) -> int:
         el = r.elements
         t0 = time.perf_counter()
         res = CropSolver().update(el)
-        size = _source_size((int(el.width), int(el.height)), res.window)
+        size = source_size((int(el.width), int(el.height)), res.window)
         WarpSolver().update(elements_in_window(el, res.window, size), size)
         cold.append((time.perf_counter() - t0) * 1e3)
     w, c = np.median(warm), np.median(cold)
