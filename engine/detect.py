@@ -105,6 +105,15 @@ class DetectResult:
 
 
 def resize_long(img: np.ndarray, side: int, interpolation=cv2.INTER_AREA) -> tuple[np.ndarray, float]:
+    """A copy whose long side is at most ``side`` (the image itself if it is already),
+    and the scale applied.
+
+    Examples
+    --------
+    >>> small, s = resize_long(np.zeros((100, 400), np.uint8), 200)
+    >>> small.shape, s
+    ((50, 200), 0.5)
+    """
     h, w = img.shape[:2]
     s = min(1.0, side / max(h, w))
     if s >= 1.0:
