@@ -79,7 +79,11 @@ class WarpConfig:
         thirds with the paper's weights, and with 0.03 again the warp would hold a lone
         object a quarter of the way back toward the centre, where the crop left it.
     lam, mu : float
-        λ and μ of eq. 11.
+        λ and μ of eq. 11. μ is 5 rather than the paper's 0.5: under this module's
+        normalisation (area-share weights) a stiffer smoothness spreads the deformation
+        over more triangles, which folds less often and lets elements travel as far
+        (``tools/eval_warp.py``: 62 instead of 70 repaired warps of 138, median distance
+        35.5 % instead of 36.0 %).
     gain : float
         Multiplier of the (normalised) composition term.
     hard_weight : float
@@ -112,7 +116,7 @@ class WarpConfig:
     target_vertices: int = 450
     weights: tuple[float, float, float] = (0.1, 0.1, 0.01)
     lam: float = 1.0
-    mu: float = 0.5
+    mu: float = 5.0
     gain: float = 60.0
     hard_weight: float = 100.0
     background_saliency: float = 0.1
