@@ -418,7 +418,7 @@ class WarpSolver:
                 V_U, solve_stats = self._solve(prob)
                 stats.update(solve_stats)
         z_best = self._last_z
-        keep = (self._factor, 1.0, None)  # what a warm frame may reuse: factor, stiffness, local stiffness
+        keep = (self._factor, 1.0, None, None)  # for a warm frame: factor, stiffness, local stiffness, step
         if self._foldovers(mesh, V_U, sx, sy):
             # Repairs. The base is the warp with (almost) no composition push: the pure
             # retargeting, objects isotropic, which does not fold in practice (else the
@@ -431,9 +431,12 @@ class WarpSolver:
                 V0, _ = self._solve(p0)
                 z0 = self._last_z
                 if not self._foldovers(mesh, V0, sx, sy):
+                    base = [self._factor, stiff, shrink]
                     break
             else:
                 V0, z0 = uniform, self._blend_z(prob, uniform, z_best, 0.0, sx, sy)
+                base = ["uniform"]
+            full_factor = keep[0]
             options = []
             # stiffen just where it folds (and around), a few rounds
             stiff_t = np.ones(len(mesh.triangles))
@@ -450,17 +453,18 @@ class WarpSolver:
             z_loc = self._last_z
             if not self._foldovers(mesh, V_loc, sx, sy):
                 options.append(("stiffer deformation where the mesh folded", V_loc, z_loc,
-                                (self._factor, 1.0, stiff_t.copy())))
+                                (self._factor, 1.0, stiff_t.copy(), None)))
             t = self._max_step(mesh, V0, V_U, sx, sy)
             options.append((f"shorter step ({t:.0%} of the way to the solution)", V0 + t * (V_U - V0),
-                            z0 + t * (z_best - z0), None))
+                            z0 + t * (z_best - z0), (full_factor, 1.0, None, tuple(base) + (t,))))
             for stiff in (4.0, 16.0):
                 p2, _ = self._assemble(mesh, elements_s, (W_U, H_U), saliency, cfg.lam * stiff, cfg.mu * stiff,
                                        cfg.gain)
                 V2, _ = self._solve(p2)
                 z2 = self._last_z
                 if not self._foldovers(mesh, V2, sx, sy):
-                    options.append((f"stiffer deformation (lambda, mu x{stiff:g})", V2, z2, (self._factor, stiff, None)))
+                    options.append((f"stiffer deformation (lambda, mu x{stiff:g})", V2, z2,
+                                    (self._factor, stiff, None, None)))
                     break
                 t2 = self._max_step(mesh, V0, V2, sx, sy)
                 options.append((f"stiffer deformation (lambda, mu x{stiff:g}) and a shorter step ({t2:.0%})",
@@ -475,7 +479,7 @@ class WarpSolver:
         # keep M_S and the factor (with the stiffness it was solved with) for the next
         # frame, unless the result is a blend rather than a solve
         self._state = None if keep is None or z_best is None else (
-            mesh, (W_U, H_U), self._signature(elements_s), keep[0], keep[1], keep[2])
+            mesh, (W_U, H_U), self._signature(elements_s), keep[0], keep[1], keep[2], keep[3])
         stats["warm"] = False
         stats["mesh_ms"] = (t_mesh - t0) * 1e3
         stats["warp_ms"] = (time.perf_counter() - t_mesh) * 1e3
@@ -788,7 +792,7 @@ class WarpSolver:
         st = self._state
         if st is None:
             return None
-        mesh, size_u, sig, (K0, lu, u0), stiff, tri_stiff = st
+        mesh, size_u, sig, (K0, lu, u0), stiff, tri_stiff, step = st
         sig_now = self._signature(el)
         if (tuple(out_wh) != size_u or (mesh.width, mesh.height) != (el.width, el.height)
                 or sig_now.shape != sig.shape or len(mesh.line_edges) != len(el.lines)
@@ -804,29 +808,64 @@ class WarpSolver:
         if K.shape != K0.shape:
             return None
         t2 = time.perf_counter()
-        M = spla.LinearOperator(K.shape, matvec=lu.solve, dtype=np.float64)
         iters = [0]
 
-        def count(_):
-            iters[0] += 1
+        def pcg(K, b, lu, u0):
+            def count(_):
+                iters[0] += 1
 
-        u, info = spla.cg(K, b, x0=u0, rtol=1e-12, atol=0.0, maxiter=60, M=M, callback=count)
-        t3 = time.perf_counter()
-        if info != 0:
+            M = spla.LinearOperator(K.shape, matvec=lu.solve, dtype=np.float64)
+            u, info = spla.cg(K, b, x0=u0, rtol=1e-12, atol=0.0, maxiter=60, M=M, callback=count)
+            return u if info == 0 else None
+
+        u = pcg(K, b, lu, u0)
+        if u is None:
             return None
         z = prob.map_T @ u + prob.map_z0
         N = mesh.n_vertices
         V_U = np.stack([z[:N], z[N:2 * N]], 1)
+        repairs: tuple[str, ...] = ()
+        new_step = None
+        if step is not None and step[0] == "uniform":  # a shorter step from the uniform scaling
+            V0 = mesh.vertices * [sx, sy]
+            zb = self._blend_z(prob, V0, z, 0.0, sx, sy)
+            t = self._max_step(mesh, V0, V_U, sx, sy)
+            if t < 0.5 * step[-1]:
+                return None  # the step shrank a lot: better to look at every repair again
+            V_U, z = V0 + t * (V_U - V0), zb + t * (z - zb)
+            repairs = (f"shorter step ({t:.0%} of the way to the solution)",)
+            new_step = ("uniform", t)
+        elif step is not None:
+            # last frame was a shorter step from the pure retargeting: the same here,
+            # both ends re-solved warm
+            (Kb0, lub, ub0), stiff_b, shrink, t_prev = step
+            pb, _ = self._assemble(mesh, el, out_wh, saliency, cfg.lam * stiff_b, cfg.mu * stiff_b, cfg.gain * 1e-4,
+                                   beta_scale=shrink)
+            Kb, bb = self._normal(pb)
+            ub = pcg(Kb, bb, lub, ub0) if Kb.shape == Kb0.shape else None
+            if ub is None:
+                return None
+            zb = pb.map_T @ ub + pb.map_z0
+            V0 = np.stack([zb[:N], zb[N:2 * N]], 1)
+            if self._foldovers(mesh, V0, sx, sy):
+                return None
+            t = self._max_step(mesh, V0, V_U, sx, sy)
+            if t < 0.5 * t_prev:
+                return None
+            V_U, z = V0 + t * (V_U - V0), zb + t * (z - zb)
+            repairs = (f"shorter step ({t:.0%} of the way to the solution)",)
+            new_step = ((Kb0, lub, ub), stiff_b, shrink, t)
+        t3 = time.perf_counter()
         if self._foldovers(mesh, V_U, sx, sy):
             return None
         self._last_z = z
-        self._state = (mesh, size_u, sig, (K0, lu, u), stiff, tri_stiff)
+        self._state = (mesh, size_u, sig, (K0, lu, u), stiff, tri_stiff, new_step)
         uniform = mesh.vertices * [sx, sy]
         stats = {"warm": True, "pcg_iterations": iters[0], "unknowns": int(K.shape[0]),
                  "assemble_ms": (t2 - t1) * 1e3 + (t1 - t0) * 1e3, "solve_ms": (t3 - t2) * 1e3, "mesh_ms": 0.0,
                  "warp_ms": (time.perf_counter() - t0) * 1e3}
         self.stats = stats
-        return self._result(mesh, V_U, (W_U, H_U), sx, sy, prob, beta, uniform, (), stats)
+        return self._result(mesh, V_U, (W_U, H_U), sx, sy, prob, beta, uniform, repairs, stats)
 
     def _energy(self, prob: _Problem, V_U, beta, mesh: Mesh, sx, sy) -> float:
         """E_wp (eq. 11, normalised) of the solved layout, or (``beta=None``) of the

@@ -268,3 +268,23 @@ def test_stream_keeps_the_mesh_and_factor_and_agrees_with_a_fresh_solve():
     assert np.abs(warm.target_vertices - direct.target_vertices).max() < 0.01  # px
     far = ws.update(jitter_elements(moved, rng, pixels=60.0), (640, 480), warm=True)
     assert not far.stats["warm"]  # moved too far: a new mesh
+
+
+def test_a_stream_reuses_repaired_warps_without_folding():
+    """On a hand-held clip the warp is kept, re-solved warm (even when the last frame
+    needed a shorter step) or solved anew, and no frame ever folds."""
+    sys.path.insert(0, str(REPO / "benchmarks"))
+    from bench_stream import _clip
+
+    from engine.stream import StreamConfig, StreamEngine
+
+    eng = StreamEngine(StreamConfig(mode="recompose"), saliency="onnx")
+    kinds, warm_steps = set(), 0
+    for f in _clip(n=60):
+        r = eng.update(f)
+        w = eng._warp[0]
+        assert w.foldovers == 0 and (triangle_areas(w.target_vertices, w.triangles) > 0).all()
+        kinds.add(r.stats["warp"])
+        warm_steps += r.stats["warp"] == "warm" and any("step" in x for x in w.repairs)
+    assert {"reused", "warm", "computed"} <= kinds
+    assert warm_steps >= 1
