@@ -31,7 +31,7 @@ from pathlib import Path
 
 from engine import CropConfig, CropResult, CropSolver, Elements, parse_aspect
 
-from .files import InputError, json_line, read_elements, read_image, write_image
+from .files import InputError, Inputs, json_line, read_elements, read_image, write_image
 
 SCHEMA = 1
 EXIT_OK, EXIT_INTERNAL, EXIT_BAD_INPUT = 0, 1, 2
@@ -146,37 +146,26 @@ def _save_saliency(directory: str, source: str, det, size_wh) -> None:
     write_image(Path(directory) / f"{Path(source).stem}.png", np.round(np.clip(grey, 0, 1) * 255).astype(np.uint8))
 
 
-def _detect_images(args, paths):
-    """Yield (path, frame, detection) for each readable picture; report the others."""
-    detector = _detector(args)
-    if detector is None:
-        return
-    for path in paths:
+def _detect(detector, args, inputs: Inputs, path, frame):
+    """One picture's elements; its saliency map saved when asked."""
+    det = detector.detect(frame)
+    if getattr(args, "save_saliency", None):
         try:
-            frame = read_image(path)
-        except InputError as e:
-            _err(str(e))
-            args._status = EXIT_BAD_INPUT
-            continue
-        det = detector.detect(frame)
-        if getattr(args, "save_saliency", None):
-            try:
-                _save_saliency(args.save_saliency, str(path), det, (frame.shape[1], frame.shape[0]))
-            except OSError as e:
-                _err(f"--save-saliency {args.save_saliency}: cannot write ({e.strerror or e})")
-                args._status = EXIT_BAD_INPUT
-        yield path, frame, det
+            _save_saliency(args.save_saliency, str(path), det, (frame.shape[1], frame.shape[0]))
+        except OSError as e:
+            inputs.fail(f"--save-saliency {args.save_saliency}: cannot write ({e.strerror or e})")
+    return det
 
 
 def cmd_elements(args) -> int:
-    args._status = EXIT_OK
-    ran = False
-    for path, _frame, det in _detect_images(args, args.images):
-        ran = True
+    detector = _detector(args)
+    if detector is None:
+        return EXIT_BAD_INPUT
+    inputs = Inputs(args.images, read_image, _err)
+    for path, frame in inputs:
+        det = _detect(detector, args, inputs, path, frame)
         print(json_line(elements_record(str(path), det)), flush=True)
-    if not ran and args._status == EXIT_OK:
-        return EXIT_BAD_INPUT  # the backend could not be built
-    return args._status
+    return inputs.status
 
 
 def cmd_crop(args) -> int:
@@ -185,10 +174,12 @@ def cmd_crop(args) -> int:
         return EXIT_BAD_INPUT
     solver = CropSolver(_crop_config(args))
     if args.image:
-        args._status = EXIT_OK
-        ran = False
-        for path, _frame, det in _detect_images(args, args.image):
-            ran = True
+        detector = _detector(args)
+        if detector is None:
+            return EXIT_BAD_INPUT
+        inputs = Inputs(args.image, read_image, _err)
+        for path, frame in inputs:
+            det = _detect(detector, args, inputs, path, frame)
             result, ms = timed_crop(solver, det.elements)
             rec = crop_record(str(path), det.elements, result, ms)
             rec["elements"] = det.elements.to_dict()
@@ -196,18 +187,12 @@ def cmd_crop(args) -> int:
             if det.reason and not result.reason:
                 rec["reason"] = det.reason
             print(json_line(rec), flush=True)
-        return args._status if ran or args._status != EXIT_OK else EXIT_BAD_INPUT
-    status = EXIT_OK
-    for path in args.elements:
-        try:
-            elements = read_elements(path)
-        except InputError as e:
-            _err(str(e))
-            status = EXIT_BAD_INPUT
-            continue
+        return inputs.status
+    inputs = Inputs(args.elements, read_elements, _err)
+    for path, elements in inputs:
         result, ms = timed_crop(solver, elements)
         print(json_line(crop_record(str(path), elements, result, ms)), flush=True)
-    return status
+    return inputs.status
 
 
 def _default_frames_dir() -> Path:
@@ -298,29 +283,21 @@ def cmd_image(args) -> int:
         except OSError as e:
             _err(f"--json {args.json}: cannot write ({e.strerror or e})")
             return EXIT_BAD_INPUT
-    status = EXIT_OK
+    inputs = Inputs(args.inputs, read_image, _err)
     try:
-        for path in args.inputs:
-            try:
-                frame = read_image(path)
-            except InputError as e:
-                _err(str(e))
-                status = EXIT_BAD_INPUT
-                continue
+        for path, frame in inputs:
             try:
                 res = rec.run(frame, elements=given, width_scale=args.width_scale, size_wh=args.size,
                               warp=not args.no_warp)
             except ValueError as e:
-                _err(f"{path}: {e}")
-                status = EXIT_BAD_INPUT
+                inputs.fail(f"{path}: {e}")
                 continue
             stem = Path(path).stem
             target = Path(args.output) if args.output else Path(args.out_dir) / f"{stem}_recomposed.png"
             try:
                 write_image(target, res.image)
             except OSError as e:
-                _err(f"{target}: cannot write ({e.strerror or e})")
-                status = EXIT_BAD_INPUT
+                inputs.fail(f"{target}: cannot write ({e.strerror or e})")
                 continue
             record = image_record(str(path), str(target), res)
             if args.mesh_out and res.warp is not None:
@@ -332,8 +309,7 @@ def cmd_image(args) -> int:
                     mesh_path.write_text(_json.dumps(res.warp.mesh_dict()), encoding="utf-8")
                     record["mesh_file"] = str(mesh_path)
                 except OSError as e:
-                    _err(f"--mesh-out {mesh_path}: cannot write ({e.strerror or e})")
-                    status = EXIT_BAD_INPUT
+                    inputs.fail(f"--mesh-out {mesh_path}: cannot write ({e.strerror or e})")
             line = json_line(record)
             if json_out is not None:
                 json_out.write(line + "\n")
@@ -343,7 +319,7 @@ def cmd_image(args) -> int:
     finally:
         if json_out is not None:
             json_out.close()
-    return status
+    return inputs.status
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -12,7 +12,7 @@ from engine import CropConfig, CropSolver
 
 from .cli import EXIT_BAD_INPUT, EXIT_OK, crop_record, timed_crop
 from .draw import blank_canvas, draw_crop_overlay, draw_mesh
-from .files import InputError, json_line, read_elements, read_image, write_image
+from .files import InputError, Inputs, json_line, read_elements, read_image, write_image
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".webp", ".bmp", ".tif", ".tiff")
 
@@ -142,16 +142,10 @@ def run_demo(frames: Path, out: Path, *, config: CropConfig | None = None, salie
     out.mkdir(parents=True, exist_ok=True)
     config = config or CropConfig()
     solver = CropSolver(config)
-    status = EXIT_OK
     records = []
     log(f"recompose demo: {len(files)} elements files and {len(pictures)} pictures from {frames}/ -> {out}/")
-    for path in files:
-        try:
-            elements = read_elements(path)
-        except InputError as e:
-            err(str(e))
-            status = EXIT_BAD_INPUT
-            continue
+    element_files = Inputs(files, read_elements, err)
+    for path, elements in element_files:
         W, H = int(round(elements.width)), int(round(elements.height))
         picture, picture_name = _picture_for(path, W, H)
         result, ms = timed_crop(solver, elements)
@@ -172,13 +166,8 @@ def run_demo(frames: Path, out: Path, *, config: CropConfig | None = None, salie
             f"-> {target}{note}  [{picture_name}]{warp_note}")
 
     detector = ElementDetector(make_saliency(saliency)) if pictures else None
-    for path in pictures:
-        try:
-            frame = read_image(path)
-        except InputError as e:
-            err(str(e))
-            status = EXIT_BAD_INPUT
-            continue
+    picture_files = Inputs(pictures, read_image, err)
+    for path, frame in picture_files:
         det = detector.detect(frame)
         result, _ = timed_crop(solver, det.elements)
         H, W = frame.shape[:2]
@@ -190,8 +179,9 @@ def run_demo(frames: Path, out: Path, *, config: CropConfig | None = None, salie
             f"{len(det.elements.lines)} lines in {t.get('elements', 0):5.1f} ms "
             f"(saliency {t.get('saliency', 0):4.1f} ms) -> {target}")
     for clip in sorted((frames / "clips").glob("*.avi")) if (frames / "clips").is_dir() else []:
-        status = max(status, _overlay_clip(clip, out, log, err))
+        if _overlay_clip(clip, out, log, err) != EXIT_OK:
+            picture_files.bad += 1
     if records:
         (out / "crop.jsonl").write_text("".join(json_line(r) + "\n" for r in records), encoding="utf-8")
         log(f"  crop JSON of every elements file -> {out / 'crop.jsonl'}")
-    return status
+    return max(element_files.status, picture_files.status)

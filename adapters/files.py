@@ -15,7 +15,7 @@ import numpy as np
 
 from engine import Elements, ElementsError
 
-__all__ = ["InputError", "read_elements", "read_image", "write_image", "json_line"]
+__all__ = ["InputError", "Inputs", "read_elements", "read_image", "write_image", "json_line"]
 
 
 class InputError(Exception):
@@ -24,6 +24,41 @@ class InputError(Exception):
     def __init__(self, source: str | os.PathLike, message: str) -> None:
         super().__init__(f"{source}: {message}")
         self.source = str(source)
+
+
+class Inputs:
+    """The inputs of a batch, each read with ``read``: the bad ones get one line through
+    ``err`` and are skipped, the others yield ``(path, value)``; one bad file never stops
+    the rest. ``status`` is then 0, or 2 if anything was bad.
+
+    Examples
+    --------
+    >>> inputs = Inputs(["a.json"], read_elements, err=lambda m: None)
+    >>> list(inputs), inputs.status
+    ([], 2)
+    """
+
+    def __init__(self, paths, read, err) -> None:
+        self.paths, self.read, self.err = list(paths), read, err
+        self.bad = 0
+
+    def fail(self, message: str) -> None:
+        """Report a problem with the current input (or its output)."""
+        self.err(message)
+        self.bad += 1
+
+    def __iter__(self):
+        for path in self.paths:
+            try:
+                value = self.read(path)
+            except InputError as e:
+                self.fail(str(e))
+                continue
+            yield path, value
+
+    @property
+    def status(self) -> int:
+        return 2 if self.bad else 0
 
 
 def read_elements(path: str | os.PathLike) -> Elements:
