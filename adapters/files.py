@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import stat
 import sys
 import tempfile
 from pathlib import Path
@@ -15,7 +16,14 @@ import numpy as np
 
 from engine import Elements, ElementsError
 
-__all__ = ["InputError", "Inputs", "read_elements", "read_image", "write_image", "json_line"]
+__all__ = ["InputError", "Inputs", "regular_file", "read_elements", "read_image", "write_image", "json_line",
+           "MAX_ELEMENTS_BYTES", "MAX_IMAGE_BYTES"]
+
+#: The largest elements file read (a frame's elements are a few kB; a mask-heavy file
+#: of a 4K frame a few MB).
+MAX_ELEMENTS_BYTES = 64 * 2**20
+#: The largest picture file read.
+MAX_IMAGE_BYTES = 512 * 2**20
 
 
 class InputError(Exception):
@@ -59,6 +67,39 @@ class Inputs:
     @property
     def status(self) -> int:
         return 2 if self.bad else 0
+
+
+def regular_file(path: str | os.PathLike, what: str, *, max_bytes: int | None = None) -> int:
+    """Check that ``path`` is a regular file that can be read, before reading it.
+
+    A FIFO, a device (``/dev/zero``) or a socket would hang or never end, so they are
+    refused without being opened. Returns the file's size in bytes.
+
+    Raises
+    ------
+    InputError
+        Missing, a folder, not a regular file, unreadable, empty or over ``max_bytes``.
+    """
+    p = Path(path)
+    try:
+        st = os.stat(p)
+    except FileNotFoundError:
+        raise InputError(p, "no such file") from None
+    except OSError as e:
+        raise InputError(p, f"cannot be read ({e.strerror or e})") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise InputError(p, f"is a directory, expected {what}")
+    if not stat.S_ISREG(st.st_mode):
+        kind = "a FIFO (named pipe)" if stat.S_ISFIFO(st.st_mode) else "a device or socket"
+        raise InputError(p, f"is {kind}, not a regular file; expected {what}")
+    if not os.access(p, os.R_OK):
+        raise InputError(p, "cannot be read (permission denied)")
+    if st.st_size == 0:
+        raise InputError(p, "is empty (0 bytes)")
+    if max_bytes is not None and st.st_size > max_bytes:
+        raise InputError(p, f"is {st.st_size / 2**20:.0f} MiB, over the limit of {max_bytes / 2**20:.0f} MiB "
+                            f"for {what}")
+    return int(st.st_size)
 
 
 def read_elements(path: str | os.PathLike) -> Elements:
