@@ -29,24 +29,34 @@ import sys
 import time
 from pathlib import Path
 
+from functools import partial
+
 from engine import CropConfig, CropResult, CropSolver, Elements, parse_aspect
 
-from .files import InputError, Inputs, json_line, read_elements, read_image, write_image
+from ._common import (EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK, PROG, UsageError, check_output_dir,
+                      check_output_file, check_outputs, same_path)
+from ._common import err as _err
+from .files import IMAGE_WRITE_SUFFIXES, InputError, Inputs, json_line, read_elements, read_image, write_image
 
 SCHEMA = 1
-EXIT_OK, EXIT_INTERNAL, EXIT_BAD_INPUT = 0, 1, 2
-_PROG = "recompose"
+_PROG = PROG
 
-
-def _err(message: str) -> None:
-    print(f"{_PROG}: {message}", file=sys.stderr, flush=True)
+#: Pictures are read with a note on stderr when only part of the file is used.
+_read_picture = partial(read_image, note=lambda m: _err(f"note: {m}"))
 
 
 # ----------------------------------------------------------------------------------
 # argument types: argparse turns their ValueError into "invalid ... value" and exit 2
 # ----------------------------------------------------------------------------------
+def _number(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+
+
 def _min_scale(text: str) -> float:
-    v = float(text)
+    v = _number(text)
     if not 0.0 < v <= 1.0:
         raise argparse.ArgumentTypeError(f"must lie in (0, 1], got {text}")
     return v
@@ -60,9 +70,12 @@ def _aspect(text: str) -> tuple[float, float]:
 
 
 def _top_k(text: str) -> int:
-    v = int(text)
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if not 0 <= v <= 20:
+        raise argparse.ArgumentTypeError(f"must lie in [0, 20], got {text}")
     return v
 
 
@@ -143,12 +156,17 @@ def _save_saliency(directory: str, source: str, det, size_wh) -> None:
     import numpy as np
 
     grey = cv2.resize(det.saliency, size_wh, interpolation=cv2.INTER_LINEAR)
-    write_image(Path(directory) / f"{Path(source).stem}.png", np.round(np.clip(grey, 0, 1) * 255).astype(np.uint8))
+    write_image(_saliency_path(directory, source), np.round(np.clip(grey, 0, 1) * 255).astype(np.uint8))
 
 
 def _detect(detector, args, inputs: Inputs, path, frame):
-    """One picture's elements; its saliency map saved when asked."""
-    det = detector.detect(frame)
+    """One picture's elements, its saliency map saved when asked; None (and one line)
+    when the picture cannot be analysed, e.g. a saliency model that fails on it."""
+    try:
+        det = detector.detect(frame)
+    except ValueError as e:  # ModelError and bad frames; the batch goes on
+        inputs.fail(f"{path}: {e}")
+        return None
     if getattr(args, "save_saliency", None):
         try:
             _save_saliency(args.save_saliency, str(path), det, (frame.shape[1], frame.shape[0]))
@@ -157,14 +175,36 @@ def _detect(detector, args, inputs: Inputs, path, frame):
     return det
 
 
+def _saliency_path(directory: str, source) -> Path:
+    return Path(directory) / f"{Path(source).stem}.png"
+
+
+def _print(line: str) -> None:
+    """One JSON line on stdout; a full disk or a closed device is the user's output error."""
+    try:
+        print(line, flush=True)
+    except BrokenPipeError:
+        raise
+    except OSError as e:
+        raise _OutputFailed(f"stdout: cannot write ({e.strerror or e})") from None
+
+
+class _OutputFailed(Exception):
+    """A shared output (stdout, the --json file) failed mid-batch: nothing more can be said."""
+
+
 def cmd_elements(args) -> int:
+    if args.save_saliency:
+        check_output_dir(args.save_saliency, "--save-saliency")
+        check_outputs(args.images, [("--save-saliency", _saliency_path(args.save_saliency, p)) for p in args.images])
     detector = _detector(args)
     if detector is None:
         return EXIT_BAD_INPUT
-    inputs = Inputs(args.images, read_image, _err)
+    inputs = Inputs(args.images, _read_picture, _err)
     for path, frame in inputs:
         det = _detect(detector, args, inputs, path, frame)
-        print(json_line(elements_record(str(path), det)), flush=True)
+        if det is not None:
+            _print(json_line(elements_record(str(path), det)))
     return inputs.status
 
 
@@ -177,21 +217,23 @@ def cmd_crop(args) -> int:
         detector = _detector(args)
         if detector is None:
             return EXIT_BAD_INPUT
-        inputs = Inputs(args.image, read_image, _err)
+        inputs = Inputs(args.image, _read_picture, _err)
         for path, frame in inputs:
             det = _detect(detector, args, inputs, path, frame)
+            if det is None:
+                continue
             result, ms = timed_crop(solver, det.elements)
             rec = crop_record(str(path), det.elements, result, ms)
             rec["elements"] = det.elements.to_dict()
             rec["timings_ms"] = {**det.timings_ms, "crop": ms}
             if det.reason and not result.reason:
                 rec["reason"] = det.reason
-            print(json_line(rec), flush=True)
+            _print(json_line(rec))
         return inputs.status
     inputs = Inputs(args.elements, read_elements, _err)
     for path, elements in inputs:
         result, ms = timed_crop(solver, elements)
-        print(json_line(crop_record(str(path), elements, result, ms)), flush=True)
+        _print(json_line(crop_record(str(path), elements, result, ms)))
     return inputs.status
 
 
@@ -209,6 +251,9 @@ def cmd_demo(args) -> int:
     if not frames.is_dir():
         _err(f"demo: {frames}: no such folder of sample frames")
         return EXIT_BAD_INPUT
+    check_output_dir(args.out, "--out")
+    if same_path(args.out, frames):
+        raise UsageError(f"--out {args.out}: is the folder of sample frames; the pictures go elsewhere")
     return run_demo(frames, Path(args.out), config=_crop_config(args), log=print, err=_err)
 
 
@@ -224,7 +269,7 @@ def _size(text: str) -> tuple[int, int]:
 
 
 def _width_scale(text: str) -> float:
-    v = float(text)
+    v = _number(text)
     if not 0.2 <= v <= 5.0:
         raise argparse.ArgumentTypeError(f"must lie in [0.2, 5], got {text}")
     return v
@@ -254,17 +299,50 @@ def image_record(source: str, out_path: str | None, rec) -> dict:
     return out
 
 
+def _image_outputs(args) -> list[tuple[str, Path]]:
+    """Every picture ``image`` would write, with the option that names it, in input order."""
+    if args.output:
+        return [("-o", Path(args.output))]
+    return [(f"--out-dir (for {p})", Path(args.out_dir) / f"{Path(p).stem}_recomposed.png") for p in args.inputs]
+
+
+def _mesh_path(args, source) -> Path:
+    if len(args.inputs) > 1:
+        return Path(args.mesh_out) / f"{Path(source).stem}_mesh.json"
+    return Path(args.mesh_out)
+
+
+def _check_image_args(args) -> None:
+    """Everything about ``image``'s command line that can be refused before any work."""
+    if args.output and len(args.inputs) > 1:
+        raise UsageError("image: -o names one output file; give --out-dir DIR for several inputs")
+    if args.elements and len(args.inputs) > 1:
+        raise UsageError("image: --elements goes with one input picture")
+    if args.mesh_out and args.no_warp:
+        raise UsageError("image: --mesh-out writes the warp's meshes, and --no-warp makes none; drop one")
+    if args.output:
+        check_output_file(args.output, "-o", suffixes=IMAGE_WRITE_SUFFIXES, what="picture")
+    else:
+        check_output_dir(args.out_dir, "--out-dir")
+    if args.json != "-":
+        check_output_file(args.json, "--json")
+    if args.mesh_out:
+        if len(args.inputs) > 1:
+            check_output_dir(args.mesh_out, "--mesh-out")
+        else:
+            check_output_file(args.mesh_out, "--mesh-out")
+    outputs = _image_outputs(args) + [("--json", args.json)]
+    if args.mesh_out:
+        outputs += [("--mesh-out", _mesh_path(args, p)) for p in args.inputs]
+    check_outputs(list(args.inputs) + ([args.elements] if args.elements else []), outputs)
+
+
 def cmd_image(args) -> int:
     import json as _json
 
     from engine.pipeline import Recomposer
 
-    if args.output and len(args.inputs) > 1:
-        _err("image: -o names one output file; give --out-dir DIR for several inputs")
-        return EXIT_BAD_INPUT
-    if args.elements and len(args.inputs) > 1:
-        _err("image: --elements goes with one input picture")
-        return EXIT_BAD_INPUT
+    _check_image_args(args)
     given = None
     if args.elements:
         try:
@@ -277,13 +355,14 @@ def cmd_image(args) -> int:
         return EXIT_BAD_INPUT
     rec = Recomposer(detector=detector, crop_config=_crop_config(args))
     json_out = None
-    if args.json and args.json != "-":
+    if args.json != "-":
         try:
             json_out = open(args.json, "w", encoding="utf-8")
         except OSError as e:
             _err(f"--json {args.json}: cannot write ({e.strerror or e})")
             return EXIT_BAD_INPUT
-    inputs = Inputs(args.inputs, read_image, _err)
+    target_of = dict(zip(args.inputs, (t for _, t in _image_outputs(args))))  # -o goes with one input
+    inputs = Inputs(args.inputs, _read_picture, _err)
     try:
         for path, frame in inputs:
             try:
@@ -292,8 +371,7 @@ def cmd_image(args) -> int:
             except ValueError as e:
                 inputs.fail(f"{path}: {e}")
                 continue
-            stem = Path(path).stem
-            target = Path(args.output) if args.output else Path(args.out_dir) / f"{stem}_recomposed.png"
+            target = target_of[path]
             try:
                 write_image(target, res.image)
             except OSError as e:
@@ -301,9 +379,7 @@ def cmd_image(args) -> int:
                 continue
             record = image_record(str(path), str(target), res)
             if args.mesh_out and res.warp is not None:
-                mesh_path = Path(args.mesh_out)
-                if len(args.inputs) > 1:
-                    mesh_path = mesh_path / f"{stem}_mesh.json"
+                mesh_path = _mesh_path(args, path)
                 try:
                     mesh_path.parent.mkdir(parents=True, exist_ok=True)
                     mesh_path.write_text(_json.dumps(res.warp.mesh_dict()), encoding="utf-8")
@@ -311,19 +387,32 @@ def cmd_image(args) -> int:
                 except OSError as e:
                     inputs.fail(f"--mesh-out {mesh_path}: cannot write ({e.strerror or e})")
             line = json_line(record)
-            if json_out is not None:
+            if json_out is None:
+                _print(line)
+                continue
+            try:
                 json_out.write(line + "\n")
                 json_out.flush()
-            else:
-                print(line, flush=True)
+            except OSError as e:
+                raise _OutputFailed(f"--json {args.json}: cannot write ({e.strerror or e})") from None
     finally:
         if json_out is not None:
-            json_out.close()
+            try:
+                json_out.close()
+            except OSError:
+                pass  # already reported by the write that failed
     return inputs.status
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse, with a usage error in one line (and where to find the usage)."""
+
+    def error(self, message: str):
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message} (see `{self.prog} --help`)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog=_PROG,
         description="Aesthetic photo composition by optimal crop-and-warp: crop proposals, "
                     "composition hints and recomposition.")
@@ -406,9 +495,15 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     try:
         return args.func(args)
+    except UsageError as e:
+        _err(str(e))
+        return EXIT_BAD_INPUT
+    except _OutputFailed as e:
+        _err(f"{e}; stopped")
+        return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         _err("interrupted")
-        return 130
+        return EXIT_INTERRUPTED
     except BrokenPipeError:
         # the reader went away (e.g. `| head`): stop quietly
         try:

@@ -12,9 +12,7 @@ from engine import CropConfig, CropSolver
 
 from .cli import EXIT_BAD_INPUT, EXIT_OK, crop_record, timed_crop
 from .draw import blank_canvas, draw_crop_overlay, draw_mesh
-from .files import InputError, Inputs, json_line, read_elements, read_image, write_image
-
-IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".webp", ".bmp", ".tif", ".tiff")
+from .files import IMAGE_SUFFIXES, InputError, Inputs, json_line, read_elements, read_image, write_image
 
 
 def _picture_for(elements_path: Path, width: int, height: int) -> tuple[np.ndarray, str]:

@@ -17,7 +17,11 @@ import numpy as np
 from engine import Elements, ElementsError
 
 __all__ = ["InputError", "Inputs", "regular_file", "read_elements", "read_image", "write_image", "json_line",
-           "MAX_ELEMENTS_BYTES", "MAX_IMAGE_BYTES"]
+           "MAX_ELEMENTS_BYTES", "MAX_IMAGE_BYTES", "IMAGE_SUFFIXES", "IMAGE_WRITE_SUFFIXES"]
+
+#: Endings of the pictures a folder is searched for, and that outputs may have
+#: (OpenCV's writers for these are in every wheel; EXR is not, by default).
+IMAGE_SUFFIXES = IMAGE_WRITE_SUFFIXES = (".png", ".jpg", ".jpeg", ".webp", ".bmp", ".tif", ".tiff")
 
 #: The largest elements file read (a frame's elements are a few kB; a mask-heavy file
 #: of a 4K frame a few MB).
@@ -103,14 +107,16 @@ def regular_file(path: str | os.PathLike, what: str, *, max_bytes: int | None = 
 
 
 def read_elements(path: str | os.PathLike) -> Elements:
-    """Read an elements file; raise :class:`InputError` naming the file and the field."""
+    """Read an elements file; raise :class:`InputError` naming the file and the field.
+
+    The file must be a regular file of at most :data:`MAX_ELEMENTS_BYTES`; its counts
+    and sizes are checked against the limits of :mod:`engine.elements` before anything
+    is decoded.
+    """
     p = Path(path)
+    regular_file(p, "an elements JSON file", max_bytes=MAX_ELEMENTS_BYTES)
     try:
         text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError(p, "no such file") from None
-    except IsADirectoryError:
-        raise InputError(p, "is a directory, expected an elements JSON file") from None
     except (OSError, UnicodeDecodeError) as e:
         raise InputError(p, f"cannot be read ({e.__class__.__name__}: {e})") from None
     if not text.strip():
@@ -119,10 +125,16 @@ def read_elements(path: str | os.PathLike) -> Elements:
         data = json.loads(text)
     except json.JSONDecodeError as e:
         raise InputError(p, f"is not valid JSON (line {e.lineno}, column {e.colno}: {e.msg})") from None
+    except RecursionError:
+        raise InputError(p, "is nested too deeply to be an elements file") from None
+    except ValueError as e:  # e.g. an integer of more than 4300 digits
+        raise InputError(p, f"is not usable JSON ({e})") from None
     try:
         return Elements.from_dict(data)
     except ElementsError as e:
         raise InputError(p, f"{e.field}: {e.message}") from None
+    except RecursionError:
+        raise InputError(p, "is nested too deeply to be an elements file") from None
 
 
 class _QuietStderr:
@@ -153,19 +165,52 @@ _SIGNATURES = (b"\x89PNG", b"\xff\xd8", b"GIF8", b"BM", b"II*\x00", b"MM\x00*", 
                b"P4", b"P5", b"P6", b"\x00\x00\x00\x0cjP")
 
 
-def read_image(path: str | os.PathLike) -> np.ndarray:
+def _to_bgr8(img: np.ndarray, p: Path) -> np.ndarray:
+    """A decoded picture of any depth as (H, W, 3) uint8 BGR, or InputError saying why.
+
+    8- and 16-bit pictures keep their scale. Other depths are mapped by their range:
+    float pictures in [0, 1] as they are, in [0, 255] as 8-bit values, in [0, 65535] as
+    16-bit values; integers in [0, 255] or [0, 65535] likewise; anything else (negative
+    values, larger ranges) is stretched from its minimum to its maximum.
+    """
+    from engine._validate import as_bgr8
+
+    if img.ndim == 3 and img.shape[2] not in (1, 3, 4):
+        raise InputError(p, f"has {img.shape[2]} channels; expected 1 (grey), 3 (colour) or 4 (with alpha)")
+    if img.dtype not in (np.uint8, np.uint16, bool):
+        a = img.astype(np.float64)
+        if not np.all(np.isfinite(a)):
+            raise InputError(p, f"has NaN or infinite pixel values ({img.dtype} picture)")
+        lo, hi = float(a.min()), float(a.max())
+        floats = np.issubdtype(img.dtype, np.floating)
+        if lo >= 0 and hi <= 1 and floats:
+            pass
+        elif lo >= 0 and hi <= 255:
+            a = a / 255.0
+        elif lo >= 0 and hi <= 65535:
+            a = a / 65535.0
+        else:
+            a = (a - lo) / (hi - lo) if hi > lo else np.zeros_like(a)
+        img = a.astype(np.float32)
+    try:
+        return as_bgr8(img, name=str(p))
+    except ValueError as e:  # a shape or depth no conversion above covers
+        raise InputError(p, str(e).removeprefix(f"{p} ")) from None
+
+
+def read_image(path: str | os.PathLike, *, note=None) -> np.ndarray:
     """Read a picture as (H, W, 3) uint8 BGR with its EXIF orientation applied.
 
-    Grey, palette, RGBA and 16-bit files are converted; unreadable, truncated, empty and
-    non-image files raise :class:`InputError` with a one-line reason.
+    Grey, palette, RGBA, 16-bit, float and signed pictures are converted (see
+    :func:`_to_bgr8`); unreadable, truncated, empty, oversized and non-image files and
+    non-regular files (a FIFO, a device) raise :class:`InputError` with a one-line
+    reason. ``note``, if given, is called with a one-line remark when only part of the
+    file is used (the first frame of an animation or a multi-page TIFF).
     """
     p = Path(path)
+    regular_file(p, "a picture", max_bytes=MAX_IMAGE_BYTES)
     try:
         data = p.read_bytes()
-    except FileNotFoundError:
-        raise InputError(p, "no such file") from None
-    except IsADirectoryError:
-        raise InputError(p, "is a directory, expected a picture") from None
     except OSError as e:
         raise InputError(p, f"cannot be read ({e.strerror or e})") from None
     if not data:
@@ -176,14 +221,24 @@ def read_image(path: str | os.PathLike) -> np.ndarray:
     with _QuietStderr() as quiet:
         # ANYDEPTH keeps 16 bits; COLOR makes 3 channels and applies the EXIF orientation
         img = cv2.imdecode(buf, cv2.IMREAD_COLOR | cv2.IMREAD_ANYDEPTH)
+    if img is None:  # e.g. a one-channel float TIFF, which COLOR cannot convert
+        with _QuietStderr() as quiet:
+            img = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
     if img is None:
         detail = quiet.text.splitlines()[-1] if quiet.text else "the decoder gave up"
         raise InputError(p, f"cannot be decoded: truncated or corrupt ({detail})")
     if quiet.text and any(w in quiet.text.lower() for w in ("premature", "corrupt", "truncat", "error")):
         raise InputError(p, f"is truncated or corrupt ({quiet.text.splitlines()[-1]})")
-    from engine._validate import as_bgr8
-
-    return as_bgr8(img, name=str(p))
+    if note is not None:
+        try:
+            with _QuietStderr():
+                pages = cv2.imcount(str(p))
+        except cv2.error:
+            pages = 1
+        if pages > 1:
+            kind = "pages" if p.suffix.lower() in (".tif", ".tiff") else "frames"
+            note(f"{p}: has {pages} {kind}; only the first is used")
+    return _to_bgr8(img, p)
 
 
 def _clean(value: Any) -> Any:
@@ -204,6 +259,12 @@ def json_line(obj: dict) -> str:
     return json.dumps(_clean(obj), separators=(", ", ": "), allow_nan=False)
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def write_image(path: str | os.PathLike, image: np.ndarray) -> None:
     """Write a picture atomically: a half-written file never takes the final name."""
     p = Path(path)
@@ -214,6 +275,7 @@ def write_image(path: str | os.PathLike, image: np.ndarray) -> None:
         raise OSError(f"cannot encode {p.name} as {ext}")
     fd, tmp = tempfile.mkstemp(prefix=f".{p.stem}.", suffix=ext, dir=p.parent)
     try:
+        os.fchmod(fd, 0o666 & ~_umask())  # mkstemp makes 0600; a plain open() follows the umask
         with os.fdopen(fd, "wb") as f:
             f.write(buf.tobytes())
         os.replace(tmp, p)

@@ -63,7 +63,18 @@ def parse_aspect(text: str) -> tuple[float, float]:
         raise ValueError(f"aspect must look like 16:9, got {text!r}") from None
     if len(parts) != 2 or not (math.isfinite(a) and math.isfinite(b) and a > 0 and b > 0):
         raise ValueError(f"aspect must be two positive numbers like 16:9, got {text!r}")
+    _check_aspect((a, b), f"aspect {text}")
     return (a, b)
+
+
+#: The most elongated window aspect the crop takes, either way (20:1 or 1:20).
+MAX_ASPECT = 20.0
+
+
+def _check_aspect(aspect_wh, name: str) -> None:
+    ratio = aspect_wh[0] / aspect_wh[1]
+    if not 1.0 / MAX_ASPECT <= ratio <= MAX_ASPECT:
+        raise ValueError(f"{name} is {ratio:.3g}:1; it must lie between 1:{MAX_ASPECT:g} and {MAX_ASPECT:g}:1")
 
 
 @dataclass(frozen=True)
@@ -105,6 +116,7 @@ class CropConfig:
         if self.aspect_wh is not None:
             if len(self.aspect_wh) != 2 or not all(math.isfinite(v) and v > 0 for v in self.aspect_wh):
                 raise ValueError(f"aspect_wh must be two positive numbers, got {self.aspect_wh}")
+            _check_aspect(self.aspect_wh, "aspect_wh")
         if not isinstance(self.top_k, int) or self.top_k < 0:
             raise ValueError(f"top_k must be a non-negative int, got {self.top_k!r}")
         if not 0.0 < self.distinct_iou <= 1.0:

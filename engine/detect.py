@@ -454,8 +454,13 @@ class ElementDetector:
         work, s = resize_long(img, cfg.max_side)
         inv = 1.0 / s
         h, w = work.shape[:2]
+        if min(H0, W0) < 8:
+            return self._empty(W0, H0, work, s, f"the frame is too small to analyse ({W0}x{H0}, under 8 px)",
+                               timings)
         if min(h, w) < 8:
-            return self._empty(W0, H0, work, s, "the frame is too small to analyse (under 8 px)", timings)
+            ratio = max(W0, H0) / min(W0, H0)
+            return self._empty(W0, H0, work, s, f"the frame is too elongated to analyse ({W0}x{H0}, an aspect "
+                                                f"ratio of {ratio:.0f}:1; at most {cfg.max_side // 8}:1)", timings)
         gray = cv2.cvtColor(work, cv2.COLOR_BGR2GRAY)
         if int(work.max()) - int(work.min()) < 4:
             return self._empty(W0, H0, work, s, "the frame is uniform: nothing stands out", timings)

@@ -27,11 +27,32 @@ __all__ = [
     "Elements",
     "line_kind",
     "KIND_TOLERANCE_DEG",
+    "MAX_FRAME_SIDE",
+    "MAX_OBJECTS",
+    "MAX_LINES",
+    "MAX_POLYGON_POINTS",
+    "MAX_MASK_PIXELS",
 ]
 
 #: The 15° rule of §4.2: a line within this angle of the x-axis is horizontal, within
 #: this angle of the y-axis vertical, otherwise diagonal.
 KIND_TOLERANCE_DEG = 15.0
+
+# Limits, checked before any work (issue 8): each keeps one frame's elements far from
+# what would take seconds or gigabytes. The crop's region decomposition (eq. 6) has
+# (n_x + 1)(n_y + 1)(2n + 1) regions for n objects and n_x, n_y partition planes per
+# axis (objects plus vertical or horizontal lines): at these limits at most about 2
+# million, a few hundred MB and about a second.
+#: Largest width or height of a frame, in pixels.
+MAX_FRAME_SIDE = 131_072
+#: Most salient objects in one frame.
+MAX_OBJECTS = 64
+#: Most feature lines in one frame.
+MAX_LINES = 128
+#: Most vertices of one polygon.
+MAX_POLYGON_POINTS = 4096
+#: Most pixels of one mask (8192 × 8192).
+MAX_MASK_PIXELS = 2**26
 
 
 class ElementsError(ValueError):
@@ -93,7 +114,10 @@ def line_kind(p0: tuple[float, float], p1: tuple[float, float]) -> LineKind:
 def _finite_number(value: Any, where: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise ElementsError(where, f"expected a number, got {type(value).__name__}")
-    out = float(value)
+    try:
+        out = float(value)
+    except OverflowError:
+        raise ElementsError(where, f"is too large a number ({len(str(value))} digits)") from None
     if not math.isfinite(out):
         raise ElementsError(where, f"must be finite, got {value!r}")
     return out
@@ -102,6 +126,8 @@ def _finite_number(value: Any, where: str) -> float:
 def _points(value: Any, where: str, *, min_points: int) -> np.ndarray:
     if not isinstance(value, (list, tuple, np.ndarray)):
         raise ElementsError(where, f"expected a list of [x, y] points, got {type(value).__name__}")
+    if len(value) > MAX_POLYGON_POINTS:
+        raise ElementsError(where, f"has {len(value)} points, over the limit of {MAX_POLYGON_POINTS}")
     pts = []
     for i, p in enumerate(value):
         if not isinstance(p, (list, tuple, np.ndarray)) or len(p) != 2:
@@ -136,6 +162,54 @@ def _polygon_moments(points_xy: np.ndarray) -> tuple[float, tuple[float, float]]
     cx = float(((x + xn) * cross).sum() / (3.0 * a2))
     cy = float(((y + yn) * cross).sum() / (3.0 * a2))
     return abs(a2) / 2.0, (cx, cy)
+
+
+def _crossing_edges(points_xy: np.ndarray) -> tuple[int, int] | None:
+    """Two edges of a closed polygon that properly cross each other, or None.
+
+    Edges that only touch (a shared vertex, a vertex on an edge, collinear overlap) do
+    not count: clamping a polygon to the frame makes such contacts, and its area and
+    centroid stay right. A proper crossing (a bow tie) makes the shoelace formula give
+    a wrong area and a centroid that can lie far outside the shape.
+
+    Examples
+    --------
+    >>> _crossing_edges(np.array([[0, 0], [4, 0], [4, 3], [0, 3.]])) is None
+    True
+    >>> _crossing_edges(np.array([[0, 0], [4, 4], [4, 0], [0, 5.]]))
+    (0, 2)
+    """
+    p = np.asarray(points_xy, dtype=np.float64)
+    q = np.roll(p, -1, axis=0)
+    n = len(p)
+    if n < 4:
+        return None
+    lo, hi = np.minimum(p, q), np.maximum(p, q)
+    scale = max(float(np.abs(p).max()), 1.0)
+    tol = 1e-12 * scale * scale
+
+    def orient(a, b, c):
+        return (b[..., 0] - a[..., 0]) * (c[..., 1] - a[..., 1]) - (b[..., 1] - a[..., 1]) * (c[..., 0] - a[..., 0])
+
+    for i0 in range(0, n, 256):  # rows in chunks: memory stays O(256 n) at the point limit
+        i = np.arange(i0, min(n, i0 + 256))[:, None]
+        j = np.arange(n)[None, :]
+        cand = (j > i + 1) & ~((i == 0) & (j == n - 1))  # not the same or adjacent edges
+        cand &= (lo[i, 0] <= hi[j, 0]) & (lo[j, 0] <= hi[i, 0]) & (lo[i, 1] <= hi[j, 1]) & (lo[j, 1] <= hi[i, 1])
+        if not cand.any():
+            continue
+        ii, jj = np.nonzero(cand)
+        ii = ii + i0
+        d1 = orient(p[ii], q[ii], p[jj])
+        d2 = orient(p[ii], q[ii], q[jj])
+        d3 = orient(p[jj], q[jj], p[ii])
+        d4 = orient(p[jj], q[jj], q[ii])
+        cross = (((d1 > tol) & (d2 < -tol)) | ((d1 < -tol) & (d2 > tol))) & \
+                (((d3 > tol) & (d4 < -tol)) | ((d3 < -tol) & (d4 > tol)))
+        if cross.any():
+            k = int(np.flatnonzero(cross)[0])
+            return int(ii[k]), int(jj[k])
+    return None
 
 
 def _mask_rle(mask: np.ndarray) -> list[int]:
@@ -216,8 +290,13 @@ class SalientObject:
         )
 
     @classmethod
-    def from_polygon(cls, points_xy, saliency: float = 1.0, *, extra: dict | None = None) -> "SalientObject":
+    def from_polygon(cls, points_xy, saliency: float = 1.0, *, extra: dict | None = None,
+                     check_simple: bool = True) -> "SalientObject":
         """A simple polygon of three or more ``(x, y)`` vertices with non-zero area.
+
+        ``check_simple`` refuses a polygon whose edges properly cross (a bow tie), whose
+        area and centroid would be wrong; the engine's own polygons, which are simple by
+        construction, may skip it.
 
         Examples
         --------
@@ -226,6 +305,12 @@ class SalientObject:
         (6.0, (1.3333333333333333, 1.0))
         """
         pts = _points(points_xy, "polygon", min_points=3)
+        if check_simple:
+            crossing = _crossing_edges(pts)
+            if crossing is not None:
+                i, j = crossing
+                raise ElementsError("polygon", f"crosses itself (edge {i}-{(i + 1) % len(pts)} crosses edge "
+                                               f"{j}-{(j + 1) % len(pts)}): a polygon must be simple")
         area, centroid = _polygon_moments(pts)
         if area <= 1e-9:
             raise ElementsError("polygon", "is degenerate (zero area)")
@@ -266,7 +351,7 @@ class SalientObject:
             shape="mask",
             area=float(rows.size),
             centroid=(float(cols.mean()) + 0.5 + ox, float(rows.mean()) + 0.5 + oy),
-            bbox=(float(ox), float(oy), float(ox + c1 - c0), float(oy + r1 - r0)),
+            bbox=(float(ox), float(oy), float(ox + int(c1 - c0)), float(oy + int(r1 - r0))),
             saliency=_saliency(saliency, "saliency"),
             mask=np.ascontiguousarray(m[r0:r1, c0:c1]),
             mask_origin=(ox, oy),
@@ -297,11 +382,14 @@ class SalientObject:
         return out
 
     @classmethod
-    def from_dict(cls, d: Any, where: str = "object") -> "SalientObject":
+    def from_dict(cls, d: Any, where: str = "object", *,
+                  frame_wh: tuple[float, float] | None = None) -> "SalientObject":
         """Read the JSON form; ``polygon`` or ``mask`` win over ``bbox`` when present.
 
         Derived fields (``centroid``, ``area`` and, with a polygon or mask, ``bbox``)
         are recomputed from the shape and otherwise ignored; unknown fields are kept.
+        With ``frame_wh`` a mask must lie inside the frame, which is checked before its
+        runs are decoded; without it a mask may have at most :data:`MAX_MASK_PIXELS`.
         """
         if not isinstance(d, dict):
             raise ElementsError(where, f"expected an object, got {type(d).__name__}")
@@ -319,6 +407,13 @@ class SalientObject:
                 origin = _point(m["origin"], "mask.origin")
                 if size.min() < 1 or not np.all(size == np.round(size)) or not np.all(origin == np.round(origin)):
                     raise ElementsError("mask", "size and origin must be integers, size >= 1")
+                if frame_wh is not None and (origin.min() < 0 or origin[0] + size[0] > frame_wh[0]
+                                             or origin[1] + size[1] > frame_wh[1]):
+                    raise ElementsError("mask", f"origin {origin.tolist()} and size {size.tolist()} reach outside "
+                                                f"the {frame_wh[0]:g}x{frame_wh[1]:g} frame")
+                if size[0] * size[1] > MAX_MASK_PIXELS:
+                    raise ElementsError("mask", f"has {size[0] * size[1]:.0f} pixels, over the limit of "
+                                                f"{MAX_MASK_PIXELS}")
                 mask = _mask_from_rle(m["rle"], (int(size[0]), int(size[1])), "mask")
                 return cls.from_mask(mask, sal, origin_xy=(int(origin[0]), int(origin[1])), extra=extra)
             if "bbox" in d:
@@ -425,6 +520,13 @@ class Elements:
         h = _finite_number(self.height, "height")
         if w <= 0 or h <= 0:
             raise ElementsError("width" if w <= 0 else "height", "must be positive")
+        if max(w, h) > MAX_FRAME_SIDE:
+            raise ElementsError("width" if w > h else "height", f"is {max(w, h):g} px, over the limit of "
+                                                                 f"{MAX_FRAME_SIDE}")
+        if len(self.objects) > MAX_OBJECTS:
+            raise ElementsError("objects", f"has {len(self.objects)} objects, over the limit of {MAX_OBJECTS}")
+        if len(self.lines) > MAX_LINES:
+            raise ElementsError("lines", f"has {len(self.lines)} lines, over the limit of {MAX_LINES}")
         object.__setattr__(self, "width", w)
         object.__setattr__(self, "height", h)
         object.__setattr__(self, "objects", tuple(self.objects))
@@ -475,11 +577,20 @@ class Elements:
             raise ElementsError("objects", f"expected a list, got {type(objects).__name__}")
         if not isinstance(lines, list):
             raise ElementsError("lines", f"expected a list, got {type(lines).__name__}")
+        # the limits first, before anything is decoded
+        if len(objects) > MAX_OBJECTS:
+            raise ElementsError("objects", f"has {len(objects)} objects, over the limit of {MAX_OBJECTS}")
+        if len(lines) > MAX_LINES:
+            raise ElementsError("lines", f"has {len(lines)} lines, over the limit of {MAX_LINES}")
+        frame_wh = (_finite_number(d["width"], "width"), _finite_number(d["height"], "height"))
+        if min(frame_wh) <= 0 or max(frame_wh) > MAX_FRAME_SIDE:
+            cls(width=frame_wh[0], height=frame_wh[1])  # raises, naming the field
         known = {"width", "height", "min_scale", "objects", "lines"}
         return cls(
             width=d["width"],
             height=d["height"],
-            objects=tuple(SalientObject.from_dict(o, f"objects[{i}]") for i, o in enumerate(objects)),
+            objects=tuple(SalientObject.from_dict(o, f"objects[{i}]", frame_wh=frame_wh)
+                          for i, o in enumerate(objects)),
             lines=tuple(FeatureLine.from_dict(ln, f"lines[{i}]") for i, ln in enumerate(lines)),
             min_scale=d.get("min_scale"),
             extra={k: v for k, v in d.items() if k not in known},

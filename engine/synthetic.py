@@ -15,9 +15,13 @@ FRAME_SIZES = ((640, 480), (800, 450), (480, 640), (450, 800), (500, 500))
 
 
 def _random_polygon(rng: np.random.RandomState, cx: float, cy: float, rx: float, ry: float) -> np.ndarray:
-    """A star-shaped polygon around (cx, cy) inside the ellipse of radii (rx, ry)."""
+    """A star-shaped polygon around (cx, cy) inside the ellipse of radii (rx, ry).
+
+    Consecutive angles stay under π apart: vertices sorted by angle with a wider gap
+    can make the closing edge cross the others (a bow tie, not a simple polygon).
+    """
     n = rng.randint(3, 9)
-    angles = np.sort(rng.uniform(0, 2 * np.pi, n))
+    angles = (np.arange(n) + rng.uniform(-0.2, 0.2, n)) * (2 * np.pi / n)  # gaps under 1.4 · 2π/3
     radii = rng.uniform(0.5, 1.0, n)
     return np.stack([cx + rx * radii * np.cos(angles), cy + ry * radii * np.sin(angles)], -1)
 

@@ -338,7 +338,8 @@ class OnnxSaliency:
         ValueError
             The frame is not an image.
         ModelError
-            The model failed to run or returned a map of an unusable shape.
+            The model failed to run, or returned a map of an unusable shape or with NaN
+            or infinite values.
         """
         frame = as_bgr8(frame)
         H, W = frame.shape[:2]
@@ -348,6 +349,11 @@ class OnnxSaliency:
         except Exception as e:  # onnxruntime raises its own types; say which model failed
             raise ModelError(f"{self.path}: inference failed: {_first_line(e)}") from None
         sal = _as_map(np.asarray(raw), self._output_name, str(self.path))
+        bad = int(sal.size - np.count_nonzero(np.isfinite(sal)))
+        if bad:
+            # a map with holes is no saliency: say so rather than find nothing in silence
+            raise ModelError(f"{self.path}: the model's output has NaN or infinite values "
+                             f"({bad} of {sal.size} values)")
         if self.config.activation == "sigmoid":
             # 1 / (1 + exp(-x)), without overflow warnings for large |x|
             sal = 0.5 * (np.tanh(0.5 * sal) + 1.0)
@@ -491,11 +497,8 @@ def _as_map(raw: np.ndarray, name: str, path: str) -> np.ndarray:
 
 
 def _rescale(sal: np.ndarray) -> np.ndarray:
-    """Min-max to [0, 1]; constant or non-finite maps become zeros where undefined."""
+    """Min-max to [0, 1] of a finite map; a constant map becomes zeros."""
     lo, hi = float(sal.min()), float(sal.max())
-    if not (math.isfinite(lo) and math.isfinite(hi)):
-        sal = np.nan_to_num(sal, nan=0.0, posinf=0.0, neginf=0.0)
-        lo, hi = float(sal.min()), float(sal.max())
     # a span at float32 round-off of the values is no contrast; stretching it would draw noise
     if hi - lo <= 1e-6 * max(1.0, abs(lo), abs(hi)):
         return np.zeros(sal.shape, np.float32)
