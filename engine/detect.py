@@ -229,7 +229,8 @@ def _mask_to_object(mask: np.ndarray, saliency: float, inv_scale) -> SalientObje
     # contour points are pixel centres; the outline of the pixels lies half a pixel out
     poly = poly + 0.5
     try:
-        return SalientObject.from_polygon(poly * inv_scale, float(np.clip(saliency, 0.0, 1.0)))
+        return SalientObject.from_polygon(poly * inv_scale, float(np.clip(saliency, 0.0, 1.0)),
+                                      check_simple=False)  # a traced outline may touch itself
     except ValueError:
         return None
 
@@ -503,7 +504,7 @@ class ElementDetector:
                     k = hit[0]
                     o = objects[k]
                     objects[k] = SalientObject.from_polygon(o.polygon, max(o.saliency, 0.95),
-                                                            extra={**o.extra, "face": True})
+                                                            extra={**o.extra, "face": True}, check_simple=False)
                 else:
                     box = np.clip(box, 0, [w, h, w, h]) * inv
                     objects.insert(0, SalientObject.from_bbox(box, 1.0, extra={"face": True}))

@@ -165,12 +165,13 @@ def _polygon_moments(points_xy: np.ndarray) -> tuple[float, tuple[float, float]]
 
 
 def _crossing_edges(points_xy: np.ndarray) -> tuple[int, int] | None:
-    """Two edges of a closed polygon that properly cross each other, or None.
+    """Two non-adjacent edges of a closed polygon that meet, or None when it is simple.
 
-    Edges that only touch (a shared vertex, a vertex on an edge, collinear overlap) do
-    not count: clamping a polygon to the frame makes such contacts, and its area and
-    centroid stay right. A proper crossing (a bow tie) makes the shoelace formula give
-    a wrong area and a centroid that can lie far outside the shape.
+    Meeting includes touching (a vertex on another edge, a vertex visited twice,
+    collinear overlap): a polygon that crosses or touches itself can wind twice around
+    part of its inside, and then the shoelace formula gives a wrong area and a
+    centroid that can lie far outside the shape. Repeated consecutive points are
+    ignored, as they add nothing.
 
     Examples
     --------
@@ -180,6 +181,8 @@ def _crossing_edges(points_xy: np.ndarray) -> tuple[int, int] | None:
     (0, 2)
     """
     p = np.asarray(points_xy, dtype=np.float64)
+    index = np.flatnonzero(np.any(p != np.roll(p, 1, axis=0), axis=1))  # the given numbering
+    p = p[index]
     q = np.roll(p, -1, axis=0)
     n = len(p)
     if n < 4:
@@ -189,7 +192,8 @@ def _crossing_edges(points_xy: np.ndarray) -> tuple[int, int] | None:
     tol = 1e-12 * scale * scale
 
     def orient(a, b, c):
-        return (b[..., 0] - a[..., 0]) * (c[..., 1] - a[..., 1]) - (b[..., 1] - a[..., 1]) * (c[..., 0] - a[..., 0])
+        o = (b[..., 0] - a[..., 0]) * (c[..., 1] - a[..., 1]) - (b[..., 1] - a[..., 1]) * (c[..., 0] - a[..., 0])
+        return np.where(np.abs(o) <= tol, 0.0, np.sign(o))
 
     for i0 in range(0, n, 256):  # rows in chunks: memory stays O(256 n) at the point limit
         i = np.arange(i0, min(n, i0 + 256))[:, None]
@@ -200,15 +204,13 @@ def _crossing_edges(points_xy: np.ndarray) -> tuple[int, int] | None:
             continue
         ii, jj = np.nonzero(cand)
         ii = ii + i0
-        d1 = orient(p[ii], q[ii], p[jj])
-        d2 = orient(p[ii], q[ii], q[jj])
-        d3 = orient(p[jj], q[jj], p[ii])
-        d4 = orient(p[jj], q[jj], q[ii])
-        cross = (((d1 > tol) & (d2 < -tol)) | ((d1 < -tol) & (d2 > tol))) & \
-                (((d3 > tol) & (d4 < -tol)) | ((d3 < -tol) & (d4 > tol)))
-        if cross.any():
-            k = int(np.flatnonzero(cross)[0])
-            return int(ii[k]), int(jj[k])
+        # with the boxes overlapping, the segments meet iff each one's ends are not
+        # strictly on one side of the other (collinear ones overlap, by their boxes)
+        meet = (orient(p[ii], q[ii], p[jj]) * orient(p[ii], q[ii], q[jj]) <= 0) & \
+               (orient(p[jj], q[jj], p[ii]) * orient(p[jj], q[jj], q[ii]) <= 0)
+        if meet.any():
+            k = int(np.flatnonzero(meet)[0])
+            return int(index[ii[k]]), int(index[jj[k]])
     return None
 
 
@@ -294,9 +296,9 @@ class SalientObject:
                      check_simple: bool = True) -> "SalientObject":
         """A simple polygon of three or more ``(x, y)`` vertices with non-zero area.
 
-        ``check_simple`` refuses a polygon whose edges properly cross (a bow tie), whose
-        area and centroid would be wrong; the engine's own polygons, which are simple by
-        construction, may skip it.
+        ``check_simple`` refuses a polygon whose edges cross or touch (a bow tie, a
+        vertex on another edge), whose area and centroid could be wrong; the engine's
+        own polygons (traced outlines, clamped to the frame) skip it.
 
         Examples
         --------
@@ -309,8 +311,8 @@ class SalientObject:
             crossing = _crossing_edges(pts)
             if crossing is not None:
                 i, j = crossing
-                raise ElementsError("polygon", f"crosses itself (edge {i}-{(i + 1) % len(pts)} crosses edge "
-                                               f"{j}-{(j + 1) % len(pts)}): a polygon must be simple")
+                raise ElementsError("polygon", f"crosses or touches itself (edges from points {i} and {j} "
+                                               "meet): a polygon must be simple")
         area, centroid = _polygon_moments(pts)
         if area <= 1e-9:
             raise ElementsError("polygon", "is degenerate (zero area)")
