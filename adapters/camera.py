@@ -207,10 +207,19 @@ class LatestFrame:
                 return
 
     def close(self, timeout: float = 2.0) -> None:
-        """Ask the reader thread to stop and wait for it (it may be blocked in a read)."""
+        """Ask the reader thread to stop and wait for it (it may be blocked in a read).
+
+        The thread closes ``items`` (releases the camera) as it ends; ``alive`` says
+        whether it is still running after ``timeout`` seconds.
+        """
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout)
+
+    @property
+    def alive(self) -> bool:
+        """Whether the reader thread is still running."""
+        return self._thread is not None and self._thread.is_alive()
 
     def __enter__(self) -> "LatestFrame":
         return self.start()

@@ -1,22 +1,45 @@
 """``recompose video``, ``recompose live`` and ``recompose bench``: the streaming engine
-behind the command line. They talk to the engine only through its public API."""
+behind the command line. They talk to the engine only through its public API.
+
+Stopping (issue 8): SIGINT (Ctrl-C), SIGTERM and SIGHUP stop ``video`` and ``live``
+after the frame in hand; everything up to that frame is kept, finalised (the video
+renamed into place and playable, the JSON lines whole and for the same frames) and one
+line on stderr says so. A second signal while a frame is still being worked on stops
+at once, keeping the frames before it. Exit codes of a stopped run: 128 + the signal
+(130 for SIGINT, 143 for SIGTERM, 129 for SIGHUP); ``live`` without ``--frames`` is
+stopped by Ctrl-C as a matter of course, which is a normal end (exit 0). When the
+reader of ``--jsonl -`` goes away (``| head -1``), ``video`` stops writing JSON lines
+and still finishes its video, ``live`` stops; both say so and exit 0.
+
+Other exit codes: 2 for a bad command line, input or output (refused before any frame
+is read), and for an input that is truncated or corrupt, or has frames the engine
+cannot take (each gets one line; the frames before and after are kept).
+"""
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import platform
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
 
 import numpy as np
 
+from ._common import EXIT_BAD_INPUT, EXIT_OK, UsageError, check_output_file, check_outputs, err
 from .draw import draw_hint_overlay
 from .files import InputError, read_image
-from .video import NO_AUDIO_MESSAGE, JsonlSink, OutputError, Progress, VideoSink, read_frames
+from .video import (FOURCC_BY_SUFFIX, NO_AUDIO_MESSAGE, JsonlSink, OutputError, Progress, VideoSink, _temp_beside,
+                    read_frames)
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
+VIDEO_SUFFIXES = tuple(FOURCC_BY_SUFFIX)
+#: Engine failures on single frames listed one by one; the rest are counted.
+_LISTED_BAD_FRAMES = 5
 
 
 def _engine(args, err):
@@ -46,56 +69,247 @@ def _picture(res, frame, mode: str) -> np.ndarray:
     return draw_hint_overlay(frame, res)
 
 
+def _one_line(text) -> str:
+    return " ".join(str(text).split())
+
+
+# ----------------------------------------------------------------------------------
+# stopping cleanly
+# ----------------------------------------------------------------------------------
+class _ForcedStop(KeyboardInterrupt):
+    """A second stop signal while the engine works on a frame: give that frame up."""
+
+
+class _StopSignals:
+    """SIGINT, SIGTERM and SIGHUP ask the frame loop to stop; the loop polls ``requested``.
+
+    The handlers only set a flag, so a signal never cuts a write in half; a second
+    signal raises :class:`_ForcedStop`, but only while the engine is busy (``busy``),
+    where no output is being written. The previous handlers come back on exit. A signal
+    ignored at the start (``nohup`` ignores SIGHUP) stays ignored. Off the main thread
+    (where Python cannot install handlers) it does nothing.
+    """
+
+    NAMES = ("SIGINT", "SIGTERM", "SIGHUP")
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+        self.busy = False
+        self._old: dict = {}
+
+    def __enter__(self) -> "_StopSignals":
+        if threading.current_thread() is threading.main_thread():
+            for name in self.NAMES:
+                sig = getattr(signal, name, None)
+                # a signal ignored when we started stays ignored (nohup, `cmd &` in a script)
+                if sig is None or signal.getsignal(sig) is signal.SIG_IGN:
+                    continue
+                try:
+                    self._old[sig] = signal.signal(sig, self._handle)
+                except (OSError, ValueError):
+                    pass
+        return self
+
+    def _handle(self, signum, _frame) -> None:
+        if self.signum is None:
+            self.signum = signum
+        elif self.busy:
+            self.busy = False
+            raise _ForcedStop(signum)
+
+    def __exit__(self, *exc) -> bool:
+        for sig, old in self._old.items():
+            try:
+                signal.signal(sig, old if old is not None else signal.SIG_DFL)
+            except (OSError, ValueError):
+                pass
+        self._old.clear()
+        return False
+
+    @property
+    def requested(self) -> bool:
+        return self.signum is not None
+
+    @property
+    def name(self) -> str:
+        try:
+            return signal.Signals(self.signum).name
+        except ValueError:
+            return f"signal {self.signum}"
+
+    @property
+    def exit_code(self) -> int:
+        return 128 + int(self.signum)
+
+
+class _Outputs:
+    """The video and the JSON lines of one run, written frame by frame in step, opened,
+    finalised or removed together."""
+
+    def __init__(self, video: VideoSink | None, jsonl: JsonlSink | None) -> None:
+        self.video, self.jsonl = video, jsonl
+        self.frames = 0
+
+    def open(self) -> None:
+        try:
+            for s in (self.video, self.jsonl):
+                if s is not None:
+                    s.open()
+        except BaseException:
+            self.abort()
+            raise
+
+    def write(self, picture, record: dict) -> None:
+        if self.video is not None:
+            self.video.write(picture)
+        if self.jsonl is not None:
+            self.jsonl.write(record)
+        self.frames += 1
+
+    @property
+    def stdout_gone(self) -> bool:
+        return self.jsonl is not None and self.jsonl.broken
+
+    def close(self) -> None:
+        try:
+            for s in (self.video, self.jsonl):
+                if s is not None:
+                    s.close()
+        except BaseException:
+            self.abort()
+            raise
+
+    def abort(self) -> None:
+        for s in (self.video, self.jsonl):
+            if s is not None:
+                s.abort()
+
+    def kept(self) -> str:
+        """What is on disk now, e.g. ``o.avi (12 frames) and o.jsonl (12 lines)``."""
+        parts = []
+        if self.video is not None:
+            parts.append(f"{self.video.path} ({self.video.frames_written} frames)")
+        if self.jsonl is not None:
+            n = self.jsonl.lines_written
+            gone = ", then its reader closed it" if self.jsonl.broken else ""
+            parts.append(f"{self.jsonl.name} ({n} line{'s' if n != 1 else ''}{gone})")
+        return " and ".join(parts) or "nothing"
+
+
+class _BadFrames:
+    """Frames the engine refused (a ValueError, say a frame too small): each is reported
+    with its source frame number and skipped; the stream goes on."""
+
+    def __init__(self, where: str, err) -> None:
+        self.where, self.err = where, err
+        self.frames: list[int] = []
+
+    def update(self, engine, frame, index: int, stop: _StopSignals):
+        stop.busy = True
+        try:
+            return engine.update(frame)
+        except (ValueError, ArithmeticError) as e:
+            self.frames.append(index)
+            n = len(self.frames)
+            if n <= _LISTED_BAD_FRAMES:
+                more = "; further bad frames are counted, not listed" if n == _LISTED_BAD_FRAMES else ""
+                self.err(f"{self.where}: frame {index}: {_one_line(e)}; skipped{more}")
+            return None
+        finally:
+            stop.busy = False
+
+    def text(self) -> str:
+        n = len(self.frames)
+        return f"{n} frame{'s' if n != 1 else ''} the engine could not take" if n else ""
+
+
+def _check_paths(inputs, outputs) -> None:
+    """``outputs``: (option, path, suffixes, what). Raises UsageError before any work."""
+    for option, path, suffixes, what in outputs:
+        if path is not None:
+            check_output_file(path, option, suffixes=suffixes, what=what)
+    check_outputs([i for i in inputs if i is not None], [(o, p) for o, p, _, _ in outputs])
+
+
+def _notes(*texts: str) -> str:
+    texts = [t for t in texts if t]
+    return ("; " + "; ".join(texts)) if texts else ""
+
+
+# ----------------------------------------------------------------------------------
+# recompose video
+# ----------------------------------------------------------------------------------
 def cmd_video(args, err) -> int:
+    try:
+        _check_paths([args.input], [("-o", args.output, VIDEO_SUFFIXES, "video"),
+                                    ("--jsonl", args.jsonl, None, "JSON lines file")])
+    except UsageError as e:
+        err(str(e))
+        return EXIT_BAD_INPUT
     try:
         reader = read_frames(args.input)
     except InputError as e:
         err(str(e))
-        return 2
+        return EXIT_BAD_INPUT
     engine = _engine(args, err)
     if engine is None:
-        return 2
+        reader.close()
+        return EXIT_BAD_INPUT
     info = reader.info
-    fps = info.fps or 30.0
-    status = 0
-    err(NO_AUDIO_MESSAGE)
-    try:
-        with VideoSink(args.output, fps=fps) as sink, JsonlSink(args.jsonl) if args.jsonl else _Null() as jl:
+    out = _Outputs(VideoSink(args.output, fps=info.fps or 30.0), JsonlSink(args.jsonl) if args.jsonl else None)
+    bad = _BadFrames(args.input, err)
+    with _StopSignals() as stop, reader:
+        try:
+            out.open()
+        except OutputError as e:
+            err(str(e))
+            return EXIT_BAD_INPUT
+        err(NO_AUDIO_MESSAGE)
+        try:
             progress = Progress(info.frame_count, desc=f"recompose {Path(args.input).name}")
-            with reader:
+            try:
                 for i, frame in reader:
-                    res = engine.update(frame)
-                    sink.write(_picture(res, frame, args.mode))
-                    rec = frame_record(res)
-                    rec["frame"] = i
-                    jl.write(rec)
+                    res = bad.update(engine, frame, i, stop)
+                    if res is not None:
+                        rec = frame_record(res)
+                        rec["frame"] = i  # the source's number, gaps and all
+                        out.write(_picture(res, frame, args.mode), rec)
                     progress.update(1)
+                    if stop.requested:
+                        break
+            except _ForcedStop:
+                pass
             progress.close()
-            if reader.truncated:
-                err(f"{args.input}: {reader.reason}; kept the {reader.frames_read} frames before it")
-                status = 2
-            if reader.frames_read == 0:
-                err(f"{args.input}: no frame could be read")
-                sink.abort()
-                return 2
-    except OutputError as e:
-        err(str(e))
-        return 2
-    err(f"wrote {args.output} ({reader.frames_read} frames)" + (f" and {args.jsonl}" if args.jsonl else ""))
-    return status
+            if out.frames == 0:
+                out.abort()
+                if stop.requested:
+                    err(f"interrupted by {stop.name} before any frame: wrote nothing")
+                    return stop.exit_code
+                why = reader.reason or bad.text() or "no frame could be read"
+                err(f"{args.input}: {why}; wrote nothing")
+                return EXIT_BAD_INPUT
+            out.close()
+        except OutputError as e:
+            out.abort()
+            err(str(e))
+            return EXIT_BAD_INPUT
+        except BaseException:
+            out.abort()  # no temporary file is ever left behind
+            raise
+    corrupt = (f"{args.input}: {reader.reason}" if reader.truncated else "",
+               f"skipped {reader.skipped_text}" if reader.skipped else "",
+               f"skipped {bad.text()}" if bad.frames else "")
+    pipe = "the JSON lines stopped there, the video went on" if out.stdout_gone else ""
+    if stop.requested:
+        err(f"interrupted by {stop.name} after {out.frames} frames: kept {out.kept()}" + _notes(pipe, *corrupt))
+        return stop.exit_code
+    err(f"wrote {out.kept()}" + _notes(pipe, *corrupt))
+    return EXIT_BAD_INPUT if any(corrupt) else EXIT_OK
 
 
-class _Null:
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        return False
-
-    def write(self, rec) -> None:
-        pass
-
-
+# ----------------------------------------------------------------------------------
+# recompose live
+# ----------------------------------------------------------------------------------
 class _paced:
     """A video file played at its own frame rate, as a camera would deliver it."""
 
@@ -114,10 +328,19 @@ class _paced:
                     time.sleep(wait)
                 yield i, frame
 
+    def close(self) -> None:
+        self.reader.close()
+
 
 def cmd_live(args, err) -> int:
     from .camera import CameraError, LatestFrame, iter_camera
 
+    try:
+        _check_paths([args.source], [("--out", args.out, VIDEO_SUFFIXES, "video"),
+                                     ("--jsonl", args.jsonl, None, "JSON lines file")])
+    except UsageError as e:
+        err(str(e))
+        return EXIT_BAD_INPUT
     try:
         if args.source:
             source = _paced(read_frames(args.source))
@@ -125,38 +348,86 @@ def cmd_live(args, err) -> int:
             source = iter_camera(args.camera)
     except CameraError as e:
         err(f"{e}: give --source FILE to run the viewfinder on a video")
-        return 2
+        return EXIT_BAD_INPUT
     except InputError as e:
         err(str(e))
-        return 2
+        return EXIT_BAD_INPUT
     engine = _engine(args, err)
     if engine is None:
-        return 2
-    shown = 0
+        source.close()
+        return EXIT_BAD_INPUT
+    out = _Outputs(VideoSink(args.out, fps=15.0) if args.out else None, JsonlSink(args.jsonl))
+    bad = _BadFrames(args.source or f"camera {args.camera}", err)
+    latest = LatestFrame(iter(source), maxsize=1)
+    ended = False
     t0 = time.perf_counter()
-    try:
-        out = VideoSink(args.out, fps=15.0) if args.out else _Null()
-        with out as sink, JsonlSink(args.jsonl) as jl, LatestFrame(iter(source), maxsize=1) as latest:
-            for i, frame in latest:  # the newest frame wins; stale ones are dropped
-                res = engine.update(frame)
-                rec = frame_record(res)
-                rec["frame"], rec["dropped"] = i, latest.dropped
-                jl.write(rec)
-                sink.write(_picture(res, frame, args.mode))
-                shown += 1
-                if args.frames and shown >= args.frames:
-                    break
-            dropped = latest.dropped
-    except OutputError as e:
-        err(str(e))
-        return 2
-    lost = getattr(source, "lost", False)
+    with _StopSignals() as stop:
+        try:
+            try:
+                out.open()
+            except OutputError as e:
+                err(str(e))
+                return EXIT_BAD_INPUT
+            latest.start()
+            try:
+                while not stop.requested:
+                    try:  # a short wait, so a signal is seen even when no frame comes
+                        i, frame = latest.get(timeout=0.1)
+                    except TimeoutError:
+                        continue
+                    except StopIteration:
+                        ended = True
+                        break
+                    res = bad.update(engine, frame, i, stop)
+                    if res is None:
+                        continue
+                    rec = frame_record(res)
+                    rec["frame"], rec["dropped"] = i, latest.dropped  # the newest frame wins
+                    out.write(_picture(res, frame, args.mode) if out.video is not None else None, rec)
+                    if out.stdout_gone or (args.frames and out.frames >= args.frames):
+                        break
+            except _ForcedStop:
+                pass
+            if out.frames == 0:
+                out.abort()
+            else:
+                out.close()
+        except OutputError as e:
+            out.abort()
+            err(str(e))
+            return EXIT_BAD_INPUT
+        except BaseException:
+            out.abort()
+            raise
+        finally:
+            latest.close()  # the reader thread stops and closes the camera or file
+            if not latest.alive:
+                source.close()
     secs = time.perf_counter() - t0
-    err(f"live: showed {shown} frames in {secs:.1f} s ({shown / max(secs, 1e-9):.1f} fps), dropped {dropped} stale"
-        + (f"; the camera went away ({source.reason})" if lost else ""))
-    return 2 if lost else 0
+    lost = getattr(source, "lost", False)
+    reader = getattr(source, "reader", None)
+    truncated = reader is not None and ended and reader.truncated
+    notes = _notes(f"the camera went away ({source.reason})" if lost else "",
+                   f"{args.source}: {reader.reason}" if truncated else "",
+                   f"skipped {reader.skipped_text}" if reader is not None and reader.skipped else "",
+                   f"skipped {bad.text()}" if bad.frames else "",
+                   "stopped since nobody reads the JSON lines" if out.stdout_gone else "")
+    kept = f"kept {out.kept()}" if out.frames else "wrote nothing"
+    rate = f"{out.frames} frames in {secs:.1f} s ({out.frames / max(secs, 1e-9):.1f} fps), dropped {latest.dropped} stale"
+    # Ctrl-C is how a viewfinder without --frames is stopped: a normal end
+    normal_stop = stop.signum == signal.SIGINT and not args.frames
+    if stop.requested and not normal_stop:
+        err(f"live: interrupted by {stop.name} after {rate}: {kept}" + notes)
+        return stop.exit_code
+    err(f"live: showed {rate}: {kept}" + notes)
+    if out.frames == 0 and not stop.requested:
+        return EXIT_BAD_INPUT
+    return EXIT_BAD_INPUT if (lost or truncated or (reader is not None and reader.skipped) or bad.frames) else EXIT_OK
 
 
+# ----------------------------------------------------------------------------------
+# recompose bench
+# ----------------------------------------------------------------------------------
 def _bench_frames(source: str | None, n: int):
     """Frames to time: a video, a folder of pictures, or a generated pan."""
     if source is None:
@@ -199,6 +470,11 @@ def _versions() -> dict:
 
 
 def cmd_bench(args, err) -> int:
+    try:
+        _check_paths([args.source], [("--json", args.json, None, "JSON file")])
+    except UsageError as e:
+        err(str(e))
+        return EXIT_BAD_INPUT
     try:
         frames = _bench_frames(args.source, args.frames)
     except InputError as e:
@@ -244,22 +520,59 @@ def cmd_bench(args, err) -> int:
     print(f"  {fps:.1f} fps at the median frame")
     if args.json:
         try:
-            Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-            Path(args.json).write_text(json.dumps(report, indent=1), encoding="utf-8")
+            _write_atomic(Path(args.json), json.dumps(report, indent=1) + "\n")
         except OSError as e:
-            err(f"--json {args.json}: cannot write ({e.strerror or e})")
-            return 2
+            err(f"--json {args.json}: cannot write ({getattr(e, 'strerror', None) or e})")
+            return EXIT_BAD_INPUT
         print(f"  report -> {args.json}")
     return 0
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    """Write a text file through a hidden temporary file, renamed into place."""
+    tmp = _temp_beside(path, "a report")
+    try:
+        with open(tmp, "w", encoding="utf-8") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _int_at_least(lo: int, what: str):
+    """An argparse type: a whole number >= ``lo``, else a one-line usage error."""
+
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+        if v < lo:
+            raise argparse.ArgumentTypeError(f"expected {what}, got {v}")
+        return v
+
+    parse.__name__ = what  # argparse names the type in some messages
+    return parse
+
+
+_frame_count = _int_at_least(1, "a number of frames >= 1")
+_frame_limit = _int_at_least(0, "a number of frames >= 0 (0: run on)")
+_camera_index = _int_at_least(0, "a camera index >= 0")
 
 
 def add_parsers(sub, add_detect_options, width_scale_type) -> None:
     """Register the three commands on the main parser's subparsers."""
     p = sub.add_parser("video", help="recompose a clip, or write its viewfinder overlay",
                        description="Run the streaming engine over a video: write the overlay video (hints mode) "
-                                   "or the recomposed clip (recompose mode), and one JSON line per frame.")
+                                   "or the recomposed clip (recompose mode), and one JSON line per frame "
+                                   "(`frame` is the source's frame number; corrupt frames are skipped and "
+                                   "counted). Ctrl-C, SIGTERM or SIGHUP stop after the current frame and keep "
+                                   "the video and JSON lines so far, finalised; exit code 128 + the signal "
+                                   "(130 for Ctrl-C). Exit 2 for a bad, truncated or corrupt input.")
     p.add_argument("input", metavar="IN")
-    p.add_argument("-o", "--output", metavar="OUT", required=True, help="the output video (.avi or .mp4)")
+    p.add_argument("-o", "--output", metavar="OUT", required=True,
+                   help=f"the output video ({', '.join(VIDEO_SUFFIXES)})")
     p.add_argument("--mode", choices=("hints", "recompose"), default="hints")
     p.add_argument("--jsonl", metavar="PATH", default=None, help="one JSON object per frame (- for stdout)")
     p.add_argument("--width-scale", type=width_scale_type, default=None, metavar="S",
@@ -269,14 +582,18 @@ def add_parsers(sub, add_detect_options, width_scale_type) -> None:
 
     p = sub.add_parser("live", help="the viewfinder loop on a camera or a video",
                        description="Viewfinder: the newest frame wins (stale frames are dropped and counted); "
-                                   "writes JSON lines and, with --out, the overlay stream.")
+                                   "writes JSON lines and, with --out, the overlay stream. Without --frames it "
+                                   "runs until Ctrl-C, a normal stop (exit 0); SIGTERM or SIGHUP, or Ctrl-C "
+                                   "before --frames N are reached, exit 128 + the signal. Either way the "
+                                   "outputs so far are kept, finalised.")
     src = p.add_mutually_exclusive_group()
-    src.add_argument("--camera", type=int, default=0, metavar="N", help="camera index (default 0)")
+    src.add_argument("--camera", type=_camera_index, default=0, metavar="N", help="camera index (default 0)")
     src.add_argument("--source", metavar="FILE", default=None, help="a video file instead of a camera")
     p.add_argument("--mode", choices=("hints", "recompose"), default="hints")
     p.add_argument("--jsonl", metavar="PATH", default="-", help="JSON lines (default - : stdout)")
     p.add_argument("--out", metavar="OUT", default=None, help="also write the overlay stream to this video")
-    p.add_argument("--frames", type=int, default=0, metavar="N", help="stop after N frames (default: run on)")
+    p.add_argument("--frames", type=_frame_limit, default=0, metavar="N",
+                   help="stop after N frames (default 0: run on until Ctrl-C, a normal stop)")
     add_detect_options(p)
     p.set_defaults(func=lambda a: cmd_live(a, _err))
 
@@ -286,11 +603,11 @@ def add_parsers(sub, add_detect_options, width_scale_type) -> None:
     p.add_argument("--source", metavar="FILE|DIR", default=None,
                    help="a video or a folder of pictures (default: a generated 640x480 pan)")
     p.add_argument("--mode", choices=("hints", "recompose"), default="hints")
-    p.add_argument("--frames", type=int, default=120, metavar="N")
+    p.add_argument("--frames", type=_frame_count, default=120, metavar="N", help="frames to time (default 120)")
     p.add_argument("--json", metavar="PATH", default=None, help="write the report here")
     add_detect_options(p)
     p.set_defaults(func=lambda a: cmd_bench(a, _err))
 
 
 def _err(message: str) -> None:
-    print(f"recompose: {message}", file=sys.stderr, flush=True)
+    err(message)

@@ -12,9 +12,11 @@ over to the output (:data:`NO_AUDIO_MESSAGE` is the note for the user).
 
 from __future__ import annotations
 
+import io
 import math
 import os
 import shutil
+import stat
 import sys
 import tempfile
 import time
@@ -25,7 +27,7 @@ from typing import IO, Iterable, Iterator
 import cv2
 import numpy as np
 
-from .files import InputError, _QuietStderr, json_line
+from .files import InputError, _QuietStderr, json_line, regular_file
 
 __all__ = [
     "NO_AUDIO_MESSAGE",
@@ -46,6 +48,11 @@ NO_AUDIO_MESSAGE = "note: the sound track is not carried over (OpenCV reads and 
 # Checked on this build (opencv 5.x wheels, FFmpeg backend): these write and read back;
 # "avc1"/H.264 does not (no encoder in the wheel).
 FOURCC_BY_SUFFIX = {".avi": "MJPG", ".mkv": "MJPG", ".mp4": "mp4v", ".mov": "mp4v", ".m4v": "mp4v"}
+
+# FFmpeg's decoder prints a line on fd 2 for every corrupt packet; the reader counts and
+# reports them itself (one line). Read when OpenCV opens its first FFmpeg capture, so it
+# must be set before; an explicit setting of the user's wins.
+os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")  # AV_LOG_QUIET
 
 _PICTURE_SUFFIXES = (".png", ".jpg", ".jpeg", ".webp", ".bmp", ".tif", ".tiff", ".gif", ".pgm", ".ppm", ".jp2")
 
@@ -103,16 +110,8 @@ def _info_of(cap) -> VideoInfo:
 
 def _open_capture(path: str | os.PathLike):
     p = Path(path)
-    try:
-        size = p.stat().st_size
-    except FileNotFoundError:
-        raise InputError(p, "no such file") from None
-    except OSError as e:
-        raise InputError(p, f"cannot be read ({e.strerror or e})") from None
-    if p.is_dir():
-        raise InputError(p, "is a directory, expected a video file")
-    if size == 0:
-        raise InputError(p, "is empty (0 bytes)")
+    # a FIFO or a device would block or never end: refused before anything opens it
+    regular_file(p, "a video file")
     if p.suffix.lower() in _PICTURE_SUFFIXES:
         raise InputError(p, "is a picture, not a video (use `recompose image`)")
     try:
@@ -135,28 +134,112 @@ def _open_capture(path: str | os.PathLike):
     return cap, info
 
 
+def _avi_frame_map(path: Path, *, max_entries: int = 2_000_000) -> list[int] | None:
+    """For an AVI file with an ``idx1`` index: the source index of each video packet the
+    demuxer will deliver, in order; ``None`` for other files.
+
+    A packet whose chunk header was destroyed (zeroed, overwritten) is passed over by
+    FFmpeg's AVI demuxer, which resynchronises on the next intact header without telling
+    anyone. The index still knows where every frame was, so the frames that follow keep
+    their numbers.
+    """
+    try:
+        size = os.path.getsize(path)
+        with open(path, "rb") as f:
+            head = f.read(12)
+            if len(head) < 12 or head[:4] != b"RIFF" or head[8:12] != b"AVI ":
+                return None
+            movi = idx1 = None
+            pos = 12
+            while pos + 8 <= size:
+                f.seek(pos)
+                hdr = f.read(12)
+                if len(hdr) < 8:
+                    break
+                ck, n = hdr[:4], int.from_bytes(hdr[4:8], "little")
+                if ck == b"LIST" and hdr[8:12] == b"movi":
+                    movi = pos + 8
+                elif ck == b"idx1":
+                    if n > 16 * max_entries or pos + 8 + n > size:
+                        return None
+                    f.seek(pos + 8)
+                    idx1 = f.read(n)
+                    break
+                pos += 8 + n + (n & 1)
+            if movi is None or not idx1:
+                return None
+            entries = [(idx1[k:k + 4], int.from_bytes(idx1[k + 8:k + 12], "little"),
+                        int.from_bytes(idx1[k + 12:k + 16], "little")) for k in range(0, len(idx1) - 15, 16)]
+            video = [e for e in entries if e[0][2:4] in (b"dc", b"db")]
+            if not video:
+                return None
+            streams = [e[0][:2] for e in video]
+            stream = max(set(streams), key=streams.count)
+            video = [e for e in video if e[0][:2] == stream]
+            # offsets are from the 'movi' tag (usual) or from the start of the file
+            ck0, off0, n0 = video[0]
+            f.seek(movi + off0)
+            base = movi if f.read(8) == ck0 + n0.to_bytes(4, "little") else 0
+            intact = []
+            for k, (ck, off, n) in enumerate(video):
+                f.seek(base + off)
+                if f.read(8) == ck + n.to_bytes(4, "little"):
+                    intact.append(k)
+    except OSError:
+        return None
+    return intact if len(intact) < len(video) else None
+
+
 class VideoReader:
     """The frames of a video file, as ``(index, frame)``; see :func:`read_frames`.
 
-    After the loop, ``frames_read`` says how many frames came and ``truncated`` whether
-    the file ended before the frame count its container announced (a cut or corrupt
-    file); ``reason`` then says so in one line. Frames whose size changes mid-stream are
-    passed through unchanged.
+    ``index`` is the frame's place in the file, not a count of the frames delivered:
+    a frame that is missing or fails to decode (a corrupt packet) is skipped, counted in
+    ``skipped`` (its index in ``skipped_frames``), and the frames after it keep their
+    own numbers. Up to ``max_bad_run`` undecodable frames in a row are passed over; a
+    longer run is taken for the end of the file.
+
+    After the loop, ``frames_read`` says how many frames came, ``position`` how far into
+    the file the reader got (the index after the last frame delivered), and
+    ``truncated`` whether the file ended before the frame count its container announced
+    (a cut or corrupt file); ``reason`` then says so in one line. Frames whose size
+    changes mid-stream are passed through unchanged.
+
+    Notes
+    -----
+    OpenCV's FFmpeg reader consumes one packet per failed ``read()``, so a failed read
+    counts as one source frame. Damage that also destroys a packet's chunk header makes
+    the demuxer resynchronise on the next one silently; for AVI files the ``idx1`` index
+    still says where each frame was, and is used to keep the numbers. In other
+    containers such a loss only shows as a shortfall against the announced frame count.
 
     Raises
     ------
     InputError
-        At construction, when the file is missing, empty, a picture, or cannot be opened.
+        At construction, when the file is missing, empty, not a regular file (a FIFO,
+        a device), a picture, or cannot be opened.
     """
 
-    def __init__(self, path: str | os.PathLike, *, max_frames: int | None = None) -> None:
+    #: skipped frame indices kept for the report (the count goes on past it)
+    _MAX_LISTED = 50
+
+    def __init__(self, path: str | os.PathLike, *, max_frames: int | None = None, max_bad_run: int = 30) -> None:
         if max_frames is not None and (isinstance(max_frames, bool) or not isinstance(max_frames, int)
                                        or max_frames < 0):
             raise ValueError(f"max_frames must be None or an int >= 0, got {max_frames!r}")
+        if isinstance(max_bad_run, bool) or not isinstance(max_bad_run, int) or max_bad_run < 0:
+            raise ValueError(f"max_bad_run must be an int >= 0, got {max_bad_run!r}")
         self.path = Path(path)
         self.max_frames = max_frames
+        self.max_bad_run = max_bad_run
         self._cap, self.info = _open_capture(path)
+        # only when chunks are damaged: then packet n is source frame _map[n]
+        self._map = _avi_frame_map(self.path)
+        self._packets = 0
         self.frames_read = 0
+        self.position = 0
+        self.skipped = 0
+        self.skipped_frames: list[int] = []
         self.truncated = False
         self.reason: str | None = None
         self.size_changes = 0
@@ -171,24 +254,47 @@ class VideoReader:
         if self.max_frames is not None and self.frames_read >= self.max_frames:
             self.close()
             raise StopIteration
-        ok, frame = self._cap.read()
-        if not ok or frame is None:
-            self._finish()
-            raise StopIteration
+        failed = 0
+        while True:
+            ok, frame = self._cap.read()
+            if ok and frame is not None:
+                break
+            failed += 1
+            if failed > self.max_bad_run:  # the end of the file (or of what is left of it)
+                self._finish()
+                raise StopIteration
+        # each failed read consumed one packet: a frame of the file that did not decode
+        self._packets += failed + 1
+        index = self.position + failed
+        if self._map is not None and self._packets <= len(self._map):
+            index = max(index, self._map[self._packets - 1])
+        for k in range(self.position, index):
+            if len(self.skipped_frames) < self._MAX_LISTED:
+                self.skipped_frames.append(k)
+        self.skipped += index - self.position
+        self.position = index + 1
         if self._last_shape is not None and frame.shape != self._last_shape:
             self.size_changes += 1
         self._last_shape = frame.shape
-        index = self.frames_read
         self.frames_read += 1
         return index, frame
 
     def _finish(self) -> None:
         expected = self.info.frame_count
-        if expected is not None and self.frames_read < expected:
+        if expected is not None and self.position < expected:
             self.truncated = True
-            self.reason = (f"stopped after {self.frames_read} of {expected} frames: "
+            self.reason = (f"stopped after {self.position} of {expected} frames: "
                            "the file is truncated or corrupt")
         self.close()
+
+    @property
+    def skipped_text(self) -> str:
+        """The skipped frames in one phrase, e.g. ``"3 corrupt frames (13, 14, 15)"``."""
+        if not self.skipped:
+            return ""
+        listed = ", ".join(map(str, self.skipped_frames[:10]))
+        more = ", ..." if self.skipped > 10 else ""
+        return f"{self.skipped} corrupt frame{'s' if self.skipped != 1 else ''} ({listed}{more})"
 
     def close(self) -> None:
         if self._cap is not None:
@@ -209,7 +315,7 @@ class VideoReader:
             pass
 
 
-def read_frames(path: str | os.PathLike, *, max_frames: int | None = None) -> VideoReader:
+def read_frames(path: str | os.PathLike, *, max_frames: int | None = None, max_bad_run: int = 30) -> VideoReader:
     """Iterate over the frames of a video file.
 
     Parameters
@@ -218,20 +324,25 @@ def read_frames(path: str | os.PathLike, *, max_frames: int | None = None) -> Vi
         A video file (AVI, MP4, MOV, MKV, ... whatever OpenCV's FFmpeg decodes).
     max_frames : int, optional
         Stop after this many frames.
+    max_bad_run : int, optional
+        Undecodable frames in a row passed over before the file counts as ended.
 
     Returns
     -------
     reader : VideoReader
-        An iterator of ``(index, frame)`` with ``frame`` of shape (H, W, 3), uint8 BGR.
+        An iterator of ``(index, frame)`` with ``frame`` of shape (H, W, 3), uint8 BGR
+        and ``index`` its place in the file (corrupt frames skipped keep their numbers).
         The file is opened at once, so a bad file raises here, before the first frame;
-        after the loop ``reader.truncated`` tells whether the file stopped early.
+        after the loop ``reader.truncated`` tells whether the file stopped early and
+        ``reader.skipped`` how many corrupt frames were passed over.
 
     Raises
     ------
     InputError
-        The file is missing, empty, a picture, or cannot be opened as a video.
+        The file is missing, empty, not a regular file (a FIFO, a device), a picture,
+        or cannot be opened as a video.
     """
-    return VideoReader(path, max_frames=max_frames)
+    return VideoReader(path, max_frames=max_frames, max_bad_run=max_bad_run)
 
 
 def probe_video(path: str | os.PathLike) -> VideoInfo:
@@ -450,9 +561,21 @@ class VideoSink:
         return False
 
 
+def _is_device(p: Path) -> bool:
+    try:
+        return stat.S_ISCHR(os.stat(p).st_mode)
+    except OSError:
+        return False
+
+
 class JsonlSink:
     """Write one JSON object per line to a file (atomically, like :class:`VideoSink`)
     or to stdout for ``"-"`` (flushed after every line, for a reader downstream).
+
+    Lines are always whole: each is written in one call. When the reader of stdout goes
+    away (``| head -1``), the sink stops writing, sets ``broken`` and points fd 1 at
+    ``/dev/null`` so nothing fails later; the caller decides whether to go on. A
+    character device (``/dev/null``) is written directly, never replaced.
 
     Examples
     --------
@@ -464,7 +587,9 @@ class JsonlSink:
     def __init__(self, path: str | os.PathLike) -> None:
         self.to_stdout = str(path) == "-"
         self.path = None if self.to_stdout else Path(path)
+        self.name = "stdout" if self.to_stdout else str(path)
         self.lines_written = 0
+        self.broken = False
         self._file: IO[str] | None = None
         self._tmp: str | None = None
         self._closed = False
@@ -473,8 +598,14 @@ class JsonlSink:
         if self._closed:
             raise ValueError(f"{self.path or 'stdout'}: the sink is closed")
         if self._file is None and not self.to_stdout:
-            self._tmp = _temp_beside(self.path, "JSON lines")
-            self._file = open(self._tmp, "w", encoding="utf-8", newline="\n")
+            if _is_device(self.path):
+                try:
+                    self._file = open(self.path, "w", encoding="utf-8", newline="\n")
+                except OSError as e:
+                    raise OutputError(f"{self.path}: cannot write JSON lines here ({_reason(e)})") from None
+            else:
+                self._tmp = _temp_beside(self.path, "JSON lines")
+                self._file = open(self._tmp, "w", encoding="utf-8", newline="\n")
         return self
 
     def write(self, record: dict) -> None:
@@ -483,35 +614,62 @@ class JsonlSink:
             raise ValueError(f"{self.path or 'stdout'}: the sink is closed")
         line = json_line(record) + "\n"
         if self.to_stdout:
-            sys.stdout.write(line)
-            sys.stdout.flush()
+            if self.broken:
+                return
+            try:
+                sys.stdout.write(line)
+                sys.stdout.flush()
+            except (BrokenPipeError, ConnectionResetError):
+                self._stdout_gone()
+                return
         else:
             self.open()
             self._file.write(line)
         self.lines_written += 1
+
+    def _stdout_gone(self) -> None:
+        self.broken = True
+        # what is still buffered can never be written: point fd 1 at /dev/null so the
+        # interpreter's last flush does not fail (the recipe of Python's signal docs)
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+            os.close(devnull)
+        except (OSError, ValueError, AttributeError, io.UnsupportedOperation):
+            pass
 
     def close(self) -> None:
         if self._closed:
             return
         self._closed = True
         if self.to_stdout:
+            if not self.broken:
+                try:
+                    sys.stdout.flush()
+                except (BrokenPipeError, ConnectionResetError):
+                    self._stdout_gone()
             return
         if self._file is None:  # nothing was written: an empty file, like `: > out`
-            self._tmp = _temp_beside(self.path, "JSON lines")
-            self._file = open(self._tmp, "w", encoding="utf-8")
+            self.open()
         f, tmp = self._file, self._tmp
         self._file = self._tmp = None
         try:
             f.close()
-            os.replace(tmp, self.path)
+            if tmp is not None:
+                os.replace(tmp, self.path)
         except BaseException:
-            Path(tmp).unlink(missing_ok=True)
+            if tmp is not None:
+                Path(tmp).unlink(missing_ok=True)
             raise
 
     def abort(self) -> None:
+        """Stop and remove the temporary file; the output is not touched."""
         self._closed = True
         if self._file is not None:
-            self._file.close()
+            try:
+                self._file.close()
+            except OSError:
+                pass
             self._file = None
         if self._tmp is not None:
             Path(self._tmp).unlink(missing_ok=True)
