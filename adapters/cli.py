@@ -357,6 +357,7 @@ def cmd_image(args) -> int:
     json_out = None
     if args.json != "-":
         try:
+            Path(args.json).parent.mkdir(parents=True, exist_ok=True)
             json_out = open(args.json, "w", encoding="utf-8")
         except OSError as e:
             _err(f"--json {args.json}: cannot write ({e.strerror or e})")

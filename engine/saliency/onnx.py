@@ -402,7 +402,9 @@ def _open_session(ort, path: Path, threads: int):
     so.inter_op_num_threads = 1
     so.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
     so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-    so.log_severity_level = 3  # errors only: they come back to the caller as ModelError anyway
+    # fatal only: a failure comes back to the caller as one ModelError line, and the
+    # runtime's own multi-line log of it on stderr would only repeat it
+    so.log_severity_level = 4
     try:
         return ort.InferenceSession(str(path), sess_options=so, providers=["CPUExecutionProvider"])
     except Exception as e:  # InvalidProtobuf, Fail, InvalidGraph, ...: one type for the caller
