@@ -55,6 +55,11 @@ def _warp_pictures(stem: str, picture: np.ndarray, elements, out: Path, config: 
     res = rec.run(picture, elements=elements)
     w = res.warp
     win = res.crop.window
+    if w is None:  # the engine kept the crop alone, and says why
+        write_image(out / f"{stem}_warp.png", _side_by_side(
+            _label_panel(draw_crop_overlay(picture, res.crop, elements, alternatives=0), "input and crop"),
+            _label_panel(res.image, "crop only")))
+        return f"warp: none ({res.reason}) -> {stem}_warp.png"
     x0, y0, x1, y1 = (int(round(v)) for v in win.xyxy)
     s_img = cv2.resize(picture[y0:y1, x0:x1], w.source_size_wh, interpolation=cv2.INTER_AREA)
     panels = [
@@ -76,8 +81,9 @@ def _warp_pictures(stem: str, picture: np.ndarray, elements, out: Path, config: 
     strip = []
     for k in (0.8, 1.0, 1.2):
         r = rec.run(picture, elements=elements, width_scale=k)
-        strip.append(_label_panel(r.image, f"{k:.0%} width, {len(r.warp.repairs)} repairs, "
-                                           f"{r.warp.foldovers} fold-overs"))
+        label = (f"{k:.0%} width, crop only" if r.warp is None else
+                 f"{k:.0%} width, {len(r.warp.repairs)} repairs, {r.warp.foldovers} fold-overs")
+        strip.append(_label_panel(r.image, label))
     row = strip[0]
     for p in strip[1:]:
         row = _side_by_side(row, p)
@@ -153,10 +159,12 @@ def run_demo(frames: Path, out: Path, *, config: CropConfig | None = None, salie
         cropped = cv2.resize(picture[y0:y1, x0:x1], (W, H), interpolation=cv2.INTER_CUBIC)
         target = out / f"{path.stem}_crop.png"
         write_image(target, _side_by_side(overlay, cropped))
-        if picture_name.startswith("("):
-            warp_note = ""
-        else:
-            warp_note = "  " + _warp_pictures(path.stem, picture, elements, out, config)
+        warp_note = ""
+        if not picture_name.startswith("("):
+            try:
+                warp_note = "  " + _warp_pictures(path.stem, picture, elements, out, config)
+            except ValueError as e:  # one sample that cannot be warped never stops the demo
+                element_files.fail(f"{path}: {e}")
         win = result.window
         note = f"  ({result.reason})" if result.reason else ""
         log(f"  {path.name:<28} crop x={win.x:7.1f} y={win.y:7.1f} w={win.w:7.1f} h={win.h:7.1f}  "
@@ -166,7 +174,11 @@ def run_demo(frames: Path, out: Path, *, config: CropConfig | None = None, salie
     detector = ElementDetector(make_saliency(saliency)) if pictures else None
     picture_files = Inputs(pictures, read_image, err)
     for path, frame in picture_files:
-        det = detector.detect(frame)
+        try:
+            det = detector.detect(frame)
+        except ValueError as e:  # e.g. a saliency model that fails on this picture
+            picture_files.fail(f"{path}: {e}")
+            continue
         result, _ = timed_crop(solver, det.elements)
         H, W = frame.shape[:2]
         overlay = draw_crop_overlay(frame, result, det.elements, alternatives=2)
