@@ -1,15 +1,19 @@
-"""recompose video, live and bench: contracts, bad input, and nothing half-written."""
+"""recompose video, live and bench: contracts, bad input, stopping, and nothing half-written."""
 
 from __future__ import annotations
 
 import json
+import os
+import signal
 from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
 
+import adapters.stream_cli as stream_cli
 from adapters.cli import main
+from adapters.video import VideoSink
 
 REPO = Path(__file__).resolve().parents[1]
 CLIP = REPO / "sample_frames" / "clips" / "pan.avi"
@@ -123,3 +127,159 @@ def test_bench_on_a_folder_and_bad_sources(tmp_path, capsys):
     empty.mkdir()
     assert main(["bench", "--source", str(empty), "--frames", "6"]) == 2
     assert "no pictures" in capsys.readouterr().err
+
+
+# ----------------------------------------------------------------------------------
+# issue 8: bad frames, corrupt sources, signals, nothing left half-done
+# ----------------------------------------------------------------------------------
+def _small_clip(path: Path, n: int = 20) -> Path:
+    rng = np.random.RandomState(2376609660)
+    with VideoSink(path, fps=15) as sink:
+        for i in range(n):
+            f = np.clip(12 + 7 * i + rng.normal(0, 3, (64, 96, 3)), 0, 255).astype(np.uint8)
+            f[20:40, 10 + 2 * i:30 + 2 * i] = 250
+            sink.write(f)
+    return path
+
+
+class _Engine:
+    """Wraps the real engine; ``on(k)`` runs before the k-th update (0-based)."""
+
+    def __init__(self, engine, on) -> None:
+        self.engine, self.on, self.calls = engine, on, 0
+
+    def update(self, frame):
+        k, self.calls = self.calls, self.calls + 1
+        self.on(k)
+        return self.engine.update(frame)
+
+
+def _wrap_engine(monkeypatch, on):
+    real = stream_cli._engine
+    monkeypatch.setattr(stream_cli, "_engine", lambda args, err: _Engine(real(args, err), on))
+
+
+def _no_hidden(folder: Path) -> bool:
+    return not [p for p in folder.iterdir() if p.name.startswith(".")]
+
+
+def test_a_frame_the_engine_refuses_is_reported_and_the_stream_goes_on(tmp_path, capsys, monkeypatch):
+    def on(k):
+        if k in (5, 9):
+            raise ValueError(f"frame must be larger, got a bad one ({k})")
+
+    _wrap_engine(monkeypatch, on)
+    clip, out, jl = _small_clip(tmp_path / "c.avi"), tmp_path / "o.avi", tmp_path / "o.jsonl"
+    code = main(["video", str(clip), "-o", str(out), "--jsonl", str(jl), "--saliency", "spectral"])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert [json.loads(s)["frame"] for s in jl.read_text().splitlines()] == [i for i in range(20) if i not in (5, 9)]
+    assert len(_frames(out)) == 18
+    lines = err.splitlines()
+    assert any("frame 5:" in ln and "skipped" in ln for ln in lines) and any("frame 9:" in ln for ln in lines)
+    assert "2 frames the engine could not take" in lines[-1]
+
+
+def test_a_video_whose_frames_all_fail_leaves_nothing(tmp_path, capsys, monkeypatch):
+    def on(k):
+        raise ValueError("frame too small")
+
+    _wrap_engine(monkeypatch, on)
+    clip = _small_clip(tmp_path / "c.avi", 8)
+    code = main(["video", str(clip), "-o", str(tmp_path / "o.avi"), "--jsonl", str(tmp_path / "o.jsonl"),
+                 "--saliency", "spectral"])
+    err = capsys.readouterr().err
+    assert code == 2 and "wrote nothing" in err.splitlines()[-1]
+    assert "further bad frames are counted" in err and err.count("frame too small") == 5
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c.avi"]
+
+
+def test_the_jsonl_numbers_are_the_sources_past_corrupt_frames(tmp_path, capsys):
+    clip = _small_clip(tmp_path / "c.avi", 20)
+    data = bytearray(clip.read_bytes())
+    pos, chunks = data.index(b"movi") + 4, []
+    while len(chunks) < 20:
+        pos = data.index(b"00dc", pos)
+        size = int.from_bytes(data[pos + 4:pos + 8], "little")
+        chunks.append((pos + 8, size))
+        pos += 8 + size
+    for k in (13, 14, 15):
+        off, size = chunks[k]
+        data[off:off + size] = bytes(size)
+    bad = tmp_path / "bad.avi"
+    bad.write_bytes(bytes(data))
+    out, jl = tmp_path / "o.avi", tmp_path / "o.jsonl"
+    assert main(["video", str(bad), "-o", str(out), "--jsonl", str(jl), "--saliency", "spectral"]) == 2
+    err = capsys.readouterr().err
+    assert [json.loads(s)["frame"] for s in jl.read_text().splitlines()] == [i for i in range(20) if i not in (13, 14, 15)]
+    assert len(_frames(out)) == 17
+    assert "skipped 3 corrupt frames (13, 14, 15)" in err.splitlines()[-1]
+
+
+def test_live_on_a_truncated_source_says_so(tmp_path, capsys):
+    data = CLIP.read_bytes()
+    cut = tmp_path / "cut.avi"
+    cut.write_bytes(data[: len(data) // 3])
+    jl = tmp_path / "l.jsonl"
+    code = main(["live", "--source", str(cut), "--jsonl", str(jl), "--saliency", "spectral"])
+    last = capsys.readouterr().err.strip().splitlines()[-1]
+    assert code == 2 and "truncated" in last and "cut.avi" in last
+    assert jl.read_text().count("\n") > 0
+
+
+@pytest.mark.parametrize("sends, kept, code", [
+    ([signal.SIGTERM], 6, 143),          # stops after the frame in hand
+    ([signal.SIGINT, signal.SIGINT], 5, 130),  # the second one gives that frame up
+])
+def test_video_stopped_in_process_keeps_the_frames_and_restores_handlers(tmp_path, capsys, monkeypatch,
+                                                                       sends, kept, code):
+    def on(k):
+        if k == 5:
+            for sig in sends:
+                os.kill(os.getpid(), sig)
+
+    _wrap_engine(monkeypatch, on)
+    before = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
+    clip, out, jl = _small_clip(tmp_path / "c.avi"), tmp_path / "o.avi", tmp_path / "o.jsonl"
+    assert main(["video", str(clip), "-o", str(out), "--jsonl", str(jl), "--saliency", "spectral"]) == code
+    err = capsys.readouterr().err
+    assert len(_frames(out)) == kept
+    assert [json.loads(s)["frame"] for s in jl.read_text().splitlines()] == list(range(kept))
+    assert f"after {kept} frames" in err.splitlines()[-1] and _no_hidden(tmp_path)
+    assert {s: signal.getsignal(s) for s in before} == before
+
+
+def test_live_stopped_by_ctrl_c_without_frames_is_a_normal_stop(tmp_path, capsys, monkeypatch):
+    _wrap_engine(monkeypatch, lambda k: os.kill(os.getpid(), signal.SIGINT) if k == 3 else None)
+    out, jl = tmp_path / "o.avi", tmp_path / "o.jsonl"
+    code = main(["live", "--source", str(CLIP), "--out", str(out), "--jsonl", str(jl), "--saliency", "spectral"])
+    last = capsys.readouterr().err.strip().splitlines()[-1]
+    assert code == 0 and last.startswith("recompose: live: showed 4 frames")
+    assert len(_frames(out)) == 4 and len(jl.read_text().splitlines()) == 4 and _no_hidden(tmp_path)
+
+
+def test_live_stopped_by_ctrl_c_before_its_frames_is_interrupted(tmp_path, capsys, monkeypatch):
+    _wrap_engine(monkeypatch, lambda k: os.kill(os.getpid(), signal.SIGINT) if k == 3 else None)
+    jl = tmp_path / "o.jsonl"
+    code = main(["live", "--source", str(CLIP), "--jsonl", str(jl), "--frames", "20", "--saliency", "spectral"])
+    assert code == 130 and "interrupted by SIGINT after 4 frames" in capsys.readouterr().err
+    assert len(jl.read_text().splitlines()) == 4
+
+
+@pytest.mark.parametrize("argv", [
+    ["bench", "--frames", "0"], ["bench", "--frames", "-5"], ["live", "--camera", "-1"], ["live", "--frames", "-1"],
+])
+def test_bad_numbers_are_usage_errors(argv, capsys):
+    with pytest.raises(SystemExit) as info:
+        main(argv)
+    assert info.value.code == 2 and "argument --" in capsys.readouterr().err
+
+
+def test_bench_writes_its_report_atomically_and_refuses_a_folder(tmp_path, capsys):
+    (tmp_path / "adir").mkdir()
+    assert main(["bench", "--frames", "2", "--json", str(tmp_path / "adir"), "--saliency", "spectral"]) == 2
+    assert "--json" in capsys.readouterr().err
+    rep = tmp_path / "r.json"
+    assert main(["bench", "--frames", "3", "--json", str(rep), "--saliency", "spectral"]) == 0
+    assert json.loads(rep.read_text())["settings"]["frames"] == 3
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["adir", "r.json"]

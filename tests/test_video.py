@@ -504,3 +504,126 @@ def test_sample_clip_matches_its_truth_file():
         err_own = np.abs(frames[i].astype(int) - view(windows[i]).astype(int)).mean()
         err_far = np.abs(frames[i].astype(int) - view(windows[(i + 10) % len(frames)]).astype(int)).mean()
         assert err_own < 4 < err_far
+
+
+# ----------------------------------------------------------------------------------
+# corrupt frames keep the source's numbers; inputs that are not files
+# ----------------------------------------------------------------------------------
+def level_frames(n: int) -> list[np.ndarray]:
+    """Frame i is grey level 12 + 7 i (with a little texture): its content names it."""
+    rng = np.random.RandomState(2376609660)
+    return [np.clip(12 + 7 * i + rng.normal(0, 3, (64, 96, 3)), 0, 255).astype(np.uint8) for i in range(n)]
+
+
+def avi_chunks(data: bytes) -> list[tuple[int, int]]:
+    """(offset, size) of each video frame's data in an AVI written by OpenCV, in order."""
+    pos, out = data.index(b"movi") + 4, []
+    while True:
+        pos = data.find(b"00dc", pos)
+        if pos < 0 or data[pos - 4:pos] == b"idx1" or data[pos + 8:pos + 10] != b"\xff\xd8":
+            return out
+        size = int.from_bytes(data[pos + 4:pos + 8], "little")
+        out.append((pos + 8, size))
+        pos += 8 + size
+
+
+def corrupt_copy(src: Path, dst: Path, frames, *, headers: bool) -> None:
+    """Zero the JPEG data of ``frames`` (``headers``: their chunk headers too, from the
+    header of the first to the end of the last)."""
+    data = bytearray(src.read_bytes())
+    chunks = avi_chunks(bytes(data))
+    if headers:
+        start, end = chunks[frames[0]][0] - 8, sum(chunks[frames[-1]])
+        data[start:end] = bytes(end - start)
+    else:
+        for k in frames:
+            off, size = chunks[k]
+            data[off:off + size] = bytes(size)
+    dst.write_bytes(bytes(data))
+
+
+@pytest.mark.parametrize("headers", [False, True], ids=["data zeroed", "chunk headers zeroed too"])
+def test_corrupt_frames_are_skipped_and_the_rest_keep_their_numbers(tmp_path, headers):
+    good = tmp_path / "good.avi"
+    write_video(good, level_frames(30))
+    bad = tmp_path / "bad.avi"
+    corrupt_copy(good, bad, [13, 14, 15], headers=headers)
+    reader = read_frames(bad)
+    got = list(reader)
+    indices = [i for i, _ in got]
+    assert indices == [i for i in range(30) if i not in (13, 14, 15)]
+    for i, frame in got:  # each frame is the one its number says
+        assert abs(frame.mean() - (12 + 7 * i)) < 3, i
+    assert reader.skipped == 3 and reader.skipped_frames == [13, 14, 15]
+    assert reader.skipped_text == "3 corrupt frames (13, 14, 15)"
+    assert not reader.truncated and reader.position == 30 and reader.frames_read == 27
+
+
+def test_a_long_run_of_bad_frames_ends_the_file(tmp_path):
+    good = tmp_path / "good.avi"
+    write_video(good, level_frames(30))
+    bad = tmp_path / "bad.avi"
+    corrupt_copy(good, bad, list(range(10, 30)), headers=False)
+    reader = read_frames(bad, max_bad_run=5)
+    assert [i for i, _ in reader] == list(range(10))
+    assert reader.truncated and reader.skipped == 0 and "stopped after 10 of 30" in reader.reason
+
+
+@pytest.mark.parametrize("opener", [read_frames, probe_video])
+def test_a_fifo_or_a_device_is_refused_without_opening(tmp_path, opener):
+    fifo = tmp_path / "pipe.avi"
+    os.mkfifo(fifo)  # opening it would wait for a writer forever
+    with pytest.raises(InputError, match="FIFO"):
+        opener(fifo)
+    if Path("/dev/zero").exists():
+        with pytest.raises(InputError, match="not a regular file"):
+            opener("/dev/zero")
+
+
+# ----------------------------------------------------------------------------------
+# sinks: stdout closed by its reader, devices, the umask
+# ----------------------------------------------------------------------------------
+class ClosedPipe(io.StringIO):
+    def write(self, text):
+        raise BrokenPipeError(32, "Broken pipe")
+
+    def fileno(self):
+        raise io.UnsupportedOperation("fileno")
+
+
+def test_jsonl_sink_stops_quietly_when_stdout_is_closed(monkeypatch):
+    monkeypatch.setattr("sys.stdout", ClosedPipe())
+    with JsonlSink("-") as sink:
+        sink.write({"frame": 0})
+        sink.write({"frame": 1})
+    assert sink.broken and sink.lines_written == 0
+
+
+def test_jsonl_sink_writes_a_device_in_place(tmp_path):
+    if not Path("/dev/null").exists():
+        pytest.skip("no /dev/null")
+    with JsonlSink("/dev/null") as sink:
+        sink.write({"frame": 0})
+    assert sink.lines_written == 1 and Path("/dev/null").is_char_device()
+
+
+def test_outputs_follow_the_umask(tmp_path):
+    old = os.umask(0o027)
+    try:
+        write_video(tmp_path / "v.avi", make_frames(2))
+        with JsonlSink(tmp_path / "l.jsonl") as sink:
+            sink.write({"frame": 0})
+    finally:
+        os.umask(old)
+    for name in ("v.avi", "l.jsonl"):
+        assert (tmp_path / name).stat().st_mode & 0o777 == 0o640
+
+
+def test_latest_frame_stops_and_releases_the_camera():
+    cap = FakeCapture("g" * 100_000)
+    stream = CameraStream(cap)
+    latest = LatestFrame(iter(stream)).start()
+    for _ in range(3):
+        latest.get(timeout=2)
+    latest.close()
+    assert not latest.alive and cap.released
