@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._common import EXIT_BAD_INPUT, EXIT_OK, UsageError, check_output_file, check_outputs, err
+from ._common import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_OK, UsageError, check_output_file, check_outputs, err
 from .draw import draw_hint_overlay
 from .files import InputError, read_image
 from .video import (FOURCC_BY_SUFFIX, NO_AUDIO_MESSAGE, JsonlSink, OutputError, Progress, VideoSink, _temp_beside,
@@ -223,6 +223,13 @@ class _BadFrames:
         return f"{n} frame{'s' if n != 1 else ''} the engine could not take" if n else ""
 
 
+def _write_error(e: OSError, out: "_Outputs") -> str:
+    if isinstance(e, OutputError):
+        return str(e)
+    names = " and ".join(str(s.path or s.name) for s in (out.video, out.jsonl) if s is not None)
+    return f"cannot write {names} ({e.strerror or e}); removed the unfinished output"
+
+
 def _check_paths(inputs, outputs) -> None:
     """``outputs``: (option, path, suffixes, what). Raises UsageError before any work."""
     for option, path, suffixes, what in outputs:
@@ -239,7 +246,24 @@ def _notes(*texts: str) -> str:
 # ----------------------------------------------------------------------------------
 # recompose video
 # ----------------------------------------------------------------------------------
-def cmd_video(args, err) -> int:
+def _stoppable(run):
+    """``cmd_video``/``cmd_live`` from ``run``: a Ctrl-C that comes while no handler of
+    ours is installed (the engine still loading, say) ends the run here with exit 130,
+    not in the caller; the outputs are never left half-made either way."""
+
+    def cmd(args, err) -> int:
+        try:
+            return run(args, err)
+        except KeyboardInterrupt:
+            err("interrupted")
+            return EXIT_INTERRUPTED
+
+    cmd.__name__, cmd.__doc__ = run.__name__.lstrip("_"), run.__doc__
+    return cmd
+
+
+def _video(args, err) -> int:
+    """``recompose video IN -o OUT [--jsonl PATH]``."""
     try:
         _check_paths([args.input], [("-o", args.output, VIDEO_SUFFIXES, "video"),
                                     ("--jsonl", args.jsonl, None, "JSON lines file")])
@@ -264,8 +288,8 @@ def cmd_video(args, err) -> int:
         except OutputError as e:
             err(str(e))
             return EXIT_BAD_INPUT
-        err(NO_AUDIO_MESSAGE)
         try:
+            err(NO_AUDIO_MESSAGE)
             progress = Progress(info.frame_count, desc=f"recompose {Path(args.input).name}")
             try:
                 for i, frame in reader:
@@ -289,9 +313,9 @@ def cmd_video(args, err) -> int:
                 err(f"{args.input}: {why}; wrote nothing")
                 return EXIT_BAD_INPUT
             out.close()
-        except OutputError as e:
+        except OSError as e:  # OutputError, or a disk that filled up
             out.abort()
-            err(str(e))
+            err(_write_error(e, out))
             return EXIT_BAD_INPUT
         except BaseException:
             out.abort()  # no temporary file is ever left behind
@@ -332,7 +356,8 @@ class _paced:
         self.reader.close()
 
 
-def cmd_live(args, err) -> int:
+def _live(args, err) -> int:
+    """``recompose live [--camera N | --source FILE] [--out OUT] [--jsonl PATH]``."""
     from .camera import CameraError, LatestFrame, iter_camera
 
     try:
@@ -392,9 +417,9 @@ def cmd_live(args, err) -> int:
                 out.abort()
             else:
                 out.close()
-        except OutputError as e:
+        except OSError as e:
             out.abort()
-            err(str(e))
+            err(_write_error(e, out))
             return EXIT_BAD_INPUT
         except BaseException:
             out.abort()
@@ -413,7 +438,8 @@ def cmd_live(args, err) -> int:
                    f"skipped {bad.text()}" if bad.frames else "",
                    "stopped since nobody reads the JSON lines" if out.stdout_gone else "")
     kept = f"kept {out.kept()}" if out.frames else "wrote nothing"
-    rate = f"{out.frames} frames in {secs:.1f} s ({out.frames / max(secs, 1e-9):.1f} fps), dropped {latest.dropped} stale"
+    rate = (f"{out.frames} frames in {secs:.1f} s ({out.frames / max(secs, 1e-9):.1f} fps), "
+            f"dropped {latest.dropped} stale")
     # Ctrl-C is how a viewfinder without --frames is stopped: a normal end
     normal_stop = stop.signum == signal.SIGINT and not args.frames
     if stop.requested and not normal_stop:
@@ -423,6 +449,10 @@ def cmd_live(args, err) -> int:
     if out.frames == 0 and not stop.requested:
         return EXIT_BAD_INPUT
     return EXIT_BAD_INPUT if (lost or truncated or (reader is not None and reader.skipped) or bad.frames) else EXIT_OK
+
+
+cmd_video = _stoppable(_video)
+cmd_live = _stoppable(_live)
 
 
 # ----------------------------------------------------------------------------------
@@ -610,4 +640,8 @@ def add_parsers(sub, add_detect_options, width_scale_type) -> None:
 
 
 def _err(message: str) -> None:
-    err(message)
+    """One line on stderr; a closed stderr must not stop a run that is writing files."""
+    try:
+        err(message)
+    except (OSError, ValueError, AttributeError):
+        pass

@@ -619,7 +619,8 @@ class JsonlSink:
             try:
                 sys.stdout.write(line)
                 sys.stdout.flush()
-            except (BrokenPipeError, ConnectionResetError):
+            # a reader gone (| head), or no stdout at all (started with >&-)
+            except (BrokenPipeError, ConnectionResetError, AttributeError, ValueError):
                 self._stdout_gone()
                 return
         else:
@@ -646,7 +647,7 @@ class JsonlSink:
             if not self.broken:
                 try:
                     sys.stdout.flush()
-                except (BrokenPipeError, ConnectionResetError):
+                except (BrokenPipeError, ConnectionResetError, AttributeError, ValueError):
                     self._stdout_gone()
             return
         if self._file is None:  # nothing was written: an empty file, like `: > out`
@@ -772,15 +773,21 @@ class Progress:
             width = max(10, min(40, room))
             filled = int(frac * width)
             head += f"{100 * frac:3.0f}% |{'#' * filled}{'.' * (width - filled)}| "
-        self.stream.write(f"\r{head}{status}\x1b[K")
-        self.stream.flush()
+        self._emit(f"\r{head}{status}\x1b[K")
 
     def _line(self, now: float) -> None:
         head = f"{self.desc}: " if self.desc else ""
         pct = f"{100 * min(1.0, self.n / self.total):.0f}% " if self.total else ""
-        self.stream.write(f"{head}{pct}{self._status(now)}\n")
-        self.stream.flush()
+        self._emit(f"{head}{pct}{self._status(now)}\n")
         self.lines_printed += 1
+
+    def _emit(self, text: str) -> None:
+        # progress is a courtesy: a closed stderr turns it off, never stops the work
+        try:
+            self.stream.write(text)
+            self.stream.flush()
+        except (OSError, ValueError, AttributeError):
+            self.mode = "off"
 
     def close(self) -> None:
         if self._closed:
@@ -789,8 +796,7 @@ class Progress:
         now = time.monotonic()
         if self.mode == "bar":
             self._draw(now)
-            self.stream.write("\n")
-            self.stream.flush()
+            self._emit("\n")
         elif self.mode == "lines" and self.lines_printed:
             self._line(now)
 
