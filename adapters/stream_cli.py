@@ -204,10 +204,18 @@ class _BadFrames:
         self.where, self.err = where, err
         self.frames: list[int] = []
 
-    def update(self, engine, frame, index: int, stop: _StopSignals):
+    def process(self, engine, frame, index: int, stop: "_StopSignals", *, mode: str, draw: bool):
+        """The frame's picture (or None when not ``draw``) and JSON record, or None if
+        the frame is bad. Nothing is written here, so a bad frame leaves no trace."""
         stop.busy = True
         try:
-            return engine.update(frame)
+            res = engine.update(frame)
+            picture = _picture(res, frame, mode) if draw else None
+            if picture is not None:
+                _check_picture(picture)
+            rec = frame_record(res)
+            rec["frame"] = index  # the source's number, gaps and all
+            return picture, rec
         except (ValueError, ArithmeticError) as e:
             self.frames.append(index)
             n = len(self.frames)
@@ -221,6 +229,14 @@ class _BadFrames:
     def text(self) -> str:
         n = len(self.frames)
         return f"{n} frame{'s' if n != 1 else ''} the engine could not take" if n else ""
+
+
+def _check_picture(picture) -> None:
+    if not (isinstance(picture, np.ndarray) and picture.dtype == np.uint8 and picture.ndim in (2, 3)
+            and min(picture.shape[:2]) >= 2):
+        raise ValueError(f"the engine's picture must be (H, W, 3) uint8, got "
+                         f"{getattr(picture, 'shape', type(picture).__name__)} {getattr(picture, 'dtype', '')}"
+                         .rstrip())
 
 
 def _write_error(e: OSError, out: "_Outputs") -> str:
@@ -293,11 +309,9 @@ def _video(args, err) -> int:
             progress = Progress(info.frame_count, desc=f"recompose {Path(args.input).name}")
             try:
                 for i, frame in reader:
-                    res = bad.update(engine, frame, i, stop)
-                    if res is not None:
-                        rec = frame_record(res)
-                        rec["frame"] = i  # the source's number, gaps and all
-                        out.write(_picture(res, frame, args.mode), rec)
+                    done = bad.process(engine, frame, i, stop, mode=args.mode, draw=True)
+                    if done is not None:
+                        out.write(*done)
                     progress.update(1)
                     if stop.requested:
                         break
@@ -403,12 +417,12 @@ def _live(args, err) -> int:
                     except StopIteration:
                         ended = True
                         break
-                    res = bad.update(engine, frame, i, stop)
-                    if res is None:
+                    done = bad.process(engine, frame, i, stop, mode=args.mode, draw=out.video is not None)
+                    if done is None:
                         continue
-                    rec = frame_record(res)
-                    rec["frame"], rec["dropped"] = i, latest.dropped  # the newest frame wins
-                    out.write(_picture(res, frame, args.mode) if out.video is not None else None, rec)
+                    picture, rec = done
+                    rec["dropped"] = latest.dropped  # the newest frame wins; the stale ones are counted
+                    out.write(picture, rec)
                     if out.stdout_gone or (args.frames and out.frames >= args.frames):
                         break
             except _ForcedStop:

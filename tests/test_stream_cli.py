@@ -180,6 +180,21 @@ def test_a_frame_the_engine_refuses_is_reported_and_the_stream_goes_on(tmp_path,
     assert "2 frames the engine could not take" in lines[-1]
 
 
+def test_a_bad_picture_from_the_engine_skips_that_frame_only(tmp_path, capsys, monkeypatch):
+    real = stream_cli._picture
+    calls = []
+
+    def picture(res, frame, mode):
+        calls.append(1)
+        return np.zeros((4, 4, 3), np.float32) if len(calls) == 4 else real(res, frame, mode)
+
+    monkeypatch.setattr(stream_cli, "_picture", picture)
+    clip, out, jl = _small_clip(tmp_path / "c.avi", 8), tmp_path / "o.avi", tmp_path / "o.jsonl"
+    assert main(["video", str(clip), "-o", str(out), "--jsonl", str(jl), "--saliency", "spectral"]) == 2
+    assert [json.loads(s)["frame"] for s in jl.read_text().splitlines()] == [0, 1, 2, 4, 5, 6, 7]
+    assert len(_frames(out)) == 7 and "frame 3: the engine's picture" in capsys.readouterr().err
+
+
 def test_a_video_whose_frames_all_fail_leaves_nothing(tmp_path, capsys, monkeypatch):
     def on(k):
         raise ValueError("frame too small")
