@@ -8,6 +8,7 @@ boundary as forced edges. Each triangle is tagged with the object that holds it.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import cv2
@@ -15,7 +16,11 @@ import numpy as np
 
 from .elements import Elements
 
-__all__ = ["clip_segment", "MeshConfig", "Mesh", "build_mesh", "locate", "triangle_areas", "mesh_edges"]
+__all__ = ["clip_segment", "MeshConfig", "Mesh", "MeshError", "build_mesh", "locate", "triangle_areas", "mesh_edges"]
+
+
+class MeshError(ArithmeticError):
+    """M_S came out degenerate: a numerical failure on this frame, not bad input."""
 
 
 @dataclass(frozen=True)
@@ -56,6 +61,10 @@ class Mesh:
         Per feature line, the mesh edges that lie on it.
     object_of : ndarray of shape (T,), int
         Index of the object holding each triangle, or -1.
+    tolerance : float
+        Constrained points closer than this were merged (see :func:`build_mesh`).
+    min_area : float
+        Every triangle's area is larger than this.
     """
 
     width: float
@@ -65,6 +74,8 @@ class Mesh:
     boundary: np.ndarray
     line_edges: list = field(default_factory=list)
     object_of: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+    tolerance: float = 0.0
+    min_area: float = 0.0
 
     @property
     def n_vertices(self) -> int:
@@ -154,7 +165,8 @@ def clip_segment(p0, p1, width, height):
             if q < 0:
                 return None
             continue
-        r = q / p
+        with np.errstate(over="ignore"):  # a subnormal step: r is ±inf, which min/max take as it is
+            r = q / p
         if p < 0:
             t0 = max(t0, r)
         else:
@@ -162,6 +174,185 @@ def clip_segment(p0, p1, width, height):
     if t1 - t0 <= 1e-9:
         return None
     return np.array([x0 + t0 * dx, y0 + t0 * dy]), np.array([x0 + t1 * dx, y0 + t1 * dy])
+
+
+def _tolerance(width: float, height: float, edge: float) -> float:
+    """How close two constrained points of M_S may come before they are one vertex."""
+    return float(min(0.005 * edge, 0.02 * min(width, height)))
+
+
+def _min_area(tol: float) -> float:
+    """The smallest triangle M_S may hold: two merged-apart points and a third one
+    clearly off their line."""
+    return 1e-4 * tol * tol
+
+
+def _snap_to_frame(points: np.ndarray, width: float, height: float, tol: float) -> np.ndarray:
+    """Points within ``tol`` of a frame side moved onto it (and none outside the frame)."""
+    p = np.clip(np.asarray(points, dtype=np.float64), 0.0, [width, height])
+    x, y = p[..., 0], p[..., 1]
+    x = np.where(x <= tol, 0.0, np.where(x >= width - tol, width, x))
+    y = np.where(y <= tol, 0.0, np.where(y >= height - tol, height, y))
+    return np.stack([x, y], -1)
+
+
+def _crossings(a: np.ndarray, b: np.ndarray) -> list[tuple[int, int, np.ndarray]]:
+    """Where segments ``a[i]–b[i]`` and ``a[j]–b[j]`` meet (i < j), ends included.
+
+    Parallel segments give nothing here: a collinear overlap shares its points through
+    the on-line test of :func:`_pslg` instead.
+    """
+    n = len(a)
+    if n < 2:
+        return []
+    r = b - a
+    i, j = np.triu_indices(n, 1)
+    ri, rj, qp = r[i], r[j], a[j] - a[i]
+
+    def cross(u, v):
+        return u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]
+
+    den = cross(ri, rj)
+    scale = np.hypot(*ri.T) * np.hypot(*rj.T)
+    ok = np.abs(den) > 1e-9 * scale
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(ok, cross(qp, rj) / np.where(ok, den, 1.0), -1.0)
+        u = np.where(ok, cross(qp, ri) / np.where(ok, den, 1.0), -1.0)
+    eps = 1e-12
+    hit = ok & (t >= -eps) & (t <= 1 + eps) & (u >= -eps) & (u <= 1 + eps)
+    x = a[i] + np.clip(t, 0.0, 1.0)[:, None] * ri
+    return [(int(i[k]), int(j[k]), x[k]) for k in np.flatnonzero(hit)]
+
+
+def _pslg(lines, W: float, H: float, L: float, tol: float):
+    """The constrained part of M_S: the frame's ring and the feature lines.
+
+    Triangle crashes (or leaves slivers) on duplicate vertices, zero-length or
+    overlapping segments and vertices that sit on a segment without splitting it, so
+    the graph is built to have none of them:
+
+    - line ends and points are moved onto the frame side they are within ``tol`` of
+      (a line along a side becomes part of the ring);
+    - points of all lines, the crossings of every two lines and the ring are merged
+      when closer than ``tol`` (the point that matters most is kept: a corner, a point
+      on the frame, a crossing, a line end, then a sample), so no two vertices are
+      closer than ``tol``;
+    - a line runs through every constrained vertex within ``tol`` of it, in order, so
+      lines that share points, overlap or touch share their vertices and edges;
+    - segments are unique and never of zero length.
+
+    Returns
+    -------
+    vertices : ndarray (N, 2)
+    segments : ndarray (S, 2), int32
+    line_segments : list of ndarray of int
+        Per line, the indices in ``segments`` of its edges.
+    """
+    from scipy.spatial import cKDTree
+
+    # ring: corners and evenly spaced points along each side
+    nx, ny = max(1, int(round(W / L))), max(1, int(round(H / L)))
+    xs, ys = np.linspace(0, W, nx + 1)[1:-1], np.linspace(0, H, ny + 1)[1:-1]
+    corners = np.array([[0.0, 0.0], [W, 0.0], [W, H], [0.0, H]])
+    sides = np.concatenate([np.stack([xs, np.zeros_like(xs)], 1), np.stack([xs, np.full_like(xs, H)], 1),
+                            np.stack([np.zeros_like(ys), ys], 1), np.stack([np.full_like(ys, W), ys], 1)])
+
+    # lines, clipped to the frame and snapped onto its sides
+    segs = []  # per line: (a, b) or None
+    for ln in lines:
+        c = clip_segment(np.array(ln.p0, dtype=np.float64), np.array(ln.p1, dtype=np.float64), W, H)
+        if c is not None:
+            a, b = _snap_to_frame(np.array(c), W, H, tol)
+            if np.hypot(*(b - a)) > tol:
+                segs.append((a, b))
+                continue
+        segs.append(None)
+    live = [k for k, s in enumerate(segs) if s is not None]
+    pts, prio, owners = [corners], [np.zeros(4, int)], []  # owners: (point index, line)
+    n = 4
+    for k in live:
+        a, b = segs[k]
+        m = max(1, int(np.ceil(np.hypot(*(b - a)) / (0.5 * L))))
+        p = a + np.linspace(0.0, 1.0, m + 1)[:, None] * (b - a)
+        pr = np.full(m + 1, 7)
+        pr[[0, -1]] = 6
+        pts.append(p)
+        prio.append(pr)
+        owners += [(n + j, k) for j in range(m + 1)]
+        n += m + 1
+    if len(live) > 1:
+        la = np.array([segs[k][0] for k in live])
+        lb = np.array([segs[k][1] for k in live])
+        for i, j, x in _crossings(la, lb):
+            pts.append(x[None])
+            prio.append(np.array([5]))
+            owners += [(n, live[i]), (n, live[j])]
+            n += 1
+    P = np.concatenate(pts)
+    pr = np.concatenate(prio)
+    P[4:] = _snap_to_frame(P[4:], W, H, tol)
+    on_frame = (P[:, 0] == 0) | (P[:, 0] == W) | (P[:, 1] == 0) | (P[:, 1] == H)
+    pr = np.where(on_frame & (pr >= 5), pr - 4, pr)  # 5, 6, 7 -> 1, 2, 3 on the frame
+    # evenly spaced ring points that a line's point on the frame makes redundant
+    if on_frame[4:].any() and len(sides):
+        d, _ = cKDTree(P[4:][on_frame[4:]]).query(sides, k=1)
+        sides = sides[d >= 0.3 * L]
+    P = np.concatenate([P, sides])
+    pr = np.concatenate([pr, np.full(len(sides), 4)])
+
+    # merge: each point, in order of importance, takes every unclaimed point within tol
+    tree = cKDTree(P)
+    rep = np.full(len(P), -1)
+    for i in np.lexsort((np.arange(len(P)), pr)):
+        if rep[i] >= 0:
+            continue
+        near = np.asarray(tree.query_ball_point(P[i], tol), dtype=np.int64)
+        rep[near[rep[near] < 0]] = i
+        rep[i] = i
+    keep, new_index = np.unique(rep, return_inverse=True)
+    V = P[keep]
+
+    seg_id: dict[tuple[int, int], int] = {}
+
+    def add(i: int, j: int) -> int | None:
+        if i == j:
+            return None
+        key = (min(i, j), max(i, j))
+        if key not in seg_id:
+            seg_id[key] = len(seg_id)
+        return seg_id[key]
+
+    # the ring, in order around the frame
+    x, y = V[:, 0], V[:, 1]
+    top, right, bottom, left = y == 0, (x == W) & (y != 0), (y == H) & (x != W), (x == 0) & (y != 0) & (y != H)
+    ring = np.flatnonzero(top | right | bottom | left)
+    s = np.select([top, right, bottom, left], [x, W + y, 2 * W + H - x, 2 * W + 2 * H - y])[ring]
+    ring = ring[np.argsort(s, kind="stable")]
+    for i in range(len(ring)):
+        add(int(ring[i]), int(ring[(i + 1) % len(ring)]))
+
+    # each line through its own points and every constrained vertex within tol of it
+    own: dict[int, set] = {k: set() for k in live}
+    for p, k in owners:
+        own[k].add(int(new_index[p]))
+    line_segments = []
+    for k, sk in enumerate(segs):
+        if sk is None:
+            line_segments.append(np.zeros(0, np.int64))
+            continue
+        a, b = sk
+        d = b - a
+        t = (V - a) @ d / (d @ d)
+        foot = a + np.clip(t, 0.0, 1.0)[:, None] * d
+        near = np.flatnonzero(np.hypot(*(V - foot).T) <= tol)
+        vids = np.array(sorted(own[k] | set(near.tolist())), dtype=np.int64)
+        vids = vids[np.argsort(t[vids], kind="stable")]
+        ids = [add(int(vids[q]), int(vids[q + 1])) for q in range(len(vids) - 1)]
+        line_segments.append(np.array(sorted({i for i in ids if i is not None}), dtype=np.int64))
+    S = np.zeros((len(seg_id), 2), np.int32)
+    for (i, j), q in seg_id.items():
+        S[q] = (i, j)
+    return V, S, line_segments
 
 
 def build_mesh(elements: Elements, *, gray: np.ndarray | None = None, config: MeshConfig | None = None,
@@ -178,6 +369,19 @@ def build_mesh(elements: Elements, *, gray: np.ndarray | None = None, config: Me
     rng : numpy.random.RandomState, optional
         Jitter of the uniform samples (fixed seed by default: the mesh is deterministic).
 
+    Raises
+    ------
+    MeshError
+        When the triangulation still has a degenerate triangle or does not tile the
+        frame (it should not happen: the graph is built so that it cannot).
+
+    Notes
+    -----
+    Constrained points closer than ``Mesh.tolerance`` (2 % of the edge length, or of
+    the frame's short side when that is smaller) are merged, so a line's edges lie
+    within that distance of the line (exactly on it unless another line or the frame
+    passes that close); every triangle's area is at least ``Mesh.min_area``.
+
     Examples
     --------
     >>> from engine.elements import Elements
@@ -189,39 +393,14 @@ def build_mesh(elements: Elements, *, gray: np.ndarray | None = None, config: Me
 
     cfg = config or MeshConfig()
     W, H = float(elements.width), float(elements.height)
+    if not (math.isfinite(W) and math.isfinite(H) and W > 0 and H > 0):
+        raise ValueError(f"the frame must have a positive finite size, got {W:g}x{H:g}")
     L = float(min(cfg.edge_length, max(W, H) / 2.0))
+    tol = _tolerance(W, H, L)
     rng = rng if rng is not None else np.random.RandomState(2376609660)
 
-    # boundary: corners and evenly spaced points along each side
-    nx, ny = max(1, int(round(W / L))), max(1, int(round(H / L)))
-    xs, ys = np.linspace(0, W, nx + 1), np.linspace(0, H, ny + 1)
-    ring = np.concatenate([
-        np.stack([xs, np.zeros_like(xs)], 1)[:-1],
-        np.stack([np.full_like(ys, W), ys], 1)[:-1],
-        np.stack([xs[::-1], np.full_like(xs, H)], 1)[:-1],
-        np.stack([np.zeros_like(ys), ys[::-1]], 1)[:-1],
-    ])
-    n_ring = len(ring)
-    segments = [[i, (i + 1) % n_ring] for i in range(n_ring)]
-    markers = [1] * n_ring
-    points = [ring]
-    n = n_ring
-
-    # feature lines: points every L/2, consecutive ones joined by forced edges
-    for li, ln in enumerate(elements.lines):
-        clipped = clip_segment(np.array(ln.p0), np.array(ln.p1), W, H)
-        if clipped is None:
-            continue
-        a, b = clipped
-        k = max(1, int(np.ceil(np.hypot(*(b - a)) / (0.5 * L))))
-        t = np.linspace(0.0, 1.0, k + 1)[:, None]
-        pts = a + t * (b - a)
-        # keep the line's points off the boundary ring's spacing trouble: snap ends
-        points.append(pts)
-        segments += [[n + j, n + j + 1] for j in range(k)]
-        markers += [li + 2] * k
-        n += len(pts)
-
+    V_c, S, line_segments = _pslg(elements.lines, W, H, L, tol)
+    points = [V_c]
     taken = list(points)
     extra = []
     if cfg.canny and gray is not None:
@@ -232,6 +411,9 @@ def build_mesh(elements: Elements, *, gray: np.ndarray | None = None, config: Me
             if len(ex):
                 sel = rng.permutation(len(ex))[: 4000]
                 cand = np.stack([ex[sel] + 0.5, ey[sel] + 0.5], 1).astype(np.float64)
+                # none hugs the frame: a point there only makes thin triangles
+                cand = cand[(cand[:, 0] >= 0.2 * L) & (cand[:, 0] <= W - 0.2 * L) & (cand[:, 1] >= 0.2 * L)
+                            & (cand[:, 1] <= H - 0.2 * L)]
                 canny_pts = _thin(cand, 0.7 * L, taken, W, H)
                 taken.append(canny_pts)
                 extra.append(canny_pts)
@@ -248,26 +430,29 @@ def build_mesh(elements: Elements, *, gray: np.ndarray | None = None, config: Me
         uni = uni[(uni[:, 0] > 0.3 * L) & (uni[:, 0] < W - 0.3 * L) & (uni[:, 1] > 0.3 * L) & (uni[:, 1] < H - 0.3 * L)]
         extra.append(_thin(uni, 0.75 * L, taken, W, H))
     V = np.concatenate(points + extra)
-    S = np.asarray(segments, dtype=np.int32)
-    out = tr.triangulate({"vertices": V, "segments": S, "segment_markers": np.asarray(markers, np.int32)}, "pQ")
+    out = tr.triangulate({"vertices": V, "segments": S,
+                          "segment_markers": np.arange(2, len(S) + 2, dtype=np.int32)[:, None]}, "pQ")
     verts = np.asarray(out["vertices"], dtype=np.float64)
-    tris = np.asarray(out["triangles"], dtype=np.int32)
+    tris = np.asarray(out["triangles"], dtype=np.int32).reshape(-1, 3)
+    if len(verts) > len(V):  # Triangle split two segments where they cross
+        verts[len(V):] = np.clip(verts[len(V):], 0.0, [W, H])
+    verts[: len(V)] = V  # exactly what went in
     # orientation: positive signed area in image coordinates
-    flip = triangle_areas(verts, tris) < 0
+    area = triangle_areas(verts, tris)
+    flip = area < 0
     tris[flip] = tris[flip][:, [0, 2, 1]]
-    # drop slivers Triangle may leave where a line ends on the boundary
-    keep = np.abs(triangle_areas(verts, tris)) > 1e-9
-    tris = tris[keep]
-
-    eps = 1e-6 * max(W, H)
-    verts[:, 0] = np.where(np.abs(verts[:, 0]) < eps, 0.0, np.where(np.abs(verts[:, 0] - W) < eps, W, verts[:, 0]))
-    verts[:, 1] = np.where(np.abs(verts[:, 1]) < eps, 0.0, np.where(np.abs(verts[:, 1] - H) < eps, H, verts[:, 1]))
+    area = np.abs(area)
+    min_area = _min_area(tol)
+    if len(tris) == 0 or area.min() <= min_area or abs(area.sum() - W * H) > 1e-9 * W * H:
+        worst = area.min() if len(tris) else 0.0
+        raise MeshError(f"the mesh of a {W:g}x{H:g} frame has a degenerate triangle (area {worst:.3g} px^2) or "
+                        f"does not tile the frame ({area.sum():.6g} of {W * H:.6g} px^2)")
     boundary = ((verts[:, 0] == 0) * 1 + (verts[:, 0] == W) * 2 + (verts[:, 1] == 0) * 4
                 + (verts[:, 1] == H) * 8).astype(np.int8)
 
     segs = np.asarray(out.get("segments", np.zeros((0, 2))), dtype=np.int64).reshape(-1, 2)
-    smark = np.asarray(out.get("segment_markers", np.zeros(0)), dtype=np.int64).ravel()
-    line_edges = [segs[smark == li + 2] for li in range(len(elements.lines))]
+    smark = np.asarray(out.get("segment_markers", np.zeros(0)), dtype=np.int64).ravel() - 2
+    line_edges = [segs[np.isin(smark, ids)] for ids in line_segments]
 
     # tag triangles by the object holding their centroid
     object_of = np.full(len(tris), -1, dtype=np.int64)
@@ -292,4 +477,4 @@ def build_mesh(elements: Elements, *, gray: np.ndarray | None = None, config: Me
                 cv2.fillPoly(label, [np.round(poly * 16).astype(np.int32)], int(k), cv2.LINE_8, shift=4)
         ci = np.clip(cent.astype(int), 0, [label.shape[1] - 1, label.shape[0] - 1])
         object_of = label[ci[:, 1], ci[:, 0]].astype(np.int64)
-    return Mesh(W, H, verts, tris, boundary, line_edges, object_of)
+    return Mesh(W, H, verts, tris, boundary, line_edges, object_of, tolerance=tol, min_area=min_area)

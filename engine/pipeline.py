@@ -13,14 +13,19 @@ from .crop import CropConfig, CropSolver
 from .elements import Elements
 from .render import WarpRenderer
 from .types import CropResult
-from .warp import WarpConfig, WarpResult, WarpSolver, elements_in_window
+from .warp import NUMERICAL_ERRORS, WarpConfig, WarpResult, WarpSolver, elements_in_window
 
-__all__ = ["source_size", "RecomposeResult", "Recomposer", "output_size"]
+__all__ = ["crop_alone", "source_size", "RecomposeResult", "Recomposer", "output_size"]
 
 
 @dataclass(frozen=True, eq=False)
 class RecomposeResult:
-    """What one frame gave: its elements (input pixels), the crop, the warp and I_U."""
+    """What one frame gave: its elements (input pixels), the crop, the warp and I_U.
+
+    ``warp`` is None when the warp was not asked for, or when its numbers failed on
+    this frame: then ``image`` is the crop alone and ``warp_failed`` (also in
+    ``reason``) says why.
+    """
 
     elements: Elements
     crop: CropResult
@@ -29,6 +34,21 @@ class RecomposeResult:
     image: np.ndarray
     reason: str | None = None
     timings_ms: dict = field(default_factory=dict)
+    warp_failed: str | None = None
+
+
+def crop_alone(img: np.ndarray, window, size_wh: tuple[int, int]) -> np.ndarray:
+    """The window of ``img`` (its pixel cover) resampled to ``size_wh``: I_U without the warp."""
+    H, W = img.shape[:2]
+    x0, y0 = max(0, int(np.floor(window.x))), max(0, int(np.floor(window.y)))
+    x1, y1 = min(W, max(x0 + 1, int(np.ceil(window.x + window.w)))), min(H, max(y0 + 1, int(np.ceil(window.y + window.h))))
+    return cv2.resize(img[y0:y1, x0:x1], tuple(size_wh),
+                      interpolation=cv2.INTER_AREA if size_wh[0] < x1 - x0 else cv2.INTER_LINEAR)
+
+
+def _join(*reasons: str | None) -> str | None:
+    got = [r for r in reasons if r]
+    return "; ".join(got) if got else None
 
 
 def output_size(source_size_wh: tuple[int, int], *, width_scale: float | None = None,
@@ -125,8 +145,7 @@ class Recomposer:
         x1, y1 = int(np.ceil(win.x + win.w)), int(np.ceil(win.y + win.h))
         if not warp:
             t0 = time.perf_counter()
-            out = cv2.resize(img[y0:y1, x0:x1], size_u, interpolation=cv2.INTER_AREA if size_u[0] < x1 - x0
-                             else cv2.INTER_LINEAR)
+            out = crop_alone(img, win, size_u)
             timings["render"] = (time.perf_counter() - t0) * 1e3
             return RecomposeResult(elements, crop, size_s, None, out, reason or crop.reason, timings)
 
@@ -141,9 +160,23 @@ class Recomposer:
                              int(x0 * kx):max(int(x0 * kx) + 1, int(np.ceil(x1 * kx)))]
         result = self.warp.update(el_s, size_u, gray=cv2.cvtColor(s_img, cv2.COLOR_BGR2GRAY), saliency=sal_s)
         timings["mesh"] = result.stats.get("mesh_ms", 0.0)
-        timings["warp"] = result.stats.get("warp_ms", 0.0)
+        timings["warp"] = result.stats.get("warp_ms", (time.perf_counter() - t0) * 1e3)
         t0 = time.perf_counter()
-        out = self.renderer.render(img, result.source_vertices, result.target_vertices, result.triangles, size_u,
-                                   window=win, source_size_wh=size_s)
+        failed = None if result.ok else result.reason
+        out = None
+        if failed is None:
+            try:
+                out = self.renderer.render(img, result.source_vertices, result.target_vertices, result.triangles,
+                                           size_u, window=win, source_size_wh=size_s)
+                if out.shape[:2] != (size_u[1], size_u[0]):
+                    raise ArithmeticError(f"the render gave {out.shape[1]}x{out.shape[0]}, not {size_u[0]}x{size_u[1]}")
+            except NUMERICAL_ERRORS as e:
+                failed = f"the render failed on this frame ({type(e).__name__}: {e}); the crop is shown alone"
+                self.renderer.reset()
+        if failed is not None:  # one bad frame: the crop alone, and say why
+            out = crop_alone(img, win, size_u)
+            timings["render"] = (time.perf_counter() - t0) * 1e3
+            return RecomposeResult(elements, crop, size_s, None, out, _join(reason or crop.reason, failed), timings,
+                                   warp_failed=failed)
         timings["render"] = (time.perf_counter() - t0) * 1e3
         return RecomposeResult(elements, crop, size_s, result, out, reason or crop.reason, timings)

@@ -52,14 +52,15 @@ from ._validate import as_bgr8
 from .crop import CropConfig, CropSolver
 from .detect import DetectConfig, ElementDetector, resize_long, detect_faces
 from .elements import Elements, FeatureLine, LineKind, SalientObject
-from .pipeline import source_size, output_size
+from .pipeline import crop_alone, output_size, source_size
 from .types import CropResult, CropWindow
-from .warp import WarpConfig, WarpSolver, elements_in_window
+from .warp import NUMERICAL_ERRORS, WarpConfig, WarpSolver, elements_in_window
 
 __all__ = ["CameraHint", "FrameResult", "SmoothingConfig", "StreamConfig", "StreamEngine", "camera_hint"]
 
 _MODES = ("hints", "recompose")
 _THUMB_SIDE = 160  # long side of the thumbnail used for motion, change and scene cuts
+_MIN_MOTION_SIDE = 8  # phase correlation needs a thumbnail at least this wide and high
 _STAGES = ("saliency", "objects", "faces", "lines", "crop", "filter", "warp", "render", "total")
 
 
@@ -305,7 +306,13 @@ class FrameResult:
         render and total (0 for a stage skipped or reused).
     stats : dict
         What was reused (``saliency``, ``elements``, ``faces``, ``warp``: ``'computed'``
-        or ``'reused'``), the camera motion ``motion_px`` and the picture ``change``.
+        or ``'reused'``; ``warp`` is ``'failed'`` when the warp's numbers failed, with
+        ``warp_failed`` saying why), the camera motion ``motion_px`` and the picture
+        ``change``.
+    reason : str or None
+        Why this frame's result is special: a frame too small to measure motion on
+        (every such frame is analysed afresh), or a warp that failed (``'recompose'``
+        mode: ``image`` is then the crop alone and the next frame solves anew).
     """
 
     index: int
@@ -318,6 +325,7 @@ class FrameResult:
     reset: str | None = None
     timings_ms: dict = field(default_factory=dict)
     stats: dict = field(default_factory=dict)
+    reason: str | None = None
 
 
 # ----------------------------------------------------------------------------------
@@ -817,7 +825,13 @@ class StreamEngine:
         if self._pending_reset is not None:
             reset = reset or self._pending_reset
             self._pending_reset = None
-        if self._thumb is not None:
+        reason = None
+        if min(grey.shape) < _MIN_MOTION_SIDE:
+            # the same on every such frame: nothing is measured, so nothing is reused
+            reason = (f"the frame is too small to analyse ({W}x{H}): no camera motion is measured and nothing "
+                      f"is reused")
+            stats["motion"] = "not measured"
+        if self._thumb is not None and reason is None:
             d, change = self._motion(grey, ts)
         else:
             d, change = np.zeros(2), math.inf
@@ -885,11 +899,13 @@ class StreamEngine:
 
         image = None
         if cfg.mode == "recompose":
-            image = self._recompose(img, elements, crop, timings, stats)
+            image, failed = self._recompose(img, elements, crop, timings, stats)
+            if failed:
+                reason = f"{reason}; {failed}" if reason else failed
         index = self._index
         self._index += 1
         timings["total"] = (time.perf_counter() - t_all) * 1e3
-        return FrameResult(index, elements, crop, raw, self._region, hint, image, reset, timings, stats)
+        return FrameResult(index, elements, crop, raw, self._region, hint, image, reset, timings, stats, reason)
 
     # -- 'recompose' mode --------------------------------------------------------------
     @staticmethod
@@ -901,7 +917,12 @@ class StreamEngine:
             sig[("l", ln.extra.get("id"))] = np.concatenate([ln.p0, ln.p1]).astype(float)
         return sig
 
-    def _recompose(self, img, elements, win: CropWindow, timings, stats) -> np.ndarray:
+    def _recompose(self, img, elements, win: CropWindow, timings, stats) -> tuple[np.ndarray, str | None]:
+        """I_U of this frame, and why it is the crop alone (None when it is warped).
+
+        A warp or render whose numbers fail gives the crop alone for this frame and
+        forgets the kept warp, so that the next frame solves afresh.
+        """
         cfg = self.config
         H, W = img.shape[:2]
         size_s = source_size((W, H), win)
@@ -931,13 +952,26 @@ class StreamEngine:
                             int(x0 * kx):max(int(x0 * kx) + 1, int(np.ceil(x1 * kx)))]
             result = self.warp_solver.update(el_s, size_u, gray=cv2.cvtColor(s_img, cv2.COLOR_BGR2GRAY),
                                              saliency=sal_s, warm=True)
-            self._warp = (result, sig, (size_s, size_u))
             # warm: the last mesh and factorisation kept (a preconditioned CG solve)
             stats["warp"] = "warm" if result.stats.get("warm") else "computed"
+            self._warp = (result, sig, (size_s, size_u)) if result.ok else None
         timings["warp"] = (time.perf_counter() - t0) * 1e3
         t0 = time.perf_counter()
-        out = self.renderer.render(img, result.source_vertices, result.target_vertices, result.triangles, size_u,
-                                   window=win, source_size_wh=size_s)
+        failed = None if result.ok else result.reason
+        out = None
+        if failed is None:
+            try:
+                out = self.renderer.render(img, result.source_vertices, result.target_vertices, result.triangles,
+                                           size_u, window=win, source_size_wh=size_s)
+            except NUMERICAL_ERRORS as e:
+                failed = f"the render failed on this frame ({type(e).__name__}: {e}); the crop is shown alone"
+        if failed is not None:
+            self._warp = None
+            self.warp_solver.reset()
+            self.renderer.reset()
+            out = crop_alone(img, win, size_u)
+            stats["warp"] = "failed"
+            stats["warp_failed"] = failed
         timings["render"] = (time.perf_counter() - t0) * 1e3
-        return out
+        return out, failed
 

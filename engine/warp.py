@@ -40,6 +40,13 @@ inverted or degenerate the solve is repaired and repeated: stiffer deformation (
 squeezed) the adaptive simplification of §6.4; as a last resort the uniform scaling
 of the frame, which can never fold, is returned. Only a valid mesh leaves this module,
 and ``WarpResult.repairs`` says what was done.
+
+Numerical failures
+------------------
+A frame whose numbers fail (a degenerate triangle, a singular or failed factorisation,
+a non-finite solution) does not raise: :meth:`WarpSolver.update` forgets its kept state
+and returns a result with ``ok=False`` and the ``reason``, whose mesh is the frame's two
+triangles scaled uniformly (the crop alone). The next frame starts afresh.
 """
 
 from __future__ import annotations
@@ -53,10 +60,24 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from .elements import Elements, FeatureLine, LineKind, SalientObject
-from .mesh import Mesh, MeshConfig, build_mesh, locate, mesh_edges, triangle_areas
+from .mesh import Mesh, MeshConfig, MeshError, build_mesh, locate, mesh_edges, triangle_areas
 from .types import CropWindow
 
-__all__ = ["WarpConfig", "WarpResult", "WarpSolver", "elements_in_window", "warp_elements"]
+__all__ = ["NUMERICAL_ERRORS", "WarpConfig", "WarpError", "WarpResult", "WarpSolver", "elements_in_window",
+           "warp_elements"]
+
+
+class WarpError(ArithmeticError):
+    """The warp's numbers failed on this frame: a degenerate triangle, a singular or
+    failed factorisation, a non-finite solution."""
+
+
+#: What a numerical failure of the mesh, the solve or the render can raise. Callers
+#: that fall back to the crop alone catch exactly these (never a bare Exception):
+#: ArithmeticError covers MeshError, WarpError, FloatingPointError (under
+#: ``np.errstate(all='raise')``) and ZeroDivisionError; MatrixRankWarning is raised when
+#: warnings are errors.
+NUMERICAL_ERRORS = (ArithmeticError, np.linalg.LinAlgError, spla.MatrixRankWarning)
 
 _PEAKS = (0.1, 0.56, 0.82)
 
@@ -169,6 +190,8 @@ class WarpResult:
     object_of: np.ndarray
     line_edges: list
     stats: dict = field(default_factory=dict)
+    ok: bool = True
+    reason: str | None = None
 
     def mesh_dict(self) -> dict:
         return {"source_vertices": self.source_vertices.tolist(), "target_vertices": self.target_vertices.tolist(),
@@ -178,6 +201,8 @@ class WarpResult:
         out = {"width": self.size_wh[0], "height": self.size_wh[1], "energy_before": self.energy_before,
                "energy": self.energy, "foldovers": self.foldovers, "repairs": list(self.repairs),
                "beta": self.beta, "vertices": len(self.source_vertices), "triangles": len(self.triangles)}
+        if not self.ok:
+            out["ok"], out["reason"] = False, self.reason
         if with_mesh:
             out["mesh"] = self.mesh_dict()
         return out
@@ -322,9 +347,20 @@ def _rigid_map(mesh: Mesh, fixed: np.ndarray, values: np.ndarray, beta: float, r
 
 
 def _tri_inverse_edges(V: np.ndarray, T: np.ndarray) -> np.ndarray:
-    """Per triangle, the inverse of [p1 − p0, p2 − p0] (2 × 2)."""
+    """Per triangle, the inverse of [p1 − p0, p2 − p0] (2 × 2).
+
+    Raises WarpError on a degenerate triangle (twice its area under 1e-12 of its
+    squared edges), whose inverse would be singular or meaningless.
+    """
     p0, p1, p2 = (V[T[:, k]] for k in range(3))
-    E = np.stack([p1 - p0, p2 - p0], axis=-1)  # (T, 2, 2), columns are edges
+    e1, e2 = p1 - p0, p2 - p0
+    det = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+    size = (e1 ** 2).sum(1) + (e2 ** 2).sum(1)
+    bad = ~(np.abs(det) > 1e-12 * size)
+    if bad.any():
+        t = int(np.flatnonzero(bad)[0])
+        raise WarpError(f"M_S has a degenerate triangle ({int(bad.sum())} of {len(T)}; area {det[t] / 2:.3g} px^2)")
+    E = np.stack([e1, e2], axis=-1)  # (T, 2, 2), columns are edges
     return np.linalg.inv(E)
 
 
@@ -384,11 +420,42 @@ class WarpSolver:
         warm : bool
             A frame of a stream: keep the last M_S and factorisation while the elements
             barely moved (see ``mesh_reuse``); ``stats['warm']`` says whether it did.
+
+        Returns
+        -------
+        result : WarpResult
+            ``ok=False`` with the ``reason`` when the frame's numbers failed (see
+            ``NUMERICAL_ERRORS``): the mesh is then I_S's two triangles scaled uniformly,
+            and the kept state is forgotten.
         """
-        cfg = self.config
         W_U, H_U = (int(v) for v in out_size_wh)
         if W_U < 1 or H_U < 1:
             raise ValueError(f"out_size_wh must be positive, got {out_size_wh}")
+        try:
+            return self._update(elements_s, (W_U, H_U), gray, saliency, mesh, warm)
+        except NUMERICAL_ERRORS as e:
+            # one bad frame: forget the kept mesh and factor, give the crop alone
+            self.reset()
+            return self._failed(elements_s, (W_U, H_U), e)
+
+    def _failed(self, el: Elements, size_u: tuple[int, int], err: BaseException) -> WarpResult:
+        """The result of a frame whose numbers failed: I_S's two triangles, scaled uniformly."""
+        W_S, H_S = float(el.width), float(el.height)
+        W_U, H_U = size_u
+        why = (str(err).strip().splitlines() or [""])[0][:200]
+        reason = f"the warp failed on this frame ({type(err).__name__}: {why}); the crop is shown alone"
+        self.stats = {"warm": False, "failed": reason}
+        return WarpResult((int(round(W_S)), int(round(H_S))), (W_U, H_U),
+                          np.array([[0.0, 0.0], [W_S, 0.0], [W_S, H_S], [0.0, H_S]]),
+                          np.array([[0.0, 0.0], [W_U, 0.0], [W_U, H_U], [0.0, H_U]], dtype=np.float64),
+                          np.array([[0, 1, 2], [0, 2, 3]], dtype=np.int32), math.nan, math.nan, 0, (),
+                          math.sqrt(W_U / W_S * H_U / H_S), np.full(2, -1, dtype=np.int64),
+                          [np.zeros((0, 2), dtype=np.int64) for _ in el.lines], dict(self.stats), ok=False,
+                          reason=reason)
+
+    def _update(self, elements_s: Elements, out_wh: tuple[int, int], gray, saliency, mesh, warm) -> WarpResult:
+        cfg = self.config
+        W_U, H_U = out_wh
         t0 = time.perf_counter()
         if warm and mesh is None:
             got = self._warm_update(elements_s, (W_U, H_U), saliency, t0)
@@ -491,6 +558,8 @@ class WarpSolver:
         W_U, H_U = size_u
         energy = self._energy(prob, V_U, beta, mesh, sx, sy)
         energy_before = self._energy(prob, uniform, None, mesh, sx, sy)
+        if not np.isfinite(V_U).all():
+            raise WarpError("the solve gave non-finite vertex positions")
         # boundary vertices exactly on the output frame
         V_U = V_U.copy()
         b = mesh.boundary
@@ -498,9 +567,11 @@ class WarpSolver:
         V_U[(b & 2) > 0, 0] = W_U
         V_U[(b & 4) > 0, 1] = 0.0
         V_U[(b & 8) > 0, 1] = H_U
+        folds = self._foldovers(mesh, V_U, sx, sy)
+        if folds:  # the repairs end in the uniform scaling, which cannot fold: numbers went wrong
+            raise WarpError(f"{folds} output triangles fold over after every repair")
         return WarpResult((int(round(mesh.width)), int(round(mesh.height))), (W_U, H_U), mesh.vertices.copy(), V_U,
-                          mesh.triangles.copy(), float(energy_before), float(energy),
-                          self._foldovers(mesh, V_U, sx, sy), tuple(repairs),
+                          mesh.triangles.copy(), float(energy_before), float(energy), folds, tuple(repairs),
                           float(beta if beta is not None else self._beta_last), mesh.object_of.copy(),
                           mesh.line_edges, stats)
 
@@ -763,9 +834,14 @@ class WarpSolver:
         t1 = time.perf_counter()
         # COLAMD orders this system with a third of the fill of MMD(AᵀA + A) (benchmarked)
         # (K is symmetric positive definite: no pivoting needed)
-        lu = spla.splu(K, permc_spec="COLAMD", options=dict(SymmetricMode=True, DiagPivotThresh=0.0))
+        try:
+            lu = spla.splu(K, permc_spec="COLAMD", options=dict(SymmetricMode=True, DiagPivotThresh=0.0))
+        except RuntimeError as e:  # SuperLU: "Factor is exactly singular"
+            raise WarpError(f"the factorisation failed ({e})") from e
         t2 = time.perf_counter()
         u = lu.solve(b)
+        if not np.isfinite(u).all():
+            raise WarpError("the solve gave non-finite values")
         t3 = time.perf_counter()
         self._factor = (K, lu, u)
         z = prob.map_T @ u + prob.map_z0
@@ -816,7 +892,7 @@ class WarpSolver:
 
             M = spla.LinearOperator(K.shape, matvec=lu.solve, dtype=np.float64)
             u, info = spla.cg(K, b, x0=u0, rtol=1e-12, atol=0.0, maxiter=60, M=M, callback=count)
-            return u if info == 0 else None
+            return u if info == 0 and np.isfinite(u).all() else None
 
         u = pcg(K, b, lu, u0)
         if u is None:
@@ -960,22 +1036,39 @@ class WarpSolver:
             collapses.append((i, j))
         if not collapses:
             return None
-        pts3 = np.concatenate([mesh.vertices, np.zeros((mesh.n_vertices, 1))], 1)
-        new_pts, new_tris, mapping = fast_simplification.replay_simplification(
-            pts3.astype(np.float64), mesh.triangles.astype(np.int64), np.asarray(collapses, dtype=np.int64))
-        Vn = np.asarray(new_pts, dtype=np.float64)[:, :2]
-        Tn = np.asarray(new_tris, dtype=np.int32)
-        flip = triangle_areas(Vn, Tn) < 0
-        Tn[flip] = Tn[flip][:, [0, 2, 1]]
-        Tn = Tn[np.abs(triangle_areas(Vn, Tn)) > 1e-9]
         W, H = mesh.width, mesh.height
+        floor = max(mesh.min_area, 1e-12 * W * H)
+        pts3 = np.concatenate([mesh.vertices, np.zeros((mesh.n_vertices, 1))], 1).astype(np.float64)
+        tris = mesh.triangles.astype(np.int64)
+        collapses = np.asarray(collapses, dtype=np.int64)
+        # a collapse can fold M_S itself (a triangle turned over or flattened): drop the
+        # collapses next to such triangles and replay the rest; never flip or drop a
+        # triangle, which would leave a hole or an overlap in the picture
+        for _ in range(4):
+            new_pts, new_tris, mapping = fast_simplification.replay_simplification(pts3, tris, collapses)
+            Vn = np.asarray(new_pts, dtype=np.float64)[:, :2]
+            Tn = np.asarray(new_tris, dtype=np.int32).reshape(-1, 3)
+            mapping = np.asarray(mapping, dtype=np.int64)
+            area = triangle_areas(Vn, Tn)
+            bad = ~(area > floor)
+            if not bad.any():
+                break
+            near = np.zeros(len(Vn), bool)
+            near[Tn[bad].ravel()] = True
+            collapses = collapses[~near[mapping[collapses[:, 0]]] & ~near[mapping[collapses[:, 1]]]]
+            if len(collapses) == 0:
+                return None
+        else:
+            return None
+        if abs(area.sum() - W * H) > 1e-9 * W * H or not np.isfinite(Vn).all():
+            return None
         bnd = ((Vn[:, 0] == 0) * 1 + (Vn[:, 0] == W) * 2 + (Vn[:, 1] == 0) * 4 + (Vn[:, 1] == H) * 8).astype(np.int8)
-        line_edges = [np.asarray(mapping, dtype=np.int64)[np.asarray(e, dtype=np.int64)] if len(e) else e
-                      for e in mesh.line_edges]
+        line_edges = [mapping[np.asarray(e, dtype=np.int64)] if len(e) else e for e in mesh.line_edges]
         # re-tag triangles by their centroid's old triangle
         cent = Vn[Tn].mean(1)
         old_tri, _ = locate(mesh.vertices, mesh.triangles, cent)
-        return Mesh(W, H, Vn, Tn, bnd, line_edges, mesh.object_of[old_tri])
+        return Mesh(W, H, Vn, Tn, bnd, line_edges, mesh.object_of[old_tri], tolerance=mesh.tolerance,
+                    min_area=mesh.min_area)
 
 
 def _segment_hits_box(p0, p1, box) -> bool:
