@@ -177,13 +177,14 @@ def _avi_frame_map(path: Path, *, max_entries: int = 2_000_000) -> list[int] | N
             stream = max(set(streams), key=streams.count)
             video = [e for e in video if e[0][:2] == stream]
             # offsets are from the 'movi' tag (usual) or from the start of the file
-            ck0, off0, n0 = video[0]
+            ck0, off0, _ = video[0]
             f.seek(movi + off0)
-            base = movi if f.read(8) == ck0 + n0.to_bytes(4, "little") else 0
+            base = movi if f.read(4) == ck0 else 0
+            # the demuxer reads any chunk whose tag is there; it skips only lost tags
             intact = []
-            for k, (ck, off, n) in enumerate(video):
+            for k, (ck, off, _) in enumerate(video):
                 f.seek(base + off)
-                if f.read(8) == ck + n.to_bytes(4, "little"):
+                if f.read(4) == ck:
                     intact.append(k)
     except OSError:
         return None
