@@ -28,6 +28,7 @@ import threading
 import time
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from ._common import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_OK, UsageError, check_output_file, check_outputs, err
@@ -398,7 +399,7 @@ def _live(args, err) -> int:
     out = _Outputs(VideoSink(args.out, fps=15.0) if args.out else None, JsonlSink(args.jsonl))
     bad = _BadFrames(args.source or f"camera {args.camera}", err)
     latest = LatestFrame(iter(source), maxsize=1)
-    ended = False
+    ended, source_error = False, ""
     t0 = time.perf_counter()
     with _StopSignals() as stop:
         try:
@@ -416,6 +417,9 @@ def _live(args, err) -> int:
                         continue
                     except StopIteration:
                         ended = True
+                        break
+                    except (OSError, RuntimeError, ValueError, cv2.error) as e:  # the source's, from its thread
+                        source_error = f"the source failed: {_one_line(e)}"
                         break
                     done = bad.process(engine, frame, i, stop, mode=args.mode, draw=out.video is not None)
                     if done is None:
@@ -446,7 +450,7 @@ def _live(args, err) -> int:
     lost = getattr(source, "lost", False)
     reader = getattr(source, "reader", None)
     truncated = reader is not None and ended and reader.truncated
-    notes = _notes(f"the camera went away ({source.reason})" if lost else "",
+    notes = _notes(source_error, f"the camera went away ({source.reason})" if lost else "",
                    f"{args.source}: {reader.reason}" if truncated else "",
                    f"skipped {reader.skipped_text}" if reader is not None and reader.skipped else "",
                    f"skipped {bad.text()}" if bad.frames else "",
@@ -462,7 +466,8 @@ def _live(args, err) -> int:
     err(f"live: showed {rate}: {kept}" + notes)
     if out.frames == 0 and not stop.requested:
         return EXIT_BAD_INPUT
-    return EXIT_BAD_INPUT if (lost or truncated or (reader is not None and reader.skipped) or bad.frames) else EXIT_OK
+    failed = lost or truncated or source_error or (reader is not None and reader.skipped) or bad.frames
+    return EXIT_BAD_INPUT if failed else EXIT_OK
 
 
 cmd_video = _stoppable(_video)

@@ -257,7 +257,10 @@ class VideoReader:
             raise StopIteration
         failed = 0
         while True:
-            ok, frame = self._cap.read()
+            try:
+                ok, frame = self._cap.read()
+            except cv2.error:  # a decoder that throws instead of failing: one bad frame
+                ok, frame = False, None
             if ok and frame is not None:
                 break
             failed += 1

@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 import os
 import signal
+import threading
+import time
 from pathlib import Path
 
 import cv2
@@ -298,3 +300,51 @@ def test_bench_writes_its_report_atomically_and_refuses_a_folder(tmp_path, capsy
     assert main(["bench", "--frames", "3", "--json", str(rep), "--saliency", "spectral"]) == 0
     assert json.loads(rep.read_text())["settings"]["frames"] == 3
     assert sorted(p.name for p in tmp_path.iterdir()) == ["adir", "r.json"]
+
+
+class _FakeCamera:
+    """A camera of 64x48 frames; ``fail_after`` reads, it raises (a driver error)."""
+
+    def __init__(self, fail_after: int | None = None) -> None:
+        self.fail_after, self.reads, self.released = fail_after, 0, False
+
+    def isOpened(self):
+        return not self.released
+
+    def read(self):
+        self.reads += 1
+        if self.fail_after is not None and self.reads > self.fail_after:
+            raise OSError("the driver fell over")
+        time.sleep(0.005)
+        f = np.full((48, 64, 3), 60, np.uint8)
+        f[10:30, 20:40] = 240
+        return True, f
+
+    def release(self):
+        self.released = True
+
+
+def _fake_camera(monkeypatch, cam):
+    from adapters import camera
+
+    monkeypatch.setattr(camera, "iter_camera", lambda index, **kw: camera.CameraStream(cam))
+
+
+def test_live_camera_failing_mid_stream_keeps_the_frames_and_releases_it(tmp_path, capsys, monkeypatch):
+    cam = _FakeCamera(fail_after=3)
+    _fake_camera(monkeypatch, cam)
+    jl = tmp_path / "o.jsonl"
+    assert main(["live", "--jsonl", str(jl), "--saliency", "spectral"]) == 2
+    last = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "the source failed: the driver fell over" in last
+    assert 1 <= len(jl.read_text().splitlines()) <= 3 and cam.released and _no_hidden(tmp_path)
+
+
+def test_live_camera_stopped_by_ctrl_c_is_released(tmp_path, capsys, monkeypatch):
+    cam = _FakeCamera()
+    _fake_camera(monkeypatch, cam)
+    _wrap_engine(monkeypatch, lambda k: os.kill(os.getpid(), signal.SIGINT) if k == 2 else None)
+    out, jl = tmp_path / "o.avi", tmp_path / "o.jsonl"
+    assert main(["live", "--out", str(out), "--jsonl", str(jl), "--saliency", "spectral"]) == 0
+    assert cam.released and len(_frames(out)) == 3 == len(jl.read_text().splitlines())
+    assert not [t for t in threading.enumerate() if t.name == "LatestFrame"]
