@@ -135,8 +135,9 @@ def _open_capture(path: str | os.PathLike):
 
 
 def _avi_frame_map(path: Path, *, max_entries: int = 2_000_000) -> list[int] | None:
-    """For an AVI file with an ``idx1`` index: the source index of each video packet the
-    demuxer will deliver, in order; ``None`` for other files.
+    """For an AVI file with an ``idx1`` index and lost chunks: the source index of each
+    video packet the demuxer will deliver, in order; ``None`` for other files and for an
+    AVI whose chunks are all in place (the common case: the frames are then counted).
 
     A packet whose chunk header was destroyed (zeroed, overwritten) is passed over by
     FFmpeg's AVI demuxer, which resynchronises on the next intact header without telling
