@@ -745,8 +745,8 @@ class StreamEngine:
             self._sal_age += 1
             stats["saliency"] = "reused"
             return self._sal
-        if int(work.max()) - int(work.min()) < 4:  # the detector gives up on a uniform frame
-            return None
+        if int(work.max()) - int(work.min()) < 4 or min(work.shape[:2]) < _MIN_MOTION_SIDE:
+            return None  # the detector gives up on a uniform frame, and on one under 8 px
         self._sal = np.clip(np.asarray(self.saliency(work), dtype=np.float32), 0.0, 1.0)
         if self._sal.shape != work.shape[:2]:
             self._sal = cv2.resize(self._sal, (work.shape[1], work.shape[0]), interpolation=cv2.INTER_LINEAR)

@@ -824,7 +824,8 @@ class WarpSolver:
         rhs = prob.w * prob.c - Aw @ prob.map_z0
         K = (Au.T @ Au).tocsc()
         # a whisper of regularisation keeps K definite when a scale is unconstrained
-        K = K + sp.identity(K.shape[0], format="csc") * (1e-12 * K.diagonal().mean())
+        if K.shape[0]:
+            K = K + sp.identity(K.shape[0], format="csc") * (1e-12 * K.diagonal().mean())
         return K, Au.T @ rhs
 
     def _solve(self, prob: _Problem):
@@ -834,12 +835,14 @@ class WarpSolver:
         t1 = time.perf_counter()
         # COLAMD orders this system with a third of the fill of MMD(AᵀA + A) (benchmarked)
         # (K is symmetric positive definite: no pivoting needed)
-        try:
-            lu = spla.splu(K, permc_spec="COLAMD", options=dict(SymmetricMode=True, DiagPivotThresh=0.0))
-        except RuntimeError as e:  # SuperLU: "Factor is exactly singular"
-            raise WarpError(f"the factorisation failed ({e})") from e
+        lu = None  # None when the hard constraints fix everything (an object filling I_S)
+        if K.shape[0]:
+            try:
+                lu = spla.splu(K, permc_spec="COLAMD", options=dict(SymmetricMode=True, DiagPivotThresh=0.0))
+            except RuntimeError as e:  # SuperLU: "Factor is exactly singular"
+                raise WarpError(f"the factorisation failed ({e})") from e
         t2 = time.perf_counter()
-        u = lu.solve(b)
+        u = np.zeros(0) if lu is None else lu.solve(b)
         if not np.isfinite(u).all():
             raise WarpError("the solve gave non-finite values")
         t3 = time.perf_counter()
@@ -870,7 +873,7 @@ class WarpSolver:
             return None
         mesh, size_u, sig, (K0, lu, u0), stiff, tri_stiff, step = st
         sig_now = self._signature(el)
-        if (tuple(out_wh) != size_u or (mesh.width, mesh.height) != (el.width, el.height)
+        if (lu is None or tuple(out_wh) != size_u or (mesh.width, mesh.height) != (el.width, el.height)
                 or sig_now.shape != sig.shape or len(mesh.line_edges) != len(el.lines)
                 or (sig_now.size and np.abs(sig_now - sig).max() > self.config.mesh_reuse * el.width)):
             return None
@@ -918,7 +921,7 @@ class WarpSolver:
             pb, _ = self._assemble(mesh, el, out_wh, saliency, cfg.lam * stiff_b, cfg.mu * stiff_b, cfg.gain * 1e-4,
                                    beta_scale=shrink)
             Kb, bb = self._normal(pb)
-            ub = pcg(Kb, bb, lub, ub0) if Kb.shape == Kb0.shape else None
+            ub = pcg(Kb, bb, lub, ub0) if lub is not None and Kb.shape == Kb0.shape else None
             if ub is None:
                 return None
             zb = pb.map_T @ ub + pb.map_z0

@@ -24,14 +24,18 @@ from engine.mesh import MeshConfig, build_mesh, clip_segment, mesh_edges, triang
 # A child process that runs the risky calls
 # ----------------------------------------------------------------------------------
 def _serve(conn) -> None:
-    """Child: run ``(name, args)`` requests until None; reply ("ok", value) or ("error", ...)."""
+    """Child: run ``(module, name, args)`` requests until None; reply ("ok", value) or ("error", ...)."""
+    import importlib
+    import warnings
+
+    warnings.simplefilter("error")  # as pytest's filterwarnings = error in the parent
     while True:
         msg = conn.recv()
         if msg is None:
             return
-        name, args = msg
+        module, name, args = msg
         try:
-            conn.send(("ok", globals()[name](*args)))
+            conn.send(("ok", getattr(importlib.import_module(module), name)(*args)))
         except Exception as e:  # noqa: BLE001 - reported to the parent, which fails the test
             conn.send(("error", f"{type(e).__name__}: {e}", traceback.format_exc()))
 
@@ -50,8 +54,8 @@ class Child:
         theirs.close()
 
     def call(self, fn, *args, timeout: float = 120.0):
-        """``fn(*args)`` in the child (``fn`` is a function of this module)."""
-        self.conn.send((fn.__name__, args))
+        """``fn(*args)`` in the child (``fn``: a module-level function of a test module)."""
+        self.conn.send((fn.__module__, fn.__name__, args))
         if not self.conn.poll(timeout):
             self.proc.kill()
             self.proc.join()
@@ -123,10 +127,13 @@ def check_mesh(m: dict, size_wh, lines) -> None:
     assert area.min() > 1e-9 * m["edge"] ** 2
     # the triangles tile the frame: no hole, no overlap
     assert area.sum() == pytest.approx(W * H, rel=1e-9)
-    directed = np.concatenate([T[:, [0, 1]], T[:, [1, 2]], T[:, [2, 0]]])
-    assert len(np.unique(directed, axis=0)) == len(directed)  # consistent orientation, no edge used twice alike
+    N = len(V)
+    directed = np.concatenate([T[:, [0, 1]], T[:, [1, 2]], T[:, [2, 0]]]).astype(np.int64)
+    # consistent orientation: no directed edge used twice
+    assert len(np.unique(directed[:, 0] * N + directed[:, 1])) == len(directed)
     und = np.sort(directed, axis=1)
-    edges, count = np.unique(und, axis=0, return_counts=True)
+    keys, count = np.unique(und[:, 0] * N + und[:, 1], return_counts=True)
+    edges = np.stack([keys // N, keys % N], 1)
     assert count.max() <= 2
     outer = edges[count == 1]
     p, q = V[outer[:, 0]], V[outer[:, 1]]
@@ -141,14 +148,14 @@ def check_mesh(m: dict, size_wh, lines) -> None:
     # each line's edges are mesh edges, lie on that line and run from one end to the other
     assert len(m["line_edges"]) == len(lines)
     tol = m["tolerance"]
-    edge_set = {tuple(e) for e in edges.tolist()}
     for (p0, p1), le in zip(lines, m["line_edges"]):
         c = clip_segment(np.asarray(p0, float), np.asarray(p1, float), W, H)
         length = 0.0 if c is None else float(np.hypot(*(c[1] - c[0])))
         if len(le) == 0:
             assert length <= 2 * tol + 1e-9 * max(W, H)
             continue
-        assert all(tuple(sorted(e)) in edge_set for e in le.tolist())
+        le_sorted = np.sort(le, axis=1)
+        assert np.isin(le_sorted[:, 0] * N + le_sorted[:, 1], keys).all()
         a, d = c[0], c[1] - c[0]
         n = np.array([-d[1], d[0]]) / length
         vids = np.unique(le)
@@ -255,7 +262,9 @@ def hostile_lines(draw, W, H, edge):
 @st.composite
 def hostile_scenes(draw):
     W, H = draw(frame_sizes())
-    edge = draw(st.sampled_from([4.0, 6.0, 15.0, 28.0, 35.0]))
+    # an edge length the warp could pick (it aims at ~450 vertices), or a finer one, up
+    # to ~6000 vertices
+    edge = max(draw(st.sampled_from([4.0, 6.0, 15.0, 28.0, 35.0])), float(np.sqrt(W * H / (0.866 * 6000))))
     L = min(edge, max(W, H) / 2)
     lines = draw(hostile_lines(W, H, L))
     boxes = ()
@@ -268,7 +277,7 @@ def hostile_scenes(draw):
 # ----------------------------------------------------------------------------------
 # Tests
 # ----------------------------------------------------------------------------------
-@settings(max_examples=600, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+@settings(max_examples=800, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 @given(scene=hostile_scenes())
 def test_mesh_of_hostile_lines_is_valid(child, scene):
     size, lines, edge, boxes = scene

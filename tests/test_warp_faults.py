@@ -1,0 +1,386 @@
+"""The whole chain on hostile frames (issue 8): a result or the project's own error.
+
+- ``Recomposer.run`` on random scenes, elements and aspects ends in a result (a finite
+  picture of the right size, no fold-over when warped) or in a ValueError of the
+  project's own (never LinAlgError, cv2.error or a crash: the runs happen in a child
+  process);
+- the reproductions of the crashes of issue 8, as regression tests;
+- a solve forced to fail gives the crop alone with the reason, in ``Recomposer.run``
+  and in the stream, and the stream goes on with the next frame.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from test_mesh_robust import Child, hostile_lines
+
+import engine.warp as warp_module
+from engine.crop import CropConfig
+from engine.elements import Elements, ElementsError, FeatureLine, SalientObject
+from engine.pipeline import Recomposer, crop_alone, output_size, source_size
+from engine.stream import StreamConfig, StreamEngine
+from engine.synthetic import make_scene
+from engine.warp import WarpSolver
+
+SAMPLES = Path(__file__).resolve().parents[1] / "sample_frames"
+
+
+@pytest.fixture(scope="module")
+def child():
+    c = Child()
+    yield c
+    c.close()
+
+
+# ----------------------------------------------------------------------------------
+# Pictures
+# ----------------------------------------------------------------------------------
+def _picture(kind: str, size_wh, seed: int) -> np.ndarray:
+    W, H = size_wh
+    rng = np.random.RandomState(seed)
+    if kind == "scene" and min(W, H) >= 32:
+        return make_scene(rng, size_wh=(W, H))[0]
+    if kind == "flat":
+        return np.full((H, W, 3), rng.randint(256), np.uint8)
+    if kind == "bars":  # bright bars over a dark picture, full height (the pole)
+        img = np.full((H, W, 3), 30, np.uint8)
+        for _ in range(rng.randint(1, 4)):
+            x = rng.randint(W)
+            img[:, x:x + max(1, W // 16)] = 230
+        return img
+    return rng.randint(0, 256, (H, W, 3)).astype(np.uint8)
+
+
+def pole_frames(n: int, *, step: int, x0: int):
+    """A 640x480 pole 40 px wide moving right over light blue sky and dark ground."""
+    for i in range(n):
+        f = np.zeros((480, 640, 3), np.uint8)
+        f[:240] = (235, 206, 135)
+        f[240:] = (40, 50, 45)
+        x = x0 + step * i
+        f[:, x:x + 40] = 245
+        yield f
+
+
+def pan_frames(photo: np.ndarray, n: int, *, size_wh=(640, 480), seed: int = 0):
+    """A hand-held pan from left to right over ``photo``, resampled to ``size_wh``."""
+    H, W = photo.shape[:2]
+    rng = np.random.RandomState(seed)
+    w, h = size_wh
+    scale = min(W / (w * 1.3), H / (h * 1.3))
+    cw, ch = int(w * scale), int(h * scale)
+    for i in range(n):
+        x = int((W - cw) * i / max(1, n - 1) * 0.8 + rng.uniform(0, 3))
+        y = int((H - ch) / 2 + rng.uniform(-3, 3))
+        x, y = min(max(x, 0), W - cw), min(max(y, 0), H - ch)
+        yield cv2.resize(photo[y:y + ch, x:x + cw], size_wh, interpolation=cv2.INTER_AREA)
+
+
+# ----------------------------------------------------------------------------------
+# Work done in the child
+# ----------------------------------------------------------------------------------
+def _run_summary(res, size_u) -> dict:
+    out = {"shape": res.image.shape, "dtype": str(res.image.dtype), "want": (size_u[1], size_u[0], 3),
+           "reason": res.reason, "warp_failed": res.warp_failed, "warped": res.warp is not None}
+    if res.warp is not None:
+        from engine.mesh import triangle_areas
+
+        w = res.warp
+        out.update(foldovers=w.foldovers, finite=bool(np.isfinite(w.target_vertices).all()),
+                   min_area=float(triangle_areas(w.target_vertices, w.triangles).min()),
+                   area_sum=float(triangle_areas(w.target_vertices, w.triangles).sum()), size_wh=w.size_wh)
+    return out
+
+
+def _recompose_once(scene: dict) -> dict:
+    """One ``Recomposer.run`` (runs in the child): a summary, or the project's error."""
+    W, H = scene["size"]
+    img = _picture(scene["picture"], (W, H), scene["seed"])
+    try:
+        el = None
+        if scene["elements"] is not None:
+            objs = tuple(SalientObject.from_bbox(b, s) for b, s in scene["elements"]["boxes"])
+            lines = tuple(FeatureLine.from_points(p0, p1, s) for p0, p1, s in scene["elements"]["lines"])
+            el = Elements(W, H, objects=objs, lines=lines)
+        rec = Recomposer(crop_config=CropConfig(aspect_wh=scene["aspect"]))
+        res = rec.run(img, elements=el, width_scale=scene["width_scale"])
+    except ValueError as e:
+        if isinstance(e, np.linalg.LinAlgError):
+            raise
+        return {"error": type(e).__name__, "message": str(e)}
+    size_u = output_size(source_size((W, H), res.crop.window), width_scale=scene["width_scale"])
+    return _run_summary(res, size_u)
+
+
+def _pole_picture_runs(n: int) -> list:
+    """``recompose image pole.png --aspect 16:9`` n times (runs in the child)."""
+    img = np.full((480, 640, 3), 30, np.uint8)
+    img[:, 300:340] = 230
+    out = []
+    for _ in range(n):
+        res = Recomposer(crop_config=CropConfig(aspect_wh=(16, 9))).run(img)
+        out.append(_run_summary(res, output_size(source_size((640, 480), res.crop.window))))
+    return out
+
+
+def _stream_summary(frames) -> list:
+    """A recompose-mode stream over ``frames`` (runs in the child): per frame, what it gave."""
+    eng = StreamEngine(StreamConfig(mode="recompose"))
+    out = []
+    for f in frames:
+        r = eng.update(f)
+        out.append({"reason": r.reason, "warp": r.stats.get("warp"), "shape": r.image.shape,
+                    "finite_crop": bool(np.isfinite([r.crop.x, r.crop.y, r.crop.w, r.crop.h]).all())})
+    return out
+
+
+def _stream_pole(n: int, step: int, x0: int) -> list:
+    return _stream_summary(pole_frames(n, step=step, x0=x0))
+
+
+def _stream_pan(name: str, n: int) -> list:
+    return _stream_summary(pan_frames(cv2.imread(str(SAMPLES / name)), n))
+
+
+# ----------------------------------------------------------------------------------
+# Recomposer.run on random scenes
+# ----------------------------------------------------------------------------------
+@st.composite
+def scenes(draw):
+    kind = draw(st.sampled_from(["tiny", "small", "small", "medium", "wide", "tall"]))
+    if kind == "tiny":
+        W, H = draw(st.integers(6, 24)), draw(st.integers(5, 24))
+    elif kind == "small":
+        W, H = draw(st.integers(25, 200)), draw(st.integers(25, 200))
+    elif kind == "medium":
+        W, H = draw(st.sampled_from([(320, 240), (240, 320), (400, 225)]))
+    elif kind == "wide":
+        W, H = draw(st.integers(200, 600)), draw(st.integers(6, 30))
+    else:
+        W, H = draw(st.integers(6, 30)), draw(st.integers(200, 600))
+    aspect = draw(st.sampled_from([None, (1, 1), (16, 9), (4, 5), (9, 16), "any"]))
+    if aspect == "any":
+        aspect = (draw(st.floats(0.2, 5.0)), 1.0)
+    elements = None
+    if draw(st.integers(0, 3)) > 0:  # mostly given elements (fast), sometimes detected
+        boxes = []
+        for _ in range(draw(st.integers(0, 3))):
+            fw, fh = draw(st.floats(0.05, 0.6)), draw(st.floats(0.05, 0.6))
+            x0, y0 = draw(st.floats(0, 1 - fw)) * W, draw(st.floats(0, 1 - fh)) * H
+            boxes.append(((x0, y0, min(W, x0 + fw * W), min(H, y0 + fh * H)), draw(st.floats(0.1, 1.0))))
+        lines = [(p0, p1, 0.8) for p0, p1 in draw(hostile_lines(W, H, min(28.0, max(W, H) / 2)))][:12]
+        elements = {"boxes": boxes, "lines": lines}
+    return {"size": (W, H), "aspect": aspect, "width_scale": draw(st.sampled_from([None, 0.8, 1.2, 0.5, 1.7])),
+            "picture": draw(st.sampled_from(["scene", "noise", "flat", "bars"])), "seed": draw(st.integers(0, 2**31)),
+            "elements": elements}
+
+
+def check_run(got: dict) -> None:
+    if "error" in got:  # only the project's own, clear errors
+        assert got["error"] in ("ValueError", "ElementsError"), got
+        assert got["message"]
+        return
+    assert got["shape"] == got["want"] and got["dtype"] == "uint8"
+    if got["warped"]:
+        assert got["finite"] and got["foldovers"] == 0 and got["min_area"] > 0
+        assert got["area_sum"] == pytest.approx(got["want"][0] * got["want"][1], rel=1e-6)
+    else:
+        assert got["warp_failed"] is None or got["warp_failed"] in got["reason"]
+    # on these scenes the warp's numbers never fail: a failure is a bug to fix at its cause
+    assert got["warp_failed"] is None, got["warp_failed"]
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+@given(scene=scenes())
+def test_recomposer_ends_in_a_result_or_a_clear_error(child, scene):
+    check_run(child.call(_recompose_once, scene))
+
+
+# ----------------------------------------------------------------------------------
+# The reproductions of issue 8
+# ----------------------------------------------------------------------------------
+def test_pole_picture_at_16_9_is_warped(child):
+    """``recompose image pole.png --aspect 16:9`` crashed 4 times in 6 (a line end on a ring vertex)."""
+    for got in child.call(_pole_picture_runs, 6):
+        check_run(got)
+        assert got["warped"]
+
+
+@pytest.mark.parametrize("step, x0", [(4, 200), (8, 300)])
+def test_pole_over_sky_and_ground_streams_in_recompose_mode(child, step, x0):
+    """A pole moving over sky and ground ended the video with 'Singular matrix' (frame 13, 15)."""
+    got = child.call(_stream_pole, 20, step, x0)
+    assert len(got) == 20
+    for g in got:
+        assert g["shape"] == (480, 640, 3) and g["finite_crop"]
+        assert g["reason"] is None and g["warp"] in ("computed", "warm", "reused"), g
+
+
+def test_seascape_pan_streams_in_recompose_mode(child):
+    """A 30-frame pan over the seascape ended with 'Singular matrix' at frame 21."""
+    got = child.call(_stream_pan, "synthetic_seascape.png", 30)
+    assert len(got) == 30
+    assert all(g["reason"] is None and g["warp"] != "failed" for g in got), [g["reason"] for g in got]
+
+
+@pytest.mark.parametrize("eps", [1e-4, 1e-5, 1e-6, 1e-7, 1e-8])
+def test_line_ending_next_to_the_frame_edge_is_warped(eps):
+    """A line ending 1e-4..1e-8 px from the frame edge gave 'p640.png: Singular matrix'."""
+    img = np.random.RandomState(0).randint(0, 256, (480, 640, 3)).astype(np.uint8)
+    el = Elements(640, 480, lines=(FeatureLine.from_points((eps, 200), (640 - eps, 260), 0.8),))
+    res = Recomposer().run(img, elements=el)
+    assert res.warp is not None and res.warp_failed is None and res.reason is None
+    assert res.warp.foldovers == 0 and res.image.shape == (480, 640, 3)
+    # the line's end was moved onto the frame side: its mesh vertex is a boundary vertex
+    edges = np.unique(res.warp.line_edges[0])
+    assert (res.warp.source_vertices[edges, 0] == 0).any() and (res.warp.source_vertices[edges, 0] == 640).any()
+
+
+@pytest.mark.parametrize("shape", [(1, 1, 3), (1, 640, 3), (640, 1, 3), (5, 6, 3), (7, 200, 3), (8, 2000, 3)])
+@pytest.mark.parametrize("mode", ["hints", "recompose"])
+def test_tiny_frames_are_handled_alike_on_every_frame(shape, mode):
+    """After a 1x1 or 1x640 frame, every later frame raised cv2.error from phaseCorrelate."""
+    rng = np.random.RandomState(2376609660)
+    tiny = [np.full(shape, 128, np.uint8), np.full(shape, 90, np.uint8),
+            rng.randint(0, 256, shape).astype(np.uint8)]
+    normal = [make_scene(np.random.RandomState(3), size_wh=(320, 240))[0]] * 3
+    engine = StreamEngine(StreamConfig(mode=mode))
+    results = [engine.update(f) for f in tiny + normal + tiny[:2] + normal[:2]]
+    for r in results[:3] + results[6:8]:  # each tiny frame: the same clear note, a result
+        assert r.reason is not None and "too small to analyse" in r.reason and f"{shape[1]}x{shape[0]}" in r.reason
+        assert r.stats["motion"] == "not measured"
+        assert 0 <= r.crop.x and r.crop.x + r.crop.w <= shape[1] + 1e-6
+        if mode == "recompose":
+            assert r.image is not None and r.image.dtype == np.uint8
+    for r in results[3:6] + results[8:]:  # the normal frames that follow are normal
+        assert r.reason is None and "motion" not in r.stats
+        if mode == "recompose":
+            assert r.image.shape == (240, 320, 3)
+    assert results[3].reset == "frame size changed" and results[4].reset is None
+    assert np.abs(results[4].stats["motion_px"]).max() < 0.5  # measured: the frames are the same picture
+
+
+# ----------------------------------------------------------------------------------
+# A solve forced to fail
+# ----------------------------------------------------------------------------------
+def _scene_frame_and_elements():
+    img = make_scene(np.random.RandomState(7), size_wh=(320, 240))[0]
+    el = Elements(320, 240, objects=(SalientObject.from_bbox((60, 50, 130, 150), 0.9),),
+                  lines=(FeatureLine.from_points((0, 160), (320, 170), 0.6),))
+    return img, el
+
+
+def _raise(exc):
+    def fail(self, *args, **kwargs):
+        raise exc
+    return fail
+
+
+def _nan_solve(self, prob):
+    N = prob.mesh.n_vertices
+    self._last_z = np.full(prob.n_vars, np.nan)
+    return np.full((N, 2), np.nan), {"unknowns": 0}
+
+
+def _failing_splu(*args, **kwargs):
+    raise RuntimeError("Factor is exactly singular")
+
+
+@pytest.mark.parametrize("patch, why", [
+    (("_solve", _raise(np.linalg.LinAlgError("Singular matrix"))), "LinAlgError: Singular matrix"),
+    (("_solve", _nan_solve), "non-finite"),
+    (("splu", _failing_splu), "factorisation failed"),
+    (("_tri_inverse_edges", lambda V, T: np.linalg.inv(np.zeros((len(T), 2, 2)))), "Singular matrix"),
+    (("_solve", _raise(FloatingPointError("overflow encountered"))), "FloatingPointError"),
+])
+def test_a_failed_solve_gives_the_crop_alone_with_the_reason(monkeypatch, patch, why):
+    img, el = _scene_frame_and_elements()
+    name, fn = patch
+    if name == "splu":
+        monkeypatch.setattr(warp_module.spla, "splu", fn)
+    elif name == "_tri_inverse_edges":
+        monkeypatch.setattr(warp_module, "_tri_inverse_edges", fn)
+    else:
+        monkeypatch.setattr(WarpSolver, name, fn)
+    rec = Recomposer()
+    res = rec.run(img, elements=el)
+    assert res.warp is None and res.warp_failed is not None and why in res.warp_failed
+    assert res.warp_failed in res.reason and "crop is shown alone" in res.reason
+    size_u = output_size(source_size((320, 240), res.crop.window))
+    assert np.array_equal(res.image, crop_alone(img, res.crop.window, size_u))
+    # the next frame, with the solve working again, is warped
+    monkeypatch.undo()
+    res2 = rec.run(img, elements=el)
+    assert res2.warp is not None and res2.warp_failed is None and res2.reason is None
+
+
+def test_the_warp_solver_itself_returns_a_failed_result(monkeypatch):
+    img, el = _scene_frame_and_elements()
+    monkeypatch.setattr(WarpSolver, "_solve", _raise(np.linalg.LinAlgError("Singular matrix")))
+    solver = WarpSolver()
+    res = solver.update(el, (300, 240))
+    assert not res.ok and "Singular matrix" in res.reason and solver._state is None
+    assert res.target_vertices.max(0).tolist() == [300, 240] and res.foldovers == 0
+    assert res.to_dict(with_mesh=False)["ok"] is False
+
+
+@pytest.mark.parametrize("exc", [KeyboardInterrupt(), TypeError("a bug, not a bad frame")])
+def test_other_errors_are_not_swallowed(monkeypatch, exc):
+    img, el = _scene_frame_and_elements()
+    monkeypatch.setattr(WarpSolver, "_solve", _raise(exc))
+    with pytest.raises(type(exc)):
+        Recomposer().run(img, elements=el)
+    engine = StreamEngine(StreamConfig(mode="recompose"))
+    with pytest.raises(type(exc)):
+        engine.update(img)
+
+
+def test_a_failed_frame_does_not_end_the_stream(monkeypatch):
+    frames = list(pan_frames(cv2.imread(str(SAMPLES / "synthetic_seascape.png")), 8, size_wh=(320, 240)))
+    real = WarpSolver._assemble
+    calls = {"n": 0}
+
+    def assemble_failing_on_frame_3(self, *args, **kwargs):  # cold and warm frames both assemble
+        if engine._index == 3:
+            calls["n"] += 1
+            raise np.linalg.LinAlgError("Singular matrix")
+        return real(self, *args, **kwargs)
+
+    monkeypatch.setattr(WarpSolver, "_assemble", assemble_failing_on_frame_3)
+    engine = StreamEngine(StreamConfig(mode="recompose", warp_reuse=0.0))
+    results = [engine.update(f) for f in frames]
+    assert calls["n"] >= 1
+    bad = results[3]
+    assert bad.stats["warp"] == "failed" and "Singular matrix" in bad.stats["warp_failed"]
+    assert bad.reason == bad.stats["warp_failed"]
+    H, W = frames[3].shape[:2]
+    size_u = output_size(source_size((W, H), bad.crop))
+    assert np.array_equal(bad.image, crop_alone(frames[3], bad.crop, size_u))
+    for r in results[:3] + results[4:]:
+        assert r.reason is None and r.stats["warp"] != "failed" and r.image.shape == (240, 320, 3)
+    assert results[4].stats["warp"] == "computed"  # the state was reset: solved afresh, not warm
+
+
+def test_a_non_finite_warm_solve_rebuilds_instead_of_failing(monkeypatch):
+    """Conjugate gradients giving NaN on a warm frame: that frame solves cold."""
+    frames = list(pan_frames(cv2.imread(str(SAMPLES / "synthetic_seascape.png")), 4, size_wh=(320, 240)))
+    engine = StreamEngine(StreamConfig(mode="recompose", warp_reuse=0.0))
+    engine.update(frames[0])
+    monkeypatch.setattr(warp_module.spla, "cg", lambda K, b, **kw: (np.full(len(b), np.nan), 0))
+    results = [engine.update(f) for f in frames[1:]]
+    for r in results:
+        assert r.reason is None and r.stats["warp"] == "computed"
+        assert math.isfinite(float(r.image.mean()))
+
+
+def test_elements_error_is_still_the_users_error():
+    """Bad elements stay an ElementsError naming the field: not taken for a bad frame."""
+    with pytest.raises(ElementsError):
+        Elements(640, 480, lines=(FeatureLine.from_points((0, 0), (700, 10)),))
