@@ -172,7 +172,10 @@ class _Outputs:
         return self.jsonl is not None and self.jsonl.broken
 
     def close(self) -> None:
+        # the JSON lines are flushed first: if that fails, the video is not kept either
         try:
+            if self.jsonl is not None:
+                self.jsonl.flush()
             for s in (self.video, self.jsonl):
                 if s is not None:
                     s.close()
@@ -241,10 +244,12 @@ def _check_picture(picture) -> None:
 
 
 def _write_error(e: OSError, out: "_Outputs") -> str:
+    """One line for a write that failed; the outputs have been removed."""
+    gone = "; removed the unfinished outputs" if out.frames else ""
     if isinstance(e, OutputError):
-        return str(e)
-    names = " and ".join(str(s.path or s.name) for s in (out.video, out.jsonl) if s is not None)
-    return f"cannot write {names} ({e.strerror or e}); removed the unfinished output"
+        return f"{e}{gone}"
+    names = " or ".join(str(s.path or s.name) for s in (out.video, out.jsonl) if s is not None)
+    return f"cannot write {names} ({e.strerror or e}){gone}"
 
 
 def _check_paths(inputs, outputs) -> None:
@@ -578,7 +583,12 @@ def cmd_bench(args, err) -> int:
 
 
 def _write_atomic(path: Path, text: str) -> None:
-    """Write a text file through a hidden temporary file, renamed into place."""
+    """Write a text file through a hidden temporary file, renamed into place; a
+    character device (``/dev/null``, ``/dev/full``) is written directly, never replaced."""
+    if path.is_char_device():
+        with open(path, "w", encoding="utf-8") as f:
+            f.write(text)
+        return
     tmp = _temp_beside(path, "a report")
     try:
         with open(tmp, "w", encoding="utf-8") as f:

@@ -378,6 +378,8 @@ def _temp_beside(p: Path, kind: str) -> str:
     """Make the folder if need be and a hidden temporary file in it; fail with one line."""
     if p.is_dir():
         raise OutputError(f"{p}: is a directory, expected a file name")
+    if p.exists() and not p.is_file():  # a rename would replace the device node itself
+        raise OutputError(f"{p}: is not a regular file; cannot write {kind} here by renaming")
     try:
         p.parent.mkdir(parents=True, exist_ok=True)
     except OSError as e:
@@ -628,10 +630,23 @@ class JsonlSink:
             except (BrokenPipeError, ConnectionResetError, AttributeError, ValueError):
                 self._stdout_gone()
                 return
+            except OSError as e:  # stdout is a full disk, say
+                raise OutputError(f"stdout: cannot write JSON lines ({_reason(e)})") from None
         else:
             self.open()
-            self._file.write(line)
+            try:
+                self._file.write(line)
+            except OSError as e:
+                raise OutputError(f"{self.path}: cannot write JSON lines ({_reason(e)})") from None
         self.lines_written += 1
+
+    def flush(self) -> None:
+        """Push what is buffered to the file (or stdout); a full disk raises here."""
+        if self._file is not None:
+            try:
+                self._file.flush()
+            except OSError as e:
+                raise OutputError(f"{self.path}: cannot write JSON lines ({_reason(e)})") from None
 
     def _stdout_gone(self) -> None:
         self.broken = True
@@ -654,15 +669,20 @@ class JsonlSink:
                     sys.stdout.flush()
                 except (BrokenPipeError, ConnectionResetError, AttributeError, ValueError):
                     self._stdout_gone()
+                except OSError as e:
+                    raise OutputError(f"stdout: cannot write JSON lines ({_reason(e)})") from None
             return
         if self._file is None:  # nothing was written: an empty file, like `: > out`
             self.open()
         f, tmp = self._file, self._tmp
         self._file = self._tmp = None
         try:
-            f.close()
-            if tmp is not None:
-                os.replace(tmp, self.path)
+            try:
+                f.close()
+                if tmp is not None:
+                    os.replace(tmp, self.path)
+            except OSError as e:
+                raise OutputError(f"{self.path}: cannot write JSON lines ({_reason(e)})") from None
         except BaseException:
             if tmp is not None:
                 Path(tmp).unlink(missing_ok=True)

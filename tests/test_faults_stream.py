@@ -321,3 +321,21 @@ def test_a_video_with_no_frame_leaves_nothing(tmp_path):
     res = run("video", empty, "-o", "o.avi", "--jsonl", "o.jsonl", *FAST, cwd=tmp_path)
     assert res.returncode == 2 and "wrote nothing" in res.stderr.strip().splitlines()[-1]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["empty.avi"]
+
+
+@pytest.mark.skipif(not Path("/dev/full").exists(), reason="no /dev/full")
+@pytest.mark.parametrize("argv", [
+    ["video", "m.avi", "-o", "o.avi", "--jsonl", "/dev/full"],
+    ["bench", "--frames", "2", "--json", "/dev/full"],
+])
+def test_a_full_disk_is_one_line_and_a_device_is_never_replaced(tmp_path, small_clip, argv):
+    res = run(*argv, *FAST, cwd=tmp_path)
+    assert res.returncode == 2 and "No space left" in res.stderr.strip().splitlines()[-1], res.stderr
+    assert "Traceback" not in res.stderr and Path("/dev/full").is_char_device()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.avi"]
+
+
+def test_json_lines_to_dev_null(tmp_path, small_clip):
+    res = run("video", "m.avi", "-o", "o.avi", "--jsonl", "/dev/null", *FAST, cwd=tmp_path)
+    assert res.returncode == 0 and Path("/dev/null").is_char_device()
+    assert count_frames(tmp_path / "o.avi") == 10 and hidden(tmp_path) == []
