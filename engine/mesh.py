@@ -301,14 +301,23 @@ def _pslg(lines, W: float, H: float, L: float, tol: float):
     pr = np.concatenate([pr, np.full(len(sides), 4)])
 
     # merge: each point, in order of importance, takes every unclaimed point within tol
-    tree = cKDTree(P)
-    rep = np.full(len(P), -1)
-    for i in np.lexsort((np.arange(len(P)), pr)):
-        if rep[i] >= 0:
-            continue
-        near = np.asarray(tree.query_ball_point(P[i], tol), dtype=np.int64)
-        rep[near[rep[near] < 0]] = i
-        rep[i] = i
+    # (a point with no neighbour that close stays itself: most of them)
+    pairs = cKDTree(P).query_pairs(tol, output_type="ndarray")
+    rep = np.arange(len(P))
+    if len(pairs):
+        nbrs: dict[int, list[int]] = {}
+        for i, j in pairs.tolist():
+            nbrs.setdefault(i, []).append(j)
+            nbrs.setdefault(j, []).append(i)
+        involved = np.fromiter(nbrs, dtype=np.int64)
+        rep[involved] = -1
+        for i in involved[np.lexsort((involved, pr[involved]))].tolist():
+            if rep[i] >= 0:
+                continue
+            rep[i] = i
+            for j in nbrs[i]:
+                if rep[j] < 0:
+                    rep[j] = i
     keep, new_index = np.unique(rep, return_inverse=True)
     V = P[keep]
 
