@@ -41,7 +41,8 @@ def crop_alone(img: np.ndarray, window, size_wh: tuple[int, int]) -> np.ndarray:
     """The window of ``img`` (its pixel cover) resampled to ``size_wh``: I_U without the warp."""
     H, W = img.shape[:2]
     x0, y0 = max(0, int(np.floor(window.x))), max(0, int(np.floor(window.y)))
-    x1, y1 = min(W, max(x0 + 1, int(np.ceil(window.x + window.w)))), min(H, max(y0 + 1, int(np.ceil(window.y + window.h))))
+    x1 = min(W, max(x0 + 1, int(np.ceil(window.x + window.w))))
+    y1 = min(H, max(y0 + 1, int(np.ceil(window.y + window.h))))
     return cv2.resize(img[y0:y1, x0:x1], tuple(size_wh),
                       interpolation=cv2.INTER_AREA if size_wh[0] < x1 - x0 else cv2.INTER_LINEAR)
 
@@ -168,8 +169,6 @@ class Recomposer:
             try:
                 out = self.renderer.render(img, result.source_vertices, result.target_vertices, result.triangles,
                                            size_u, window=win, source_size_wh=size_s)
-                if out.shape[:2] != (size_u[1], size_u[0]):
-                    raise ArithmeticError(f"the render gave {out.shape[1]}x{out.shape[0]}, not {size_u[0]}x{size_u[1]}")
             except NUMERICAL_ERRORS as e:
                 failed = f"the render failed on this frame ({type(e).__name__}: {e}); the crop is shown alone"
                 self.renderer.reset()

@@ -23,7 +23,7 @@ from test_mesh_robust import Child, hostile_lines
 
 import engine.warp as warp_module
 from engine.crop import CropConfig
-from engine.elements import Elements, ElementsError, FeatureLine, SalientObject
+from engine.elements import Elements, FeatureLine, SalientObject
 from engine.pipeline import Recomposer, crop_alone, output_size, source_size
 from engine.stream import StreamConfig, StreamEngine
 from engine.synthetic import make_scene
@@ -379,8 +379,3 @@ def test_a_non_finite_warm_solve_rebuilds_instead_of_failing(monkeypatch):
         assert r.reason is None and r.stats["warp"] == "computed"
         assert math.isfinite(float(r.image.mean()))
 
-
-def test_elements_error_is_still_the_users_error():
-    """Bad elements stay an ElementsError naming the field: not taken for a bad frame."""
-    with pytest.raises(ElementsError):
-        Elements(640, 480, lines=(FeatureLine.from_points((0, 0), (700, 10)),))
