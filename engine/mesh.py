@@ -386,10 +386,11 @@ def build_mesh(elements: Elements, *, gray: np.ndarray | None = None, config: Me
 
     Notes
     -----
-    Constrained points closer than ``Mesh.tolerance`` (2 % of the edge length, or of
-    the frame's short side when that is smaller) are merged, so a line's edges lie
-    within that distance of the line (exactly on it unless another line or the frame
-    passes that close); every triangle's area is at least ``Mesh.min_area``.
+    Constrained points closer than ``Mesh.tolerance`` (0.5 % of the edge length, or 2 %
+    of the frame's short side when that is smaller) are merged, and line points that
+    close to a frame side are moved onto it, so a line's edges lie within twice that
+    distance of the line (exactly on it unless another line or the frame passes that
+    close); every triangle's area is larger than ``Mesh.min_area``.
 
     Examples
     --------
