@@ -828,8 +828,8 @@ class StreamEngine:
         reason = None
         if min(grey.shape) < _MIN_MOTION_SIDE:
             # the same on every such frame: nothing is measured, so nothing is reused
-            reason = (f"the frame is too small to analyse ({W}x{H}): no camera motion is measured and nothing "
-                      f"is reused")
+            reason = (f"the frame is too small to analyse ({W}x{H}, under {_MIN_MOTION_SIDE} px across at "
+                      f"{_THUMB_SIDE} px long at most): no camera motion is measured and nothing is reused")
             stats["motion"] = "not measured"
         if self._thumb is not None and reason is None:
             d, change = self._motion(grey, ts)

@@ -23,6 +23,7 @@ from test_mesh_robust import Child, hostile_lines
 
 import engine.warp as warp_module
 from engine.crop import CropConfig
+from engine.detect import resize_long
 from engine.elements import Elements, FeatureLine, SalientObject
 from engine.pipeline import Recomposer, crop_alone, output_size, source_size
 from engine.stream import StreamConfig, StreamEngine
@@ -201,6 +202,44 @@ def check_run(got: dict) -> None:
 @given(scene=scenes())
 def test_recomposer_ends_in_a_result_or_a_clear_error(child, scene):
     check_run(child.call(_recompose_once, scene))
+
+
+def _stream_random(spec: dict) -> list:
+    """A recompose-mode stream over random frames of a few sizes (runs in the child)."""
+    eng = StreamEngine(StreamConfig(mode="recompose", crop=CropConfig(aspect_wh=spec["aspect"], top_k=2),
+                                    width_scale=spec["width_scale"]))
+    out = []
+    for (W, H), kind, seed in spec["frames"]:
+        f = _picture(kind, (W, H), seed)
+        r = eng.update(f)
+        size_u = output_size(source_size((W, H), r.crop), width_scale=spec["width_scale"])
+        c = r.crop
+        out.append({"shape": r.image.shape, "want": (size_u[1], size_u[0], 3), "warp": r.stats.get("warp"),
+                    "reason": r.reason, "inside": bool(-1e-6 <= c.x and -1e-6 <= c.y and c.x + c.w <= W + 1e-6
+                                                       and c.y + c.h <= H + 1e-6 and c.w > 0 and c.h > 0),
+                    "tiny": min(resize_long(f, 160)[0].shape[:2]) < 8})
+    return out
+
+
+@st.composite
+def streams(draw):
+    sizes = [(draw(st.integers(1, 240)), draw(st.integers(1, 240))) for _ in range(draw(st.integers(1, 3)))]
+    frames = [(draw(st.sampled_from(sizes)), draw(st.sampled_from(["scene", "noise", "flat", "bars"])),
+               draw(st.integers(0, 2**31))) for _ in range(draw(st.integers(2, 6)))]
+    return {"frames": frames, "aspect": draw(st.sampled_from([None, (1, 1), (16, 9), (4, 5)])),
+            "width_scale": draw(st.sampled_from([None, 0.8, 1.3]))}
+
+
+@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+@given(spec=streams())
+def test_stream_in_recompose_mode_survives_random_frames(child, spec):
+    for got in child.call(_stream_random, spec):
+        assert got["shape"] == got["want"] and got["inside"]
+        assert got["warp"] != "failed", got["reason"]
+        if got["tiny"]:  # too small to measure motion on: said on every such frame
+            assert "too small to analyse" in got["reason"]
+        else:
+            assert got["reason"] is None
 
 
 # ----------------------------------------------------------------------------------
