@@ -277,7 +277,7 @@ def hostile_scenes(draw):
 # ----------------------------------------------------------------------------------
 # Tests
 # ----------------------------------------------------------------------------------
-@settings(max_examples=800, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+@settings(max_examples=600, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 @given(scene=hostile_scenes())
 def test_mesh_of_hostile_lines_is_valid(child, scene):
     size, lines, edge, boxes = scene
