@@ -60,7 +60,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from .elements import Elements, FeatureLine, LineKind, SalientObject
-from .mesh import Mesh, MeshConfig, MeshError, build_mesh, locate, mesh_edges, triangle_areas
+from .mesh import Mesh, MeshConfig, build_mesh, locate, mesh_edges, triangle_areas
 from .types import CropWindow
 
 __all__ = ["NUMERICAL_ERRORS", "WarpConfig", "WarpError", "WarpResult", "WarpSolver", "elements_in_window",
