@@ -458,7 +458,11 @@ class WarpSolver:
         W_U, H_U = out_wh
         t0 = time.perf_counter()
         if warm and mesh is None:
-            got = self._warm_update(elements_s, (W_U, H_U), saliency, t0)
+            try:
+                got = self._warm_update(elements_s, (W_U, H_U), saliency, t0)
+            except NUMERICAL_ERRORS:
+                got = None  # the kept mesh or factor went bad: build everything anew
+                self.reset()
             if got is not None:
                 return got
         if mesh is None:

@@ -418,3 +418,14 @@ def test_a_non_finite_warm_solve_rebuilds_instead_of_failing(monkeypatch):
         assert r.reason is None and r.stats["warp"] == "computed"
         assert math.isfinite(float(r.image.mean()))
 
+
+
+def test_a_warm_frame_that_fails_is_solved_cold(monkeypatch):
+    """A kept mesh or factor that goes bad costs a cold solve, not the frame's warp."""
+    frames = list(pan_frames(cv2.imread(str(SAMPLES / "synthetic_seascape.png")), 3, size_wh=(320, 240)))
+    engine = StreamEngine(StreamConfig(mode="recompose", warp_reuse=0.0))
+    assert engine.update(frames[0]).stats["warp"] == "computed"
+    monkeypatch.setattr(WarpSolver, "_warm_update", _raise(np.linalg.LinAlgError("Singular matrix")))
+    for f in frames[1:]:
+        r = engine.update(f)
+        assert r.reason is None and r.stats["warp"] == "computed"
