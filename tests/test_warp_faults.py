@@ -429,3 +429,22 @@ def test_a_warm_frame_that_fails_is_solved_cold(monkeypatch):
     for f in frames[1:]:
         r = engine.update(f)
         assert r.reason is None and r.stats["warp"] == "computed"
+
+
+@pytest.mark.parametrize("seed", [12, 15, 32, 33, 35, 0])
+def test_simplification_never_folds_or_holes_m_s(seed):
+    """§6.4's edge collapses, replayed on M_S, used to flip the triangles they folded and
+    drop the flat ones (an overlap or a hole in the picture: these seeds covered 1.00004
+    to 1.0004 of the frame); now such collapses are not made."""
+    from engine.mesh import MeshConfig, build_mesh, triangle_areas
+    from engine.synthetic import random_elements
+
+    el = random_elements(np.random.RandomState(seed), size_wh=(320, 240))
+    mesh = build_mesh(el, config=MeshConfig(edge_length=15))
+    rng = np.random.RandomState(seed)
+    V_U = mesh.vertices * [0.3, 1.0] + rng.normal(0, 1.0, mesh.vertices.shape)  # squeezed: many short edges
+    m2 = WarpSolver()._simplify(mesh, V_U, 9.0)
+    assert m2 is not None and m2.n_vertices < mesh.n_vertices
+    area = triangle_areas(m2.vertices, m2.triangles)
+    assert (area > 0).all()
+    assert area.sum() == pytest.approx(320 * 240, rel=1e-12)
