@@ -200,3 +200,30 @@ def make_scene(rng: np.random.RandomState, *, size_wh: tuple[int, int] | None = 
     ys, xs = np.nonzero(mask)
     bbox = (float(xs.min()), float(ys.min()), float(xs.max() + 1), float(ys.max() + 1))
     return frame, SceneTruth(bbox, mask.astype(bool), float(horizon_y), float(angle))
+
+
+def broken_saliency_model(kind: str) -> bytes:
+    """A tiny ONNX saliency model that misbehaves, for fault tests (needs ``onnx``).
+
+    Both take a (1, 3, 12, 16) NCHW input and announce a (1, 1, 12, 16) map. With
+    ``kind='fails'`` the map is reshaped to a size the tensor does not have, which fails
+    only when the model runs; with ``kind='nan'`` it is the log of a negative number,
+    NaN everywhere. Returns the serialised model.
+    """
+    from onnx import TensorProto, helper, numpy_helper
+
+    if kind not in ("fails", "nan"):
+        raise ValueError(f"kind must be 'fails' or 'nan', got {kind!r}")
+    inits = [numpy_helper.from_array(np.array([0], np.int64), "idx")]
+    nodes = [helper.make_node("Gather", ["x", "idx"], ["g"], axis=1)]
+    if kind == "fails":
+        inits.append(numpy_helper.from_array(np.array([1, 1, 12, 17], np.int64), "shape"))
+        nodes.append(helper.make_node("Reshape", ["g", "shape"], ["y"]))
+    else:
+        inits.append(numpy_helper.from_array(np.array(-100.0, np.float32), "minus"))
+        nodes += [helper.make_node("Add", ["g", "minus"], ["n"]), helper.make_node("Log", ["n"], ["y"])]
+    graph = helper.make_graph(nodes, "g", [helper.make_tensor_value_info("x", TensorProto.FLOAT, [1, 3, 12, 16])],
+                              [helper.make_tensor_value_info("y", TensorProto.FLOAT, [1, 1, 12, 16])], inits)
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
+    model.ir_version = 8  # what onnxruntime >= 1.16 reads
+    return model.SerializeToString()

@@ -22,6 +22,7 @@ import numpy as np
 import pytest
 
 from engine.elements import MAX_LINES, MAX_MASK_PIXELS, MAX_OBJECTS
+from engine.synthetic import broken_saliency_model
 
 REPO = Path(__file__).resolve().parents[1]
 GOOD = {"width": 640, "height": 480,
@@ -269,30 +270,11 @@ def test_a_full_disk_is_one_line(work):
     assert code == 0 and json.loads(out)["ok"]
 
 
-def _onnx_model(path: Path, kind: str) -> Path:
-    onnx = pytest.importorskip("onnx")
-    from onnx import TensorProto, helper, numpy_helper
-
-    idx = numpy_helper.from_array(np.array([0], np.int64), "idx")
-    nodes = [helper.make_node("Gather", ["x", "idx"], ["g"], axis=1)]
-    inits = [idx]
-    if kind == "fails":  # a reshape to a size the tensor does not have: fails only when run
-        inits.append(numpy_helper.from_array(np.array([1, 1, 12, 17], np.int64), "shape"))
-        nodes.append(helper.make_node("Reshape", ["g", "shape"], ["y"]))
-    else:  # log of a negative number: NaN everywhere
-        inits.append(numpy_helper.from_array(np.array(-100.0, np.float32), "minus"))
-        nodes += [helper.make_node("Add", ["g", "minus"], ["n"]), helper.make_node("Log", ["n"], ["y"])]
-    graph = helper.make_graph(nodes, "g", [helper.make_tensor_value_info("x", TensorProto.FLOAT, [1, 3, 12, 16])],
-                              [helper.make_tensor_value_info("y", TensorProto.FLOAT, [1, 1, 12, 16])], inits)
-    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
-    model.ir_version = 8
-    path.write_bytes(model.SerializeToString())
-    return path
-
-
 @pytest.mark.parametrize("kind, says", [("fails", "inference failed"), ("nan", "NaN or infinite")])
 def test_an_onnx_model_that_fails_or_gives_nan_is_one_line_per_picture(work, kind, says):
-    model = _onnx_model(work / f"{kind}.onnx", kind)
+    pytest.importorskip("onnx")
+    model = work / f"{kind}.onnx"
+    model.write_bytes(broken_saliency_model(kind))
     code, out, err = run("elements", "a.png", "c.png", "--saliency", f"onnx:{model}", cwd=work)
     assert code == 2 and out == ""
     assert len(err) == 2 and all(says in line and "internal" not in line for line in err), err

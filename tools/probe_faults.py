@@ -94,25 +94,6 @@ def _zeroed_clip(path: Path) -> None:
     path.write_bytes(bytes(data))
 
 
-def _onnx(path: Path, kind: str) -> Path:
-    from onnx import TensorProto, helper, numpy_helper
-
-    inits = [numpy_helper.from_array(np.array([0], np.int64), "idx")]
-    nodes = [helper.make_node("Gather", ["x", "idx"], ["g"], axis=1)]
-    if kind == "fails":
-        inits.append(numpy_helper.from_array(np.array([1, 1, 12, 17], np.int64), "shape"))
-        nodes.append(helper.make_node("Reshape", ["g", "shape"], ["y"]))
-    else:
-        inits.append(numpy_helper.from_array(np.array(-100.0, np.float32), "minus"))
-        nodes += [helper.make_node("Add", ["g", "minus"], ["n"]), helper.make_node("Log", ["n"], ["y"])]
-    graph = helper.make_graph(nodes, "g", [helper.make_tensor_value_info("x", TensorProto.FLOAT, [1, 3, 12, 16])],
-                              [helper.make_tensor_value_info("y", TensorProto.FLOAT, [1, 1, 12, 16])], inits)
-    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
-    model.ir_version = 8
-    path.write_bytes(model.SerializeToString())
-    return path
-
-
 def _write_json(path: Path, obj) -> Path:
     path.write_text(obj if isinstance(obj, str) else json.dumps(obj))
     return path
@@ -204,8 +185,10 @@ def setup(d: Path, photos: Path) -> None:
     _zeroed_clip(d / "zeroed.avi")
     w = cv2.VideoWriter(str(d / "empty.avi"), cv2.VideoWriter_fourcc(*"MJPG"), 15, (64, 48))
     w.release()
-    _onnx(d / "fails.onnx", "fails")
-    _onnx(d / "nan.onnx", "nan")
+    from engine.synthetic import broken_saliency_model
+
+    for kind in ("fails", "nan"):
+        (d / f"{kind}.onnx").write_bytes(broken_saliency_model(kind))
     for n, (h, w_) in (("tiny1.png", (1, 1)), ("tiny2.png", (1, 640))):
         cv2.imwrite(str(d / n), np.zeros((h, w_, 3), np.uint8) + 128)
     for k in range(4):
