@@ -293,6 +293,8 @@ def image_record(source: str, out_path: str | None, rec) -> dict:
         "warp": None if rec.warp is None else rec.warp.to_dict(),
         "timings_ms": rec.timings_ms,
         "reason": rec.reason,
+        # set when the warp (or its render) failed numerically: the output is the crop alone
+        "warp_failed": rec.warp_failed,
     }
     if rec.warp is None:
         out["output_size"] = {"width": rec.image.shape[1], "height": rec.image.shape[0]}

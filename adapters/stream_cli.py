@@ -61,7 +61,7 @@ def frame_record(res) -> dict:
     """The JSON line of one streamed frame (the ``recompose video`` contract)."""
     return {"frame": res.index, "crop": res.crop.to_dict(), "region": res.region, "hint": res.hint.to_dict(),
             "reset": res.reset, "objects": len(res.elements.objects), "lines": len(res.elements.lines),
-            "timings_ms": res.timings_ms}
+            "timings_ms": res.timings_ms, "reason": res.reason, "warp_failed": res.stats.get("warp_failed")}
 
 
 def _picture(res, frame, mode: str) -> np.ndarray:

@@ -7,10 +7,10 @@ from .crop import CropConfig, CropSolver, crop_energy, optimal_crop, parse_aspec
 from .elements import Elements, ElementsError, FeatureLine, LineKind, SalientObject, line_kind
 from .types import CropCandidate, CropResult, CropWindow, EngineWarning
 from .detect import DetectConfig, DetectResult, ElementDetector, detect_elements
-from .mesh import Mesh, MeshConfig, build_mesh
+from .mesh import Mesh, MeshConfig, MeshError, build_mesh
 from .pipeline import Recomposer, RecomposeResult
 from .render import WarpRenderer, inverse_map, render_warp
-from .warp import WarpConfig, WarpResult, WarpSolver, elements_in_window
+from .warp import WarpConfig, WarpError, WarpResult, WarpSolver, elements_in_window
 from .stream import CameraHint, FrameResult, SmoothingConfig, StreamConfig, StreamEngine
 
 __all__ = [
@@ -19,9 +19,11 @@ __all__ = [
     "ElementDetector",
     "Mesh",
     "MeshConfig",
+    "MeshError",
     "RecomposeResult",
     "Recomposer",
     "WarpConfig",
+    "WarpError",
     "WarpRenderer",
     "WarpResult",
     "WarpSolver",

@@ -15,7 +15,7 @@ from .render import WarpRenderer
 from .types import CropResult
 from .warp import NUMERICAL_ERRORS, WarpConfig, WarpResult, WarpSolver, elements_in_window
 
-__all__ = ["crop_alone", "source_size", "RecomposeResult", "Recomposer", "output_size"]
+__all__ = ["crop_alone", "render_or_crop", "source_size", "RecomposeResult", "Recomposer", "output_size"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -45,6 +45,21 @@ def crop_alone(img: np.ndarray, window, size_wh: tuple[int, int]) -> np.ndarray:
     y1 = min(H, max(y0 + 1, int(np.ceil(window.y + window.h))))
     return cv2.resize(img[y0:y1, x0:x1], tuple(size_wh),
                       interpolation=cv2.INTER_AREA if size_wh[0] < x1 - x0 else cv2.INTER_LINEAR)
+
+
+def render_or_crop(renderer: WarpRenderer, img: np.ndarray, warp: WarpResult, window, size_u: tuple[int, int],
+                   size_s: tuple[int, int]) -> tuple[np.ndarray, str | None]:
+    """I_U rendered through ``warp``; or, when the warp or its render failed on this
+    frame, the crop alone and why (one bad frame never ends a stream or a batch)."""
+    failed = None if warp.ok else warp.reason
+    if failed is None:
+        try:
+            return renderer.render(img, warp.source_vertices, warp.target_vertices, warp.triangles, size_u,
+                                   window=window, source_size_wh=size_s), None
+        except NUMERICAL_ERRORS as e:
+            failed = f"the render failed on this frame ({type(e).__name__}: {e}); the crop is shown alone"
+            renderer.reset()
+    return crop_alone(img, window, size_u), failed
 
 
 def _join(*reasons: str | None) -> str | None:
@@ -163,19 +178,9 @@ class Recomposer:
         timings["mesh"] = result.stats.get("mesh_ms", 0.0)
         timings["warp"] = result.stats.get("warp_ms", (time.perf_counter() - t0) * 1e3)
         t0 = time.perf_counter()
-        failed = None if result.ok else result.reason
-        out = None
-        if failed is None:
-            try:
-                out = self.renderer.render(img, result.source_vertices, result.target_vertices, result.triangles,
-                                           size_u, window=win, source_size_wh=size_s)
-            except NUMERICAL_ERRORS as e:
-                failed = f"the render failed on this frame ({type(e).__name__}: {e}); the crop is shown alone"
-                self.renderer.reset()
+        out, failed = render_or_crop(self.renderer, img, result, win, size_u, size_s)
+        timings["render"] = (time.perf_counter() - t0) * 1e3
         if failed is not None:  # one bad frame: the crop alone, and say why
-            out = crop_alone(img, win, size_u)
-            timings["render"] = (time.perf_counter() - t0) * 1e3
             return RecomposeResult(elements, crop, size_s, None, out, _join(reason or crop.reason, failed), timings,
                                    warp_failed=failed)
-        timings["render"] = (time.perf_counter() - t0) * 1e3
         return RecomposeResult(elements, crop, size_s, result, out, reason or crop.reason, timings)

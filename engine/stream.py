@@ -52,9 +52,9 @@ from ._validate import as_bgr8
 from .crop import CropConfig, CropSolver
 from .detect import DetectConfig, ElementDetector, resize_long, detect_faces
 from .elements import Elements, FeatureLine, LineKind, SalientObject
-from .pipeline import crop_alone, output_size, source_size
+from .pipeline import output_size, render_or_crop, source_size
 from .types import CropResult, CropWindow
-from .warp import NUMERICAL_ERRORS, WarpConfig, WarpSolver, elements_in_window
+from .warp import WarpConfig, WarpSolver, elements_in_window
 
 __all__ = ["CameraHint", "FrameResult", "SmoothingConfig", "StreamConfig", "StreamEngine", "camera_hint"]
 
@@ -421,7 +421,8 @@ class _OneEuro:
 def _shift_object(o: SalientObject, d: np.ndarray, W: float, H: float) -> SalientObject | None:
     try:
         if o.polygon is not None:
-            return SalientObject.from_polygon(np.clip(o.polygon + d, 0, [W, H]), o.saliency, extra=o.extra)
+            return SalientObject.from_polygon(np.clip(o.polygon + d, 0, [W, H]), o.saliency, extra=o.extra,
+                                              check_simple=False)  # clamping may make edges touch
         if o.mask is not None:
             ox, oy = int(round(o.mask_origin[0] + d[0])), int(round(o.mask_origin[1] + d[1]))
             return None if ox < 0 or oy < 0 or ox + o.mask.shape[1] > W or oy + o.mask.shape[0] > H else \
@@ -957,19 +958,11 @@ class StreamEngine:
             self._warp = (result, sig, (size_s, size_u)) if result.ok else None
         timings["warp"] = (time.perf_counter() - t0) * 1e3
         t0 = time.perf_counter()
-        failed = None if result.ok else result.reason
-        out = None
-        if failed is None:
-            try:
-                out = self.renderer.render(img, result.source_vertices, result.target_vertices, result.triangles,
-                                           size_u, window=win, source_size_wh=size_s)
-            except NUMERICAL_ERRORS as e:
-                failed = f"the render failed on this frame ({type(e).__name__}: {e}); the crop is shown alone"
+        out, failed = render_or_crop(self.renderer, img, result, win, size_u, size_s)
         if failed is not None:
             self._warp = None
             self.warp_solver.reset()
             self.renderer.reset()
-            out = crop_alone(img, win, size_u)
             stats["warp"] = "failed"
             stats["warp_failed"] = failed
         timings["render"] = (time.perf_counter() - t0) * 1e3
