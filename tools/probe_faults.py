@@ -46,30 +46,33 @@ def _pole_picture(x0=300, x1=340, size=(640, 480)) -> np.ndarray:
     return img
 
 
-def _pole_clip(path: Path, n=40) -> None:
-    """A bright pole moving over sky and ground (the video crash of class 2)."""
+def _pole_clip(path: Path, n=30, *, x0=300, step=8) -> None:
+    """A 40-px pole moving right over light blue sky and dark ground (class 2)."""
     w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 15, (640, 480))
-    rng = np.random.RandomState(3)
     for k in range(n):
         img = np.zeros((480, 640, 3), np.uint8)
-        img[:240] = (235, 200, 150)
-        img[240:] = (40, 90, 60)
-        x = 200 + 4 * k
-        img[:, x:x + 40] = 250
-        w.write(np.clip(img + rng.randint(0, 6, img.shape), 0, 255).astype(np.uint8))
+        img[:240] = (235, 206, 135)
+        img[240:] = (40, 50, 45)
+        img[:, x0 + step * k:x0 + step * k + 40] = 245
+        w.write(img)
     w.release()
 
 
-def _pan_clip(path: Path, picture: Path, n=30, size=(640, 480)) -> None:
-    big = cv2.imread(str(picture))
-    big = cv2.resize(big, (size[0] + 2 * n * 4, int((size[0] + 2 * n * 4) * big.shape[0] / big.shape[1])))
-    if big.shape[0] < size[1]:
-        big = cv2.resize(big, (big.shape[1] * size[1] // big.shape[0] + 1, size[1]))
-    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 15, size)
-    for k in range(n):
-        x = 4 * k
-        w.write(np.ascontiguousarray(big[:size[1], x:x + size[0]]))
-    w.release()
+def _pan_clip(path: Path, picture: Path, n=30, size=(640, 480), seed=0) -> None:
+    """A hand-held pan from left to right over a picture, resampled to ``size``."""
+    photo = cv2.imread(str(picture))
+    H, W = photo.shape[:2]
+    rng = np.random.RandomState(seed)
+    w, h = size
+    scale = min(W / (w * 1.3), H / (h * 1.3))
+    cw, ch = int(w * scale), int(h * scale)
+    out = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 15, size)
+    for i in range(n):
+        x = int((W - cw) * i / max(1, n - 1) * 0.8 + rng.uniform(0, 3))
+        y = int((H - ch) / 2 + rng.uniform(-3, 3))
+        x, y = min(max(x, 0), W - cw), min(max(y, 0), H - ch)
+        out.write(cv2.resize(photo[y:y + ch, x:x + cw], size, interpolation=cv2.INTER_AREA))
+    out.release()
 
 
 def _long_clip(path: Path, n=400) -> None:
@@ -131,8 +134,9 @@ def setup(d: Path, photos: Path) -> None:
     rng = np.random.RandomState(0)
     a = cv2.imread(str(SAMPLES / "coffee.png"))
     a = cv2.resize(a, (320, 240))
-    for name in ("a.png", "c.png", "p640.png"):
-        cv2.imwrite(str(d / name), a if name != "p640.png" else cv2.resize(a, (640, 480)))
+    for name in ("a.png", "c.png"):
+            cv2.imwrite(str(d / name), a)
+    cv2.imwrite(str(d / "p640.png"), rng.randint(0, 256, (480, 640, 3)).astype(np.uint8))
     cv2.imwrite(str(d / "pole.png"), _pole_picture())
     (d / "d1").mkdir()
     (d / "d2").mkdir()
@@ -145,7 +149,8 @@ def setup(d: Path, photos: Path) -> None:
     _write_json(d / "edge_line.json", {**el, "lines": [{"p0": [0, 0], "p1": [640, 0]}]})
     _write_json(d / "shared_end.json", {**el, "lines": [line, {"p0": [500, 250], "p1": [600, 100]}]})
     for k, eps in enumerate((1e-4, 1e-6, 1e-8)):
-        _write_json(d / f"near_edge_{k}.json", {**el, "lines": [{"p0": [100, 300], "p1": [640 - eps, 310]}]})
+        _write_json(d / f"near_edge_{k}.json", {"width": 640, "height": 480,
+                                                "lines": [{"p0": [eps, 200], "p1": [640 - eps, 260]}]})
     _write_json(d / "n400.json", {**el, "objects": _boxes(400)})
     _write_json(d / "n800.json", {**el, "objects": _boxes(800)})
     _write_json(d / "mask_bomb.json", {"width": 640, "height": 480, "objects": [
