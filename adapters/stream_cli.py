@@ -31,7 +31,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ._common import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_OK, UsageError, check_output_file, check_outputs, err
+from ._common import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_OK, check_output_file, check_outputs, err
 from .draw import draw_hint_overlay
 from .files import InputError, read_image
 from .video import (FOURCC_BY_SUFFIX, NO_AUDIO_MESSAGE, JsonlSink, OutputError, Progress, VideoSink, _temp_beside,
@@ -253,7 +253,7 @@ def _write_error(e: OSError, out: "_Outputs") -> str:
 
 
 def _check_paths(inputs, outputs) -> None:
-    """``outputs``: (option, path, suffixes, what). Raises UsageError before any work."""
+    """``outputs``: (option, path, suffixes, what). Raises UsageError before any work (the command line turns it into one line and exit 2)."""
     for option, path, suffixes, what in outputs:
         if path is not None:
             check_output_file(path, option, suffixes=suffixes, what=what)
@@ -286,12 +286,8 @@ def _stoppable(run):
 
 def _video(args, err) -> int:
     """``recompose video IN -o OUT [--jsonl PATH]``."""
-    try:
-        _check_paths([args.input], [("-o", args.output, VIDEO_SUFFIXES, "video"),
-                                    ("--jsonl", args.jsonl, None, "JSON lines file")])
-    except UsageError as e:
-        err(str(e))
-        return EXIT_BAD_INPUT
+    _check_paths([args.input], [("-o", args.output, VIDEO_SUFFIXES, "video"),
+                                ("--jsonl", args.jsonl, None, "JSON lines file")])
     try:
         reader = read_frames(args.input)
     except InputError as e:
@@ -380,12 +376,8 @@ def _live(args, err) -> int:
     """``recompose live [--camera N | --source FILE] [--out OUT] [--jsonl PATH]``."""
     from .camera import CameraError, LatestFrame, iter_camera
 
-    try:
-        _check_paths([args.source], [("--out", args.out, VIDEO_SUFFIXES, "video"),
-                                     ("--jsonl", args.jsonl, None, "JSON lines file")])
-    except UsageError as e:
-        err(str(e))
-        return EXIT_BAD_INPUT
+    _check_paths([args.source], [("--out", args.out, VIDEO_SUFFIXES, "video"),
+                                 ("--jsonl", args.jsonl, None, "JSON lines file")])
     try:
         if args.source:
             source = _paced(read_frames(args.source))
@@ -524,11 +516,7 @@ def _versions() -> dict:
 
 
 def cmd_bench(args, err) -> int:
-    try:
-        _check_paths([args.source], [("--json", args.json, None, "JSON file")])
-    except UsageError as e:
-        err(str(e))
-        return EXIT_BAD_INPUT
+    _check_paths([args.source], [("--json", args.json, None, "JSON file")])
     try:
         frames = _bench_frames(args.source, args.frames)
     except InputError as e:
