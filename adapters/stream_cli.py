@@ -253,7 +253,8 @@ def _write_error(e: OSError, out: "_Outputs") -> str:
 
 
 def _check_paths(inputs, outputs) -> None:
-    """``outputs``: (option, path, suffixes, what). Raises UsageError before any work (the command line turns it into one line and exit 2)."""
+    """``outputs``: (option, path, suffixes, what). Raises UsageError before any work
+    (the command line turns it into one line and exit 2)."""
     for option, path, suffixes, what in outputs:
         if path is not None:
             check_output_file(path, option, suffixes=suffixes, what=what)
