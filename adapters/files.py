@@ -16,8 +16,10 @@ import numpy as np
 
 from engine import Elements, ElementsError
 
+from . import MAX_IMAGE_PIXELS
+
 __all__ = ["InputError", "Inputs", "regular_file", "read_elements", "read_image", "write_image", "json_line",
-           "MAX_ELEMENTS_BYTES", "MAX_IMAGE_BYTES", "IMAGE_SUFFIXES", "IMAGE_WRITE_SUFFIXES"]
+           "MAX_ELEMENTS_BYTES", "MAX_IMAGE_BYTES", "MAX_IMAGE_PIXELS", "IMAGE_SUFFIXES", "IMAGE_WRITE_SUFFIXES"]
 
 #: Endings of the pictures a folder is searched for, and that outputs may have
 #: (OpenCV's writers for these are in every wheel; EXR is not, by default).
@@ -218,12 +220,20 @@ def read_image(path: str | os.PathLike, *, note=None) -> np.ndarray:
     if not data.startswith(_SIGNATURES):
         raise InputError(p, "is not a picture OpenCV can read (PNG, JPEG, TIFF, BMP, WebP, PNM, JPEG 2000)")
     buf = np.frombuffer(data, np.uint8)
-    with _QuietStderr() as quiet:
-        # ANYDEPTH keeps 16 bits; COLOR makes 3 channels and applies the EXIF orientation
-        img = cv2.imdecode(buf, cv2.IMREAD_COLOR | cv2.IMREAD_ANYDEPTH)
-    if img is None:  # e.g. a one-channel float TIFF, which COLOR cannot convert
+    # ANYDEPTH keeps 16 bits; COLOR makes 3 channels and applies the EXIF orientation;
+    # UNCHANGED then reads what COLOR cannot convert (a one-channel float TIFF)
+    for flags in (cv2.IMREAD_COLOR | cv2.IMREAD_ANYDEPTH, cv2.IMREAD_UNCHANGED):
         with _QuietStderr() as quiet:
-            img = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
+            try:
+                img = cv2.imdecode(buf, flags)
+            except cv2.error as e:
+                if "MAX_IMAGE_PIXELS" in str(e):
+                    limit = int(os.environ.get("OPENCV_IO_MAX_IMAGE_PIXELS", MAX_IMAGE_PIXELS))
+                    raise InputError(p, f"declares more than {limit / 1e6:.0f} million pixels, over the limit for "
+                                        "a picture") from None
+                img = None
+        if img is not None:
+            break
     if img is None:
         detail = quiet.text.splitlines()[-1] if quiet.text else "the decoder gave up"
         raise InputError(p, f"cannot be decoded: truncated or corrupt ({detail})")

@@ -227,3 +227,24 @@ def broken_saliency_model(kind: str) -> bytes:
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
     model.ir_version = 8  # what onnxruntime >= 1.16 reads
     return model.SerializeToString()
+
+
+def png_declaring(width: int, height: int) -> bytes:
+    """A valid PNG whose header declares ``width × height`` pixels, with almost no data
+    behind it: a decompression bomb for fault tests (74 bytes at any size).
+
+    Examples
+    --------
+    >>> data = png_declaring(60000, 60000)
+    >>> len(data), data[:4]
+    (74, b'\\x89PNG')
+    """
+    import struct
+    import zlib
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
+
+    ihdr = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)  # 8-bit RGB
+    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", zlib.compress(b"\0" * 1000))
+            + chunk(b"IEND", b""))

@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 from engine.elements import MAX_LINES, MAX_MASK_PIXELS, MAX_OBJECTS
-from engine.synthetic import broken_saliency_model
+from engine.synthetic import broken_saliency_model, png_declaring
 
 REPO = Path(__file__).resolve().parents[1]
 GOOD = {"width": 640, "height": 480,
@@ -166,6 +166,14 @@ def test_a_fifo_or_a_device_is_refused_without_a_hang(work, argv):
                        cwd=work, timeout=60)
     assert code == 2
     assert len(err) == 2 and "FIFO" in err[0] and "/dev/zero" in err[1], err
+
+
+def test_a_picture_bomb_is_refused_from_its_header(work):
+    (work / "bomb.png").write_bytes(png_declaring(60000, 60000))  # 74 bytes for 3.6 billion pixels
+    code, out, err = run("elements", "bomb.png", "a.png", "--saliency", "spectral", cwd=work)  # 3 GiB limit
+    assert code == 2
+    _one_clear_line(err, "bomb.png", "million pixels, over the limit")
+    assert [json.loads(line)["source"] for line in out.splitlines()] == ["a.png"]
 
 
 def test_files_over_the_size_limits_are_refused_unread(work):

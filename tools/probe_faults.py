@@ -164,6 +164,9 @@ def setup(d: Path, photos: Path) -> None:
     _write_json(d / "bowtie.json", {"width": 640, "height": 480, "objects": [
         {"polygon": [[10, 10], [300, 300], [300, 10], [10, 320]]}]})
     _write_json(d / "good.json", el)
+    from engine.synthetic import png_declaring
+
+    (d / "bomb.png").write_bytes(png_declaring(60000, 60000))
     base = a.astype(np.float32)
     cv2.imwrite(str(d / "f32.tif"), base)
     cv2.imwrite(str(d / "i16.tif"), base.astype(np.int16) - 100)
@@ -344,6 +347,7 @@ CASES = [
     ("5 bombs", "400 overlapping boxes", "crop --elements n400.json", {}),
     ("5 bombs", "800 overlapping boxes", "crop --elements n800.json", {}),
     ("5 bombs", "mask [30000, 30000] in 123 bytes", "crop --elements mask_bomb.json", {}),
+    ("5 bombs", "74-byte PNG declaring 60000x60000", "elements bomb.png a.png", {}),
     ("5 bombs", "a FIFO as input", "crop --elements fifo.json", {}),
     ("5 bombs", "a FIFO picture", "image fifo.png", {}),
     ("5 bombs", "/dev/zero", "elements /dev/zero", {}),
