@@ -133,8 +133,9 @@ def check_outputs(inputs: Iterable[str | os.PathLike], outputs: Iterable[tuple[s
     inputs : iterable of path
         Every file the command reads.
     outputs : iterable of (option, path)
-        Every file the command would write, with the option (or the input) that names
-        it, for the message; ``None`` paths and ``"-"`` (stdout) are skipped.
+        Every file the command would write, with the option as the user gave it (``"-o
+        a.png"``, ``"--out-dir o"``), for the message; ``None`` paths and ``"-"``
+        (stdout) are skipped.
 
     Raises
     ------
@@ -142,22 +143,33 @@ def check_outputs(inputs: Iterable[str | os.PathLike], outputs: Iterable[tuple[s
 
     Examples
     --------
-    >>> check_outputs(["a.png"], [("-o", "b.png"), ("--json", "-")])
-    >>> check_outputs(["a.png"], [("-o", "./a.png")])
+    >>> check_outputs(["a.png"], [("-o b.png", "b.png"), ("--json -", "-")])
+    >>> check_outputs(["a.png"], [("-o ./a.png", "./a.png")])
     Traceback (most recent call last):
     ...
     adapters._common.UsageError: -o ./a.png: would write over the input a.png
+    >>> check_outputs(["d1/x.png", "d2/x.png"], [("--out-dir o", "o/x.png"), ("--out-dir o", "o/x.png")])
+    Traceback (most recent call last):
+    ...
+    adapters._common.UsageError: --out-dir o: would write o/x.png twice; two outputs cannot share a path
     """
     ins = [i for i in inputs if i is not None and not _is_stdout(i)]
     seen: list[tuple[str, str | os.PathLike]] = []
+
+    def what(option: str, path) -> str:
+        # the option as given, and the file it means when that is not plain from it
+        return option if option.endswith(str(path)) else f"{option} (writing {path})"
+
     for option, path in outputs:
         if path is None or _is_stdout(path):
             continue
         for i in ins:
             if same_path(path, i):
-                raise UsageError(f"{option} {path}: would write over the input {i}")
+                raise UsageError(f"{what(option, path)}: would write over the input {i}")
         for other_option, other in seen:
             if same_path(path, other):
-                raise UsageError(f"{option} {path}: is also the output of {other_option} {other}; "
+                if other_option == option:
+                    raise UsageError(f"{option}: would write {path} twice; two outputs cannot share a path")
+                raise UsageError(f"{what(option, path)}: is also written by {what(other_option, other)}; "
                                  "two outputs cannot share a path")
         seen.append((option, path))

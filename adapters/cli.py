@@ -196,7 +196,8 @@ class _OutputFailed(Exception):
 def cmd_elements(args) -> int:
     if args.save_saliency:
         check_output_dir(args.save_saliency, "--save-saliency")
-        check_outputs(args.images, [("--save-saliency", _saliency_path(args.save_saliency, p)) for p in args.images])
+        check_outputs(args.images, [(f"--save-saliency {args.save_saliency}", _saliency_path(args.save_saliency, p))
+                                    for p in args.images])
     detector = _detector(args)
     if detector is None:
         return EXIT_BAD_INPUT
@@ -304,8 +305,8 @@ def image_record(source: str, out_path: str | None, rec) -> dict:
 def _image_outputs(args) -> list[tuple[str, Path]]:
     """Every picture ``image`` would write, with the option that names it, in input order."""
     if args.output:
-        return [("-o", Path(args.output))]
-    return [(f"--out-dir (for {p})", Path(args.out_dir) / f"{Path(p).stem}_recomposed.png") for p in args.inputs]
+        return [(f"-o {args.output}", Path(args.output))]
+    return [(f"--out-dir {args.out_dir}", Path(args.out_dir) / f"{Path(p).stem}_recomposed.png") for p in args.inputs]
 
 
 def _mesh_path(args, source) -> Path:
@@ -333,9 +334,9 @@ def _check_image_args(args) -> None:
             check_output_dir(args.mesh_out, "--mesh-out")
         else:
             check_output_file(args.mesh_out, "--mesh-out")
-    outputs = _image_outputs(args) + [("--json", args.json)]
+    outputs = _image_outputs(args) + [(f"--json {args.json}", args.json)]
     if args.mesh_out:
-        outputs += [("--mesh-out", _mesh_path(args, p)) for p in args.inputs]
+        outputs += [(f"--mesh-out {args.mesh_out}", _mesh_path(args, p)) for p in args.inputs]
     check_outputs(list(args.inputs) + ([args.elements] if args.elements else []), outputs)
 
 

@@ -258,7 +258,7 @@ def _check_paths(inputs, outputs) -> None:
     for option, path, suffixes, what in outputs:
         if path is not None:
             check_output_file(path, option, suffixes=suffixes, what=what)
-    check_outputs([i for i in inputs if i is not None], [(o, p) for o, p, _, _ in outputs])
+    check_outputs([i for i in inputs if i is not None], [(f"{o} {p}", p) for o, p, _, _ in outputs])
 
 
 def _notes(*texts: str) -> str:
