@@ -430,8 +430,8 @@ def main(argv=None) -> int:
                   "temp left |")
             print("|---|---|---|---|---|---|---|---|---|")
             for klass, r in rows:
-                err = r.stderr.replace("|", "\\|")
-                print(f"| {klass} | {r.case} | `{r.command}` | {r.code} | {r.seconds:.1f} | {err} | {r.kept} | "
+                err, cmd, case = (t.replace("|", "\\|") for t in (r.stderr, r.command, r.case))
+                print(f"| {klass} | {case} | `{cmd}` | {r.code} | {r.seconds:.1f} | {err} | {r.kept} | "
                       f"{'yes: ' + ', '.join(r.changed) if r.changed else 'no'} | "
                       f"{', '.join(r.leftovers) if r.leftovers else 'none'} |")
     return 0
