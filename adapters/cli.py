@@ -175,6 +175,14 @@ def _detect(detector, args, inputs: Inputs, path, frame):
     return det
 
 
+def _detections(detector, args, inputs: Inputs):
+    """``(path, detection)`` of every picture that could be read and analysed."""
+    for path, frame in inputs:
+        det = _detect(detector, args, inputs, path, frame)
+        if det is not None:
+            yield path, det
+
+
 def _saliency_path(directory: str, source) -> Path:
     return Path(directory) / f"{Path(source).stem}.png"
 
@@ -202,10 +210,8 @@ def cmd_elements(args) -> int:
     if detector is None:
         return EXIT_BAD_INPUT
     inputs = Inputs(args.images, _read_picture, _err)
-    for path, frame in inputs:
-        det = _detect(detector, args, inputs, path, frame)
-        if det is not None:
-            _print(json_line(elements_record(str(path), det)))
+    for path, det in _detections(detector, args, inputs):
+        _print(json_line(elements_record(str(path), det)))
     return inputs.status
 
 
@@ -219,10 +225,7 @@ def cmd_crop(args) -> int:
         if detector is None:
             return EXIT_BAD_INPUT
         inputs = Inputs(args.image, _read_picture, _err)
-        for path, frame in inputs:
-            det = _detect(detector, args, inputs, path, frame)
-            if det is None:
-                continue
+        for path, det in _detections(detector, args, inputs):
             result, ms = timed_crop(solver, det.elements)
             rec = crop_record(str(path), det.elements, result, ms)
             rec["elements"] = det.elements.to_dict()
