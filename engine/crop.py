@@ -96,6 +96,9 @@ class CropConfig:
         ``(ω_ob, ω_li, ω_vb, ω_sz)`` of eq. 5; the paper's §7 values by default.
     size_peaks : tuple of float
         The area fractions ``F1 < F2 < F3`` of §4.1.
+    keep_margin : float
+        Every window keeps the objects this fraction of the frame's long side clear of
+        its edges (their union box, grown by it, must fit inside).
     shortcuts : bool
         Answer a region without OSQP when an exact, certified answer is at hand: its
         minimum with no or one active constraint (closed form), or, in a stream, the
@@ -109,8 +112,12 @@ class CropConfig:
     weights: tuple[float, float, float, float] = (0.1, 0.1, 0.03, 0.01)
     size_peaks: tuple[float, float, float] = (0.1, 0.56, 0.82)
     shortcuts: bool = True
+    keep_margin: float = 0.0
 
     def __post_init__(self) -> None:
+        if not (isinstance(self.keep_margin, (int, float)) and math.isfinite(self.keep_margin)
+                and 0.0 <= self.keep_margin < 0.5):
+            raise ValueError(f"keep_margin must lie in [0, 0.5), got {self.keep_margin!r}")
         if self.min_scale is not None and not (0.0 < self.min_scale <= 1.0):
             raise ValueError(f"min_scale must lie in (0, 1], got {self.min_scale}")
         if self.aspect_wh is not None:
@@ -186,7 +193,10 @@ def _scene(elements: Elements, config: CropConfig) -> _Scene:
     norm = sbar / total if total > 0 else np.zeros(n)
     if n:
         boxes = np.array([o.bbox for o in objs], dtype=np.float64) / s
-        bbox = np.array([boxes[:, 0].min(), boxes[:, 1].min(), boxes[:, 2].max(), boxes[:, 3].max()])
+        m = config.keep_margin
+        bbox = np.array([boxes[:, 0].min() - m, boxes[:, 1].min() - m, boxes[:, 2].max() + m, boxes[:, 3].max() + m])
+        if m > 0:  # the margin, as far as the frame allows
+            bbox = np.clip(bbox, 0.0, [Wn, Hn, Wn, Hn])
         mass = (area[:, None] * obj_c).sum(0) / area.sum()
     else:
         bbox = np.array([_BIG, _BIG, -_BIG, -_BIG])
@@ -301,6 +311,19 @@ def crop_energy(elements: Elements, window, *, config: CropConfig | None = None)
     s = sc.scale
     terms = _energy_terms(sc, x / s, y / s, w / s, h / s)
     return float(sum(terms.values())) * s * s
+
+
+def crop_energies(elements: Elements, windows, *, config: CropConfig | None = None) -> np.ndarray:
+    """E_cr (eq. 5) of many windows at once: ``windows`` is ``(n, 4)`` as ``(x, y, w, h)``
+    in input pixels (each scored with its own power points, as :func:`crop_energy`)."""
+    config = config or CropConfig()
+    sc = _scene(elements, config)
+    win = np.asarray(windows, dtype=np.float64).reshape(-1, 4)
+    if not np.isfinite(win).all() or (win[:, 2:] <= 0).any():
+        raise ValueError("windows must be finite with positive size")
+    s = sc.scale
+    terms = _energy_terms(sc, *(win / s).T)
+    return sum(terms.values()) * s * s
 
 
 # ----------------------------------------------------------------------------------

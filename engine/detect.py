@@ -50,6 +50,10 @@ class DetectConfig:
         adjacent object.
     min_object_area : float
         Objects under this fraction of the frame are dropped.
+    enclosed_grow : bool
+        A segment that touches no side of the frame, of at most ``enclosed_max_area``
+        of it, joins an adjacent object whatever its own saliency: the inside of a
+        plain subject that the saliency map lights along its outline only.
     max_objects, max_lines : int
         At most this many of each, the most salient first.
     elongation : float
@@ -70,6 +74,8 @@ class DetectConfig:
     seed_fraction: float = 0.1
     grow_fraction: float = 0.3
     min_object_area: float = 0.003
+    enclosed_grow: bool = True
+    enclosed_max_area: float = 0.5
     opening: float = 0.015
     max_objects: int = 4
     elongation: float = 3.0
@@ -173,6 +179,15 @@ def find_objects(frame: np.ndarray, saliency: np.ndarray, *, config: DetectConfi
     # covered more (the halo around an object covers little of a large background).
     hot = np.bincount(flat, weights=(sal.ravel() >= cfg.seed_threshold), minlength=n) / np.maximum(count, 1)
     can_grow = (mean >= cfg.grow_threshold) | (hot >= cfg.grow_fraction)
+    if cfg.enclosed_grow:
+        # a figure on its ground: GBVS lights a large plain subject along its outline
+        # only, so its inside is a segment of low saliency that the hot outline
+        # segments touch. A segment that no frame side touches and that covers at most
+        # ``enclosed_max_area`` of the frame may join an adjacent object; the ground
+        # around a subject reaches the frame's sides and never does.
+        edge = np.zeros(n, bool)
+        edge[np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))] = True
+        can_grow |= ~edge & (count <= cfg.enclosed_max_area * h * w)
     is_seed = hot >= cfg.seed_fraction
     owner = np.full(n, -1)
     objects = []

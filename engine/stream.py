@@ -49,9 +49,11 @@ import cv2
 import numpy as np
 
 from ._validate import as_bgr8
+from .coach import CameraHint, Coach, CoachConfig, camera_hint
 from .crop import CropConfig, CropSolver
 from .detect import DetectConfig, ElementDetector, resize_long, detect_faces
-from .elements import Elements, FeatureLine, LineKind, SalientObject
+from .elements import Elements, SalientObject
+from .motion import Framing, Motion, estimate_similarity, shift_elements, shift_line, shift_object
 from .pipeline import output_size, render_or_crop, source_size
 from .types import CropResult, CropWindow
 from .warp import WarpConfig, WarpSolver, elements_in_window
@@ -61,7 +63,7 @@ __all__ = ["CameraHint", "FrameResult", "SmoothingConfig", "StreamConfig", "Stre
 _MODES = ("hints", "recompose")
 _THUMB_SIDE = 160  # long side of the thumbnail used for motion, change and scene cuts
 _MIN_MOTION_SIDE = 8  # phase correlation needs a thumbnail at least this wide and high
-_STAGES = ("saliency", "objects", "faces", "lines", "crop", "filter", "warp", "render", "total")
+_STAGES = ("saliency", "objects", "faces", "lines", "crop", "filter", "hint", "warp", "render", "total")
 
 
 # ----------------------------------------------------------------------------------
@@ -173,6 +175,8 @@ class StreamConfig:
     horizon_weight : float
         A horizontal line is a horizon when its saliency times its length is at least
         this fraction of the frame width.
+    coach : CoachConfig, optional
+        The viewfinder coach that makes each frame's hint (:mod:`engine.coach`).
     """
 
     mode: str = "hints"
@@ -194,10 +198,11 @@ class StreamConfig:
     track_confirm: int = 2
     track_hold: int = 2
     track_memory: int = 6
-    pan_deadzone: float = 0.04
-    zoom_deadzone: float = 1.08
+    pan_deadzone: float = 0.02
+    zoom_deadzone: float = 1.03
     tilt_min_deg: float = 1.0
     horizon_weight: float = 0.3
+    coach: CoachConfig | None = None
 
     def __post_init__(self) -> None:
         if self.mode not in _MODES:
@@ -206,6 +211,8 @@ class StreamConfig:
             raise ValueError(f"crop must be a CropConfig or None, got {type(self.crop).__name__}")
         if self.warp is not None and not isinstance(self.warp, WarpConfig):
             raise ValueError(f"warp must be a WarpConfig or None, got {type(self.warp).__name__}")
+        if self.coach is not None and not isinstance(self.coach, CoachConfig):
+            raise ValueError(f"coach must be a CoachConfig or None, got {type(self.coach).__name__}")
         if self.smoothing is not None and not isinstance(self.smoothing, SmoothingConfig):
             raise ValueError(f"smoothing must be a SmoothingConfig or None, got {type(self.smoothing).__name__}")
 
@@ -245,40 +252,6 @@ class StreamConfig:
 # ----------------------------------------------------------------------------------
 # Results
 # ----------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class CameraHint:
-    """What to tell the photographer.
-
-    Attributes
-    ----------
-    pan : tuple of float
-        ``(dx, dy)`` as fractions of the frame's width and height: where to move the
-        camera so that the proposed crop's centre comes to the frame's centre
-        (+x right, +y down).
-    pan_deg : tuple of float
-        The same in degrees (pinhole camera with ``fov_deg`` horizontally; the vertical
-        field of view follows from the aspect).
-    zoom : float
-        Frame width over crop width (``>= 1``: zoom in).
-    tilt_deg : float or None
-        The dominant horizon's tilt in image coordinates (positive: its right end is
-        lower, it looks turned clockwise); level it by turning the camera clockwise
-        by ``tilt_deg`` (the picture turns by ``-tilt_deg``). None without a horizon.
-    text : str
-        Short advice, e.g. ``"move left, zoom in 1.3x"`` or ``"hold still"``.
-    """
-
-    pan: tuple[float, float]
-    pan_deg: tuple[float, float]
-    zoom: float
-    tilt_deg: float | None
-    text: str
-
-    def to_dict(self) -> dict:
-        return {"pan": list(self.pan), "pan_deg": list(self.pan_deg), "zoom": self.zoom, "tilt_deg": self.tilt_deg,
-                "text": self.text}
-
-
 @dataclass(frozen=True, eq=False)
 class FrameResult:
     """What one frame of the stream gave.
@@ -329,128 +302,8 @@ class FrameResult:
 
 
 # ----------------------------------------------------------------------------------
-# The hint (stateless)
-# ----------------------------------------------------------------------------------
-def _horizon_tilt(elements: Elements, min_weight: float) -> float | None:
-    best, tilt = 0.0, None
-    for ln in elements.lines:
-        if ln.kind is not LineKind.HORIZONTAL or ln.weight < min_weight * elements.width:
-            continue
-        if ln.weight > best:
-            (x0, y0), (x1, y1) = ln.p0, ln.p1
-            if x1 < x0:
-                x0, y0, x1, y1 = x1, y1, x0, y0
-            best, tilt = ln.weight, math.degrees(math.atan2(y1 - y0, x1 - x0))
-    return tilt
-
-
-def camera_hint(window: CropWindow, elements: Elements, *, config: StreamConfig | None = None) -> CameraHint:
-    """The camera move that brings ``window`` to the whole frame, and the horizon's tilt.
-
-    Examples
-    --------
-    >>> el = Elements(640, 480)
-    >>> h = camera_hint(CropWindow(0, 60, 480, 360), el)
-    >>> h.text, round(h.zoom, 3), h.pan[0] < 0
-    ('move left, zoom in 1.3x', 1.333, True)
-    """
-    cfg = config or StreamConfig()
-    W, H = elements.width, elements.height
-    cx, cy = window.center
-    dx, dy = (cx - W / 2.0) / W, (cy - H / 2.0) / H
-    f = (W / 2.0) / math.tan(math.radians(cfg.fov_deg) / 2.0)  # focal length in pixels
-    pan_deg = (math.degrees(math.atan(dx * W / f)), math.degrees(math.atan(dy * H / f)))
-    zoom = W / window.w
-    tilt = _horizon_tilt(elements, cfg.horizon_weight)
-    words = []
-    moves = []
-    if abs(dx) >= cfg.pan_deadzone:
-        moves.append("left" if dx < 0 else "right")
-    if abs(dy) >= cfg.pan_deadzone:
-        moves.append("up" if dy < 0 else "down")
-    if moves:
-        words.append("move " + " and ".join(moves))
-    if zoom >= cfg.zoom_deadzone:
-        words.append(f"zoom in {zoom:.1f}x")
-    if tilt is not None and abs(tilt) >= cfg.tilt_min_deg:
-        words.append(f"level the horizon {abs(tilt):.0f}° {'clockwise' if tilt > 0 else 'counter-clockwise'}")
-    return CameraHint((float(dx), float(dy)), (float(pan_deg[0]), float(pan_deg[1])), float(zoom),
-                      None if tilt is None else float(tilt), ", ".join(words) if words else "hold still")
-
-
-# ----------------------------------------------------------------------------------
 # Pieces of state
 # ----------------------------------------------------------------------------------
-class _OneEuro:
-    """One-Euro filter on a vector; ``shift`` moves its state (camera motion)."""
-
-    def __init__(self, cfg: SmoothingConfig) -> None:
-        self.cfg = cfg
-        self.x = None
-        self.dx = None
-
-    @staticmethod
-    def _alpha(cutoff: np.ndarray, te: float) -> np.ndarray:
-        tau = 1.0 / (2.0 * math.pi * cutoff)
-        return 1.0 / (1.0 + tau / te)
-
-    def shift(self, d: np.ndarray) -> None:
-        if self.x is not None:
-            self.x = self.x + d
-
-    def set(self, x: np.ndarray) -> None:
-        self.x = np.asarray(x, dtype=np.float64).copy()
-        self.dx = np.zeros_like(self.x)
-
-    def __call__(self, x: np.ndarray) -> np.ndarray:
-        x = np.asarray(x, dtype=np.float64)
-        if self.x is None:
-            self.set(x)
-            return self.x.copy()
-        te = 1.0 / self.cfg.fps
-        d = (x - self.x) / te
-        self.dx = self.dx + self._alpha(np.full_like(x, self.cfg.d_cutoff), te) * (d - self.dx)
-        cutoff = self.cfg.min_cutoff + self.cfg.beta * np.abs(self.dx)
-        step = self._alpha(cutoff, te) * (x - self.x)
-        if self.cfg.max_speed > 0:
-            step = np.clip(step, -self.cfg.max_speed * te, self.cfg.max_speed * te)
-        self.x = self.x + step
-        return self.x.copy()
-
-
-def _shift_object(o: SalientObject, d: np.ndarray, W: float, H: float) -> SalientObject | None:
-    try:
-        if o.polygon is not None:
-            return SalientObject.from_polygon(np.clip(o.polygon + d, 0, [W, H]), o.saliency, extra=o.extra,
-                                              check_simple=False)  # clamping may make edges touch
-        if o.mask is not None:
-            ox, oy = int(round(o.mask_origin[0] + d[0])), int(round(o.mask_origin[1] + d[1]))
-            return None if ox < 0 or oy < 0 or ox + o.mask.shape[1] > W or oy + o.mask.shape[0] > H else \
-                SalientObject.from_mask(o.mask, o.saliency, origin_xy=(ox, oy), extra=o.extra)
-        x0, y0, x1, y1 = np.clip(np.asarray(o.bbox) + np.tile(d, 2), 0, [W, H, W, H])
-        return SalientObject.from_bbox((x0, y0, x1, y1), o.saliency, extra=o.extra)
-    except ValueError:  # nothing of it is left in the frame
-        return None
-
-
-def _shift_line(ln: FeatureLine, d: np.ndarray, W: float, H: float) -> FeatureLine | None:
-    from .mesh import clip_segment
-
-    c = clip_segment(np.add(ln.p0, d), np.add(ln.p1, d), W, H)
-    if c is None or np.hypot(*(c[1] - c[0])) < 2.0:
-        return None
-    return FeatureLine.from_points(np.clip(c[0], 0, [W, H]), np.clip(c[1], 0, [W, H]), ln.saliency, extra=ln.extra)
-
-
-def _shift_elements(el: Elements, d: np.ndarray) -> Elements:
-    if not np.any(d):
-        return el
-    W, H = el.width, el.height
-    objects = [o for o in (_shift_object(o, d, W, H) for o in el.objects) if o is not None]
-    lines = [ln for ln in (_shift_line(ln, d, W, H) for ln in el.lines) if ln is not None]
-    return Elements(W, H, objects=tuple(objects), lines=tuple(lines), min_scale=el.min_scale, extra=el.extra)
-
-
 def _box_iou(a, b) -> float:
     ix = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
     iy = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
@@ -569,8 +422,8 @@ class _Tracks:
             for t in (*self.objects.values(), *self.lines.values()):
                 t["fresh"] = True
             self.fresh = False
-        objects = sorted(self._live(self.objects, W, H, _shift_object), key=lambda o: -o.weight)
-        lines = sorted(self._live(self.lines, W, H, _shift_line), key=lambda ln: -ln.weight)
+        objects = sorted(self._live(self.objects, W, H, shift_object), key=lambda o: -o.weight)
+        lines = sorted(self._live(self.lines, W, H, shift_line), key=lambda ln: -ln.weight)
         return Elements(W, H, objects=tuple(objects), lines=tuple(lines), min_scale=el.min_scale, extra=el.extra)
 
 
@@ -602,11 +455,6 @@ def _merge_faces(el: Elements, faces: np.ndarray, max_objects: int) -> Elements:
             objects.insert(0, SalientObject.from_bbox(tuple(box), 1.0, extra={"face": True}))
     objects = sorted(objects, key=lambda o: -o.weight)[:max_objects]
     return Elements(W, H, objects=tuple(objects), lines=el.lines, min_scale=el.min_scale, extra=el.extra)
-
-
-def _window_array(win: CropWindow, W: float) -> np.ndarray:
-    cx, cy = win.center
-    return np.array([cx, cy, win.w]) / W
 
 
 def _clamp_window(v: np.ndarray, W: float, H: float, R: float, w_min: float) -> CropWindow:
@@ -666,17 +514,17 @@ class StreamEngine:
         self.renderer = WarpRenderer() if self.config.mode == "recompose" else None
         c = self.config
         self._tracks = _Tracks(confirm=c.track_confirm, hold=c.track_hold, memory=c.track_memory)
-        self._filter = _OneEuro(self.config.smoothing or SmoothingConfig())
+        self._framing = Framing(c.smoothing or SmoothingConfig(), hysteresis=c.hysteresis, match_iou=c.match_iou)
+        self.coach = Coach(c.coach, c)
         self._hann = None
         self._index = 0
-        self._region = -1  # ids of the shown framings: new after a reset too
         self._clear()
 
     # -- state -----------------------------------------------------------------------
     def reset(self) -> None:
         """Forget everything about the stream (the next frame is a first frame)."""
         self._index = 0
-        self._region = -1
+        self._framing.region = -1
         self._clear()
 
     def _clear(self) -> None:
@@ -685,7 +533,8 @@ class StreamEngine:
             self.warp_solver.reset()
             self.renderer.reset()
         self._tracks.reset()
-        self._filter = _OneEuro(self._filter.cfg)
+        self._framing.clear()
+        self.coach.reset()
         self._size = None
         self._thumb = None  # float32 grey thumbnail of the last frame
         self._hist = None
@@ -697,7 +546,6 @@ class StreamEngine:
         self._el_age = 0
         self._faces = np.zeros((0, 4))
         self._face_age = None  # frames since the face detector ran
-        self._shown = None  # the shown framing's target window (frame pixels), moved with the camera
         self._warp = None  # (WarpResult, signature of I_S elements, out size)
         self._pending_reset = "first frame"
 
@@ -710,23 +558,23 @@ class StreamEngine:
         cv2.normalize(hist, hist, 1.0, 0.0, cv2.NORM_L1)
         return grey, hist, s
 
-    def _motion(self, grey: np.ndarray, s: float) -> tuple[np.ndarray, float]:
-        """Camera motion of the content (frame pixels) and the change left after it."""
+    def _motion(self, grey: np.ndarray, s: float) -> tuple[Motion, float]:
+        """The camera's similarity (frame pixels) and the change of the picture left
+        after it (mean absolute grey difference, away from the borders it uncovers)."""
         prev = self._thumb
         if self._hann is None or self._hann.shape != grey.shape:
             self._hann = cv2.createHanningWindow(grey.shape[::-1], cv2.CV_32F)
-        (sx, sy), _ = cv2.phaseCorrelate(prev, grey, self._hann)
+        motion = estimate_similarity(prev, grey, hann=self._hann)
         h, w = grey.shape
-        if abs(sx) > 0.25 * w or abs(sy) > 0.25 * h:
-            sx = sy = 0.0
-        moved = cv2.warpAffine(prev, np.float32([[1, 0, sx], [0, 1, sy]]), (w, h), flags=cv2.INTER_LINEAR,
+        moved = cv2.warpAffine(prev, np.float32(motion.matrix), (w, h), flags=cv2.INTER_LINEAR,
                                borderMode=cv2.BORDER_REPLICATE)
-        m = int(math.ceil(max(abs(sx), abs(sy)))) + 2
+        corners = np.array([[0, 0], [w, 0], [0, h], [w, h]], float)
+        m = int(math.ceil(np.abs(motion.apply(corners) - corners).max())) + 2
         if 2 * m < min(h, w):
             change = float(np.abs(moved[m:h - m, m:w - m] - grey[m:h - m, m:w - m]).mean())
         else:
             change = float(np.abs(moved - grey).mean())
-        return np.array([sx, sy]) / s, change
+        return motion.scaled(1.0 / s), change
 
     @staticmethod
     def _moved(sal: np.ndarray, d: np.ndarray) -> np.ndarray:
@@ -771,21 +619,6 @@ class StreamEngine:
         else:
             stats["faces"] = "reused"
         return self._faces
-
-    def _choose(self, raw: CropResult, W: float) -> CropWindow:
-        """The framing to show: the last one, unless another wins by the hysteresis."""
-        cands = [(raw.window, raw.energy)] + [(c.window, c.energy) for c in raw.alternatives]
-        if self._shown is None:
-            self._region += 1
-            return raw.window
-        ious = [w.iou(self._shown) for w, _ in cands]
-        if ious[0] >= self.config.match_iou:  # the best is the shown framing, moved
-            return raw.window
-        k = int(np.argmax(ious))
-        if ious[k] >= self.config.match_iou and raw.energy >= (1.0 - self.config.hysteresis) * cands[k][1]:
-            return cands[k][0]  # the shown framing holds: the best does not win by the margin
-        self._region += 1
-        return raw.window
 
     # -- the frame -----------------------------------------------------------------------
     def update(self, frame: np.ndarray) -> FrameResult:
@@ -833,25 +666,28 @@ class StreamEngine:
                       f"{_THUMB_SIDE} px long at most): no camera motion is measured and nothing is reused")
             stats["motion"] = "not measured"
         if self._thumb is not None and reason is None:
-            d, change = self._motion(grey, ts)
+            motion, change = self._motion(grey, ts)
         else:
-            d, change = np.zeros(2), math.inf
+            motion, change = Motion(), math.inf
+        # elements, faces and maps move by the displacement at the frame's centre; the
+        # framings (scene-locked windows) by the whole similarity
+        d = motion.displacement((W / 2.0, H / 2.0))
         self._size, self._thumb, self._hist = (W, H), grey, hist
         stats["motion_px"] = (float(d[0]), float(d[1]))
+        stats["motion_scale"] = motion.scale
+        stats["motion_method"] = motion.method
         stats["change"] = change
         self._tracks.shift(d)
         self._faces = self._faces + np.tile(d, 2)
         if self._face_age is not None:
             self._face_age += 1
-        self._filter.shift(np.array([d[0], d[1], 0.0]) / W)
-        if self._shown is not None:
-            s = self._shown
-            self._shown = CropWindow(s.x + d[0], s.y + d[1], s.w, s.h)
+        self._framing.move(motion, W)
+        self.coach.move(motion, W)
 
         # elements: carried with the camera, or detected
         det_cfg = getattr(self.detector, "config", None)
         if (self._elements is not None and change < cfg.detect_reuse and self._el_age + 1 < cfg.detect_every):
-            elements = _shift_elements(self._elements, d)
+            elements = shift_elements(self._elements, d)
             self._el_age += 1
             stats["elements"] = "reused"
             if self._sal is not None:
@@ -889,14 +725,15 @@ class StreamEngine:
         timings["crop"] = (time.perf_counter() - t0) * 1e3
 
         t0 = time.perf_counter()
-        target = self._choose(raw, W)
-        self._shown = target
+        target = self._framing.choose(raw)
         R = raw.window.h / raw.window.w
         w_min = min(raw.window.w, *(c.window.w for c in raw.alternatives)) if raw.alternatives else raw.window.w
-        smoothed = self._filter(_window_array(target, W))
-        crop = _clamp_window(smoothed, W, H, R, min(w_min, 0.5 * W))
-        hint = camera_hint(crop, elements, config=cfg)
+        crop = _clamp_window(self._framing.smooth(target, W), W, H, R, min(w_min, 0.5 * W))
         timings["filter"] = (time.perf_counter() - t0) * 1e3
+
+        t0 = time.perf_counter()
+        hint = self.coach.update(elements)
+        timings["hint"] = (time.perf_counter() - t0) * 1e3
 
         image = None
         if cfg.mode == "recompose":
@@ -906,7 +743,7 @@ class StreamEngine:
         index = self._index
         self._index += 1
         timings["total"] = (time.perf_counter() - t_all) * 1e3
-        return FrameResult(index, elements, crop, raw, self._region, hint, image, reset, timings, stats, reason)
+        return FrameResult(index, elements, crop, raw, self._framing.region, hint, image, reset, timings, stats, reason)
 
     # -- 'recompose' mode --------------------------------------------------------------
     @staticmethod

@@ -203,25 +203,35 @@ def _left_subject_frame():
     return frame
 
 
-def test_hint_points_at_a_crop_left_of_centre():
+def test_hint_points_at_a_target_left_of_centre():
+    """The subject sits near the left edge: the target (the best window near the frame)
+    lies left of centre, and the hint is the move that brings it to the frame."""
     frame = _left_subject_frame()
     engine = StreamEngine()
     for _ in range(5):
         res = engine.update(frame)
     W, H = FRAME_WH
-    cx, cy = res.crop.center
-    assert cx < W / 2 - 0.05 * W  # the best crop lies left of centre
     h = res.hint
-    assert isinstance(h, CameraHint)
+    assert isinstance(h, CameraHint) and h.state == "adjust" and h.target is not None
+    cx, cy = h.target.center
+    assert cx < W / 2 - 0.05 * W  # the best window lies left of centre
+    assert h.target.h == pytest.approx(h.target.w * H / W)  # a camera move keeps the frame's aspect
     assert h.pan[0] == pytest.approx((cx - W / 2) / W) and h.pan[0] < -0.05
     assert h.pan[1] == pytest.approx((cy - H / 2) / H)
     f = (W / 2) / math.tan(math.radians(66.0) / 2)
     assert h.pan_deg[0] == pytest.approx(math.degrees(math.atan((cx - W / 2) / f)))
     assert h.pan_deg[0] < 0
-    assert h.zoom == pytest.approx(W / res.crop.w) and h.zoom >= 1
+    assert h.zoom == pytest.approx(W / h.target.w)
     assert "move left" in h.text
     if h.zoom >= 1.08:
         assert f"zoom in {h.zoom:.1f}x" in h.text
+    elif h.zoom <= 1 / 1.08:
+        assert f"zoom out {1 / h.zoom:.1f}x" in h.text
+    # the subject lies inside the target, and the target scores at least the frame
+    o = res.elements.objects[0]
+    x0, y0, x1, y1 = h.target.xyxy
+    assert x0 <= o.bbox[0] and o.bbox[2] <= x1 and y0 <= o.bbox[1] and o.bbox[3] <= y1
+    assert 0 <= h.score < 100
 
 
 @pytest.mark.parametrize("angle, words", [(3.0, "level the horizon 3° clockwise"),
@@ -350,7 +360,7 @@ def test_reuse_happens_on_a_steady_clip_and_reports_itself():
     for k in kinds:
         run = run + 1 if k == "reused" else 0
         assert run <= StreamConfig().detect_every - 1
-    assert set(results[0].timings_ms) == {"saliency", "objects", "faces", "lines", "crop", "filter", "warp", "render",
+    assert set(results[0].timings_ms) == {"saliency", "objects", "faces", "lines", "crop", "filter", "hint", "warp", "render",
                                            "total"}
 
 

@@ -46,8 +46,16 @@ def test_video_hints_writes_overlay_and_json_lines(tmp_path, capsys):
     for r in recs:
         c = r["crop"]
         assert 0 <= c["x"] and c["x"] + c["w"] <= 480 + 1e-6 and 0 <= c["y"] and c["y"] + c["h"] <= 360 + 1e-6
-        assert {"pan", "zoom", "tilt_deg", "text"} <= r["hint"].keys() and isinstance(r["region"], int)
-        assert r["hint"]["zoom"] == pytest.approx(480 / c["w"], rel=1e-6)
+        h = r["hint"]
+        assert {"pan", "zoom", "tilt_deg", "text", "state", "score", "target"} <= h.keys()
+        assert isinstance(r["region"], int) and h["state"] in ("adjust", "good", "no subject")
+        if h["state"] == "no subject":  # quiet
+            assert h["target"] is None and h["score"] is None and h["text"] == "" and h["zoom"] == 1.0
+        else:  # the hint is the move that brings the target to the frame
+            t = h["target"]
+            assert h["zoom"] == pytest.approx(480 / t["w"], rel=1e-6) and 0 <= h["score"] <= 100
+            assert h["pan"][0] == pytest.approx((t["x"] + t["w"] / 2 - 240) / 480, abs=1e-9)
+            assert t["h"] == pytest.approx(t["w"] * 360 / 480, rel=1e-9)
     # the overlay differs from the input (it is drawn on) but keeps its size
     src = _frames(CLIP)
     assert np.abs(frames[3].astype(int) - src[3].astype(int)).mean() > 2

@@ -1,0 +1,331 @@
+"""The viewfinder coach: a camera move toward the best framing near the current one.
+
+A hint is a *move from the current frame* (DESIGN.md, "Hints are a move from the current
+frame"), so that a camera that follows it comes to rest:
+
+1. **The target.** E_cr (eq. 5) depends only on the elements, so a window that reaches
+   beyond the frame can still be scored. The frame is placed inside a *virtual frame*
+   that extends it by ``reach`` of its width and height on every side, and the crop
+   operator (§5, exact) finds the best window of the frame's aspect there, no narrower
+   than ``1 / max_zoom`` of the frame and keeping every object ``keep_margin`` clear of
+   its edges. The current frame is one of those windows, so the target's energy
+   ``E_T <= E_0``, the frame's own. The target is then kept (hysteresis between
+   near-equal framings) and glided (One-Euro) in scene-locked coordinates by
+   :class:`engine.motion.Framing`.
+2. **The score** ``100·(E_T + ε) / (E_0 + ε)``: 100 at the target. ``ε`` (``energy_floor``
+   times the frame's long side squared) keeps a frame that is already nearly perfect
+   from being judged on noise: with the default 2e-4, a frame whose only fault is an
+   object 4.5% of the frame off its power point (E_ob = ω_ob·d², ω_ob = 0.1) scores 50.
+3. **The state.**
+   - ``'no subject'``: no object. Quiet: no move, no advice (the level is still measured).
+   - ``'good'``: the score is at least ``good_enter`` (and stays good while it is at
+     least ``good_leave``: hysteresis, so it does not flicker), or the move to the target
+     is inside the dead zones, i.e. there is nothing a person could follow.
+   - ``'adjust'``: otherwise; the hint is the move that brings the target to the frame.
+4. **Step back.** An object within ``edge_touch`` of a side of the frame may be cut by
+   it: its outline there is not seen. The target is then widened to at least
+   ``step_back`` times the frame about its own centre ("step back / zoom out"), and the
+   state is ``'adjust'`` whatever the score.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from .crop import CropConfig, CropSolver, crop_energies
+from .elements import Elements, LineKind
+from .motion import Framing, Motion, translate_elements
+from .types import CropResult, CropWindow
+
+__all__ = ["CameraHint", "CoachConfig", "Coach", "camera_hint"]
+
+STATES = ("adjust", "good", "no subject")
+
+
+@dataclass(frozen=True)
+class CoachConfig:
+    """Parameters of the viewfinder coach (see the module's description).
+
+    Parameters
+    ----------
+    reach : float
+        The target may reach beyond each side of the frame by this fraction of the
+        frame's width (left, right) and height (top, bottom): at most a zoom out of
+        ``1 + 2·reach``.
+    max_zoom : float
+        The target is at least ``1 / max_zoom`` of the frame's width: a zoom in of at
+        most this per hint.
+    keep_margin : float
+        The target keeps every object this fraction of its own width clear of its edges.
+    good_enter, good_leave : float
+        Score at which the state becomes ``'good'``, and under which it stops being so.
+    energy_floor : float
+        ``ε`` of the score, in units of the frame's long side squared.
+    edge_touch : float
+        An object this close to a side of the frame (fraction of the frame's width)
+        touches it.
+    step_back : float
+        The zoom out asked when an object touches a side.
+    """
+
+    reach: float = 0.25
+    max_zoom: float = 1.5
+    keep_margin: float = 0.03
+    good_enter: float = 90.0
+    good_leave: float = 80.0
+    energy_floor: float = 1e-3
+    edge_touch: float = 0.01
+    step_back: float = 1.2
+
+    def __post_init__(self) -> None:
+        def number(name, lo, hi):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not lo <= v <= hi:
+                raise ValueError(f"{name} must be a number in [{lo}, {hi}], got {v!r}")
+
+        number("reach", 0.0, 2.0)
+        number("max_zoom", 1.0, 10.0)
+        number("keep_margin", 0.0, 0.2)
+        number("good_enter", 0.0, 100.0)
+        number("good_leave", 0.0, 100.0)
+        number("energy_floor", 0.0, 1.0)
+        number("edge_touch", 0.0, 0.2)
+        number("step_back", 1.0, 1.0 + 2.0 * self.reach)
+        if self.good_leave > self.good_enter:
+            raise ValueError(f"good_leave ({self.good_leave}) must not exceed good_enter ({self.good_enter})")
+
+
+@dataclass(frozen=True)
+class CameraHint:
+    """What to tell the photographer.
+
+    Attributes
+    ----------
+    pan : tuple of float
+        ``(dx, dy)`` as fractions of the frame's width and height: where to move the
+        camera so that the target's centre comes to the frame's centre (+x right,
+        +y down).
+    pan_deg : tuple of float
+        The same in degrees (pinhole camera with ``fov_deg`` horizontally; the vertical
+        field of view follows from the aspect).
+    zoom : float
+        Frame width over target width: ``> 1`` zoom in, ``< 1`` step back / zoom out.
+    tilt_deg : float or None
+        The dominant horizon's tilt in image coordinates (positive: its right end is
+        lower, it looks turned clockwise); level it by turning the camera clockwise
+        by ``tilt_deg`` (the picture turns by ``-tilt_deg``). None without a horizon.
+    text : str
+        Short advice, e.g. ``"move left, zoom in 1.3x"``, ``"looks good"``; empty with
+        no subject.
+    state : {'adjust', 'good', 'no subject'}
+    score : float or None
+        0–100: the current frame's composition against the target's (100 at the
+        target); None with no subject.
+    target : CropWindow or None
+        The target window in frame pixels; it may reach outside the frame (a zoom out).
+    """
+
+    pan: tuple[float, float]
+    pan_deg: tuple[float, float]
+    zoom: float
+    tilt_deg: float | None
+    text: str
+    state: str = "adjust"
+    score: float | None = None
+    target: CropWindow | None = None
+
+    def to_dict(self) -> dict:
+        return {"pan": list(self.pan), "pan_deg": list(self.pan_deg), "zoom": self.zoom, "tilt_deg": self.tilt_deg,
+                "text": self.text, "state": self.state, "score": self.score,
+                "target": None if self.target is None else self.target.to_dict()}
+
+
+def _horizon_tilt(elements: Elements, min_weight: float) -> float | None:
+    best, tilt = 0.0, None
+    for ln in elements.lines:
+        if ln.kind is not LineKind.HORIZONTAL or ln.weight < min_weight * elements.width:
+            continue
+        if ln.weight > best:
+            (x0, y0), (x1, y1) = ln.p0, ln.p1
+            if x1 < x0:
+                x0, y0, x1, y1 = x1, y1, x0, y0
+            best, tilt = ln.weight, math.degrees(math.atan2(y1 - y0, x1 - x0))
+    return tilt
+
+
+def _tilt_words(tilt: float | None, min_deg: float) -> list[str]:
+    if tilt is None or abs(tilt) < min_deg:
+        return []
+    return [f"level the horizon {abs(tilt):.0f}° {'clockwise' if tilt > 0 else 'counter-clockwise'}"]
+
+
+def camera_hint(window: CropWindow, elements: Elements, *, config=None) -> CameraHint:
+    """The camera move that brings ``window`` (frame pixels, possibly reaching outside the
+    frame) to the whole frame, and the horizon's tilt. ``config`` is a
+    :class:`~engine.stream.StreamConfig` (dead zones, field of view).
+
+    Examples
+    --------
+    >>> el = Elements(640, 480)
+    >>> h = camera_hint(CropWindow(0, 60, 480, 360), el)
+    >>> h.text, round(h.zoom, 3), h.pan[0] < 0
+    ('move left, zoom in 1.3x', 1.333, True)
+    >>> camera_hint(CropWindow(-80, -60, 800, 600), el).text
+    'step back / zoom out 1.2x'
+    """
+    if config is None:
+        from .stream import StreamConfig
+
+        config = StreamConfig()
+    cfg = config
+    W, H = elements.width, elements.height
+    cx, cy = window.center
+    dx, dy = (cx - W / 2.0) / W, (cy - H / 2.0) / H
+    f = (W / 2.0) / math.tan(math.radians(cfg.fov_deg) / 2.0)  # focal length in pixels
+    pan_deg = (math.degrees(math.atan(dx * W / f)), math.degrees(math.atan(dy * H / f)))
+    zoom = W / window.w
+    tilt = _horizon_tilt(elements, cfg.horizon_weight)
+    words = []
+    moves = []
+    if abs(dx) >= cfg.pan_deadzone:
+        moves.append("left" if dx < 0 else "right")
+    if abs(dy) >= cfg.pan_deadzone:
+        moves.append("up" if dy < 0 else "down")
+    if moves:
+        words.append("move " + " and ".join(moves))
+    if zoom >= cfg.zoom_deadzone:
+        words.append(f"zoom in {zoom:.1f}x")
+    elif zoom <= 1.0 / cfg.zoom_deadzone:
+        words.append(f"step back / zoom out {1.0 / zoom:.1f}x")
+    words += _tilt_words(tilt, cfg.tilt_min_deg)
+    return CameraHint((float(dx), float(dy)), (float(pan_deg[0]), float(pan_deg[1])), float(zoom),
+                      None if tilt is None else float(tilt), ", ".join(words) if words else "hold still")
+
+
+def _asks_a_move(h: CameraHint, cfg) -> bool:
+    return (abs(h.pan[0]) >= cfg.pan_deadzone or abs(h.pan[1]) >= cfg.pan_deadzone
+            or h.zoom >= cfg.zoom_deadzone or h.zoom <= 1.0 / cfg.zoom_deadzone)
+
+
+class Coach:
+    """The hint of each frame of a stream, with its state kept (see the module).
+
+    Parameters
+    ----------
+    config : CoachConfig, optional
+    stream : StreamConfig, optional
+        Dead zones, field of view, horizon, smoothing, hysteresis and the crop's weights
+        (its aspect is not used: a camera move keeps the frame's aspect).
+
+    Examples
+    --------
+    >>> from engine.elements import SalientObject
+    >>> el = Elements(640, 480, objects=(SalientObject.from_bbox((280, 200, 360, 280)),))
+    >>> h = Coach().update(el)
+    >>> h.state, h.pan[0] != 0.0, 0 < h.score < 100
+    ('adjust', True, True)
+    >>> Coach().update(Elements(640, 480)).state
+    'no subject'
+    """
+
+    def __init__(self, config: CoachConfig | None = None, stream=None) -> None:
+        from .stream import SmoothingConfig, StreamConfig
+
+        self.config = config or CoachConfig()
+        self.stream = stream or StreamConfig()
+        base = self.stream.crop or CropConfig()
+        c = self.config
+        self._crop_cfg = CropConfig(
+            min_scale=1.0 / (c.max_zoom * (1.0 + 2.0 * c.reach)), aspect_wh=None, top_k=2,
+            distinct_iou=base.distinct_iou, weights=base.weights, size_peaks=base.size_peaks,
+            shortcuts=base.shortcuts, keep_margin=c.keep_margin / (1.0 + 2.0 * c.reach))
+        self.solver = CropSolver(self._crop_cfg)
+        self.framing = Framing(self.stream.smoothing or SmoothingConfig(), hysteresis=self.stream.hysteresis,
+                               match_iou=self.stream.match_iou)
+        self.raw: CropResult | None = None
+        self.good = False
+
+    def reset(self) -> None:
+        """Forget the stream (after a scene cut)."""
+        self.solver.reset()
+        self.framing.clear()
+        self.raw = None
+        self.good = False
+
+    def move(self, motion: Motion, W: float) -> None:
+        """Carry the kept target with the camera."""
+        self.framing.move(motion, W)
+
+    def _near_frame(self, W: float, H: float, mx: float, my: float) -> np.ndarray:
+        """The frame and the windows a dead zone away from it (pan by ``±pan_deadzone``,
+        zoom by ``zoom_deadzone``±1), in the virtual frame: moves nobody is asked for."""
+        c = self.stream
+        out = []
+        for z in (1.0 / c.zoom_deadzone, 1.0, c.zoom_deadzone):
+            w, h = W / z, H / z
+            for fy in (-1.0, 0.0, 1.0):
+                for fx in (-1.0, 0.0, 1.0):
+                    cx = mx + W / 2 + fx * c.pan_deadzone * W
+                    cy = my + H / 2 + fy * c.pan_deadzone * H
+                    out.append((cx - w / 2, cy - h / 2, w, h))
+        return np.array(out)
+
+    def _solve(self, elements: Elements) -> tuple[CropResult, float, float]:
+        """The best window near the frame (in frame pixels), E_T and E_0."""
+        W, H = elements.width, elements.height
+        mx, my = self.config.reach * W, self.config.reach * H
+        virtual = translate_elements(elements, (mx, my), (W + 2 * mx, H + 2 * my))
+        raw = self.solver.update(virtual)
+        near = self._near_frame(W, H, mx, my)
+        boxes = np.array([o.bbox for o in virtual.objects])
+        x0, y0 = boxes[:, :2].min(0)
+        x1, y1 = boxes[:, 2:].max(0)
+        holds = ((near[:, 0] <= x0) & (near[:, 1] <= y0) & (near[:, 0] + near[:, 2] >= x1)
+                 & (near[:, 1] + near[:, 3] >= y1))
+        holds[len(near) // 2] = True  # the frame itself
+        e0 = float(crop_energies(virtual, near[holds], config=self._crop_cfg).min())
+        def back(w: CropWindow) -> CropWindow:
+            return CropWindow(w.x - mx, w.y - my, w.w, w.h)
+
+        raw = replace(raw, window=back(raw.window),
+                      alternatives=tuple(replace(a, window=back(a.window)) for a in raw.alternatives))
+        return raw, min(raw.energy, e0), e0
+
+    def update(self, elements: Elements) -> CameraHint:
+        """The hint for this frame's elements (call :meth:`move` first with the camera's
+        motion since the last frame)."""
+        cfg, scfg = self.config, self.stream
+        W, H = elements.width, elements.height
+        tilt = _horizon_tilt(elements, scfg.horizon_weight)
+        if not elements.objects:
+            self.framing.clear()
+            self.raw, self.good = None, False
+            return CameraHint((0.0, 0.0), (0.0, 0.0), 1.0, None if tilt is None else float(tilt), "",
+                              "no subject", None, None)
+        raw, e_t, e_0 = self._solve(elements)
+        self.raw = raw
+        eps = cfg.energy_floor * max(W, H) ** 2
+        score = float(np.clip(100.0 * (e_t + eps) / (e_0 + eps), 0.0, 100.0))
+        # the current frame is a candidate: when nothing near it is better, it is the target
+        chosen = self.framing.choose(raw if e_t < e_0 else replace(raw, window=CropWindow(0.0, 0.0, W, H), energy=e_0))
+        R = H / W
+        v = self.framing.smooth(chosen, W)
+        w = float(np.clip(v[2] * W, W / cfg.max_zoom, W * (1 + 2 * cfg.reach)))
+        target = CropWindow(v[0] * W - w / 2, v[1] * W - R * w / 2, w, R * w)
+        touch = cfg.edge_touch * W
+        cut = any(o.bbox[0] <= touch or o.bbox[1] <= touch or o.bbox[2] >= W - touch or o.bbox[3] >= H - touch
+                  for o in elements.objects)
+        if cut and target.w < cfg.step_back * W:
+            w = cfg.step_back * W
+            cx, cy = target.center
+            target = CropWindow(cx - w / 2, cy - R * w / 2, w, R * w)
+        hint = camera_hint(target, elements, config=scfg)
+        moves = _asks_a_move(hint, scfg)
+        self.good = not cut and (not moves or score >= (cfg.good_leave if self.good else cfg.good_enter))
+        if self.good:
+            text = ", ".join(["looks good"] + _tilt_words(tilt, scfg.tilt_min_deg))
+            return CameraHint(hint.pan, hint.pan_deg, hint.zoom, hint.tilt_deg, text, "good", score, target)
+        return CameraHint(hint.pan, hint.pan_deg, hint.zoom, hint.tilt_deg, hint.text, "adjust", score, target)

@@ -1,0 +1,300 @@
+"""The camera's motion between frames, and the pieces of state that move with it.
+
+- :func:`estimate_similarity`: the global motion of the content between two grey
+  frames as a similarity (pan, zoom and roll), from OpenCV: Shi–Tomasi corners tracked
+  by pyramidal Lucas–Kanade, fitted by ``cv2.estimateAffinePartial2D`` with RANSAC;
+  phase correlation (translation only) when the picture has too little texture to
+  track.
+- :func:`shift_elements`: objects and lines carried with the camera between detections.
+- :class:`Framing`: a shown framing kept across frames, locked to the scene: the
+  window that won, the hysteresis that keeps it against near-equal rivals, and the
+  One-Euro filter that glides it; all three move with the camera's similarity, so a
+  zoom of the camera does not drag the framing (issue 9).
+
+Pure computation: arrays in, arrays and dataclasses out.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import cv2
+import numpy as np
+
+from .elements import Elements, FeatureLine, SalientObject
+from .types import CropResult, CropWindow
+
+__all__ = ["Framing", "Motion", "OneEuro", "estimate_similarity", "shift_elements"]
+
+_MIN_TRACKS = 8  # tracked corners a similarity fit needs, else phase correlation
+_MAX_STEP = 0.25  # a motion over this fraction of the frame (or a zoom beyond 1 ± this) is not believed
+
+
+class Motion:
+    """A similarity ``x' = s·R(θ)·x + t`` of frame pixels, previous frame -> this one.
+
+    Attributes
+    ----------
+    matrix : ndarray of shape (2, 3)
+    method : str
+        ``'features'`` (tracked corners, RANSAC), ``'phase'`` (phase correlation) or
+        ``'none'`` (nothing believable was measured).
+    inliers : int
+        Corners that agree with the fit (``'features'``).
+    """
+
+    __slots__ = ("matrix", "method", "inliers")
+
+    def __init__(self, matrix=None, method: str = "none", inliers: int = 0) -> None:
+        self.matrix = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]) if matrix is None else np.asarray(matrix, float)
+        self.method = method
+        self.inliers = inliers
+
+    @property
+    def scale(self) -> float:
+        """The zoom of the content: > 1 when the camera zooms in."""
+        return float(math.sqrt(abs(np.linalg.det(self.matrix[:, :2]))))
+
+    @property
+    def angle_deg(self) -> float:
+        return float(math.degrees(math.atan2(self.matrix[1, 0], self.matrix[0, 0])))
+
+    def apply(self, pts) -> np.ndarray:
+        p = np.asarray(pts, dtype=np.float64).reshape(-1, 2)
+        return p @ self.matrix[:, :2].T + self.matrix[:, 2]
+
+    def displacement(self, at) -> np.ndarray:
+        """Where the content at ``at`` (x, y) moved by."""
+        return self.apply(at)[0] - np.asarray(at, dtype=np.float64)
+
+    def scaled(self, k: float) -> "Motion":
+        """The same motion in pixels ``k`` times larger (thumbnail -> frame)."""
+        m = self.matrix.copy()
+        m[:, 2] *= k
+        return Motion(m, self.method, self.inliers)
+
+    def window(self, win: CropWindow) -> CropWindow:
+        """An axis-aligned window carried with the content: centre mapped, size scaled."""
+        c = self.apply(win.center)[0]
+        s = self.scale
+        return CropWindow(c[0] - s * win.w / 2.0, c[1] - s * win.h / 2.0, s * win.w, s * win.h)
+
+
+def _phase(prev: np.ndarray, grey: np.ndarray, hann: np.ndarray) -> Motion:
+    (sx, sy), _ = cv2.phaseCorrelate(prev, grey, hann)
+    h, w = grey.shape
+    if abs(sx) > _MAX_STEP * w or abs(sy) > _MAX_STEP * h:
+        return Motion()
+    return Motion([[1.0, 0.0, sx], [0.0, 1.0, sy]], "phase")
+
+
+def estimate_similarity(prev: np.ndarray, grey: np.ndarray, *, hann: np.ndarray | None = None) -> Motion:
+    """The content's similarity from ``prev`` to ``grey`` (same-size grey images).
+
+    Corners of ``prev`` (``cv2.goodFeaturesToTrack``) are tracked into ``grey`` with
+    ``cv2.calcOpticalFlowPyrLK`` (checked back again: a track that does not return to
+    within 0.5 px is dropped) and fitted with ``cv2.estimateAffinePartial2D`` (4 degrees
+    of freedom, RANSAC at 1 px), so a subject moving on its own is an outlier, not a
+    camera motion. With fewer than 8 agreeing tracks (a plain picture) the answer is
+    phase correlation's translation. A motion beyond a quarter of the picture, or a
+    zoom beyond 1 ± 0.25, is not believed (``method='none'``).
+
+    Parameters
+    ----------
+    prev, grey : ndarray of shape (h, w), float32 or uint8
+    hann : ndarray, optional
+        ``cv2.createHanningWindow`` of that size, for the phase correlation fallback.
+
+    Examples
+    --------
+    >>> rng = np.random.RandomState(0)
+    >>> a = cv2.GaussianBlur(rng.rand(120, 160).astype(np.float32) * 255, (0, 0), 2)
+    >>> M = cv2.getRotationMatrix2D((80, 60), 0, 1.05); M[0, 2] += 3
+    >>> b = cv2.warpAffine(a, M, (160, 120), borderMode=cv2.BORDER_REFLECT)
+    >>> m = estimate_similarity(a, b)
+    >>> m.method, round(m.scale, 3), round(float(m.displacement((80, 60))[0]), 1)
+    ('features', 1.05, 3.0)
+    """
+    h, w = grey.shape
+    a8 = _as_u8(prev)
+    b8 = _as_u8(grey)
+    pts = cv2.goodFeaturesToTrack(a8, maxCorners=150, qualityLevel=0.01, minDistance=max(3, min(h, w) // 30),
+                                  blockSize=5)
+    if pts is not None and len(pts) >= _MIN_TRACKS:
+        lk = dict(winSize=(15, 15), maxLevel=3, criteria=(cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 20, 0.01))
+        nxt, st, _ = cv2.calcOpticalFlowPyrLK(a8, b8, pts, None, **lk)
+        back, st2, _ = cv2.calcOpticalFlowPyrLK(b8, a8, nxt, None, **lk)
+        ok = (st.ravel() == 1) & (st2.ravel() == 1) & (np.linalg.norm((back - pts).reshape(-1, 2), axis=1) < 0.5)
+        if ok.sum() >= _MIN_TRACKS:
+            src, dst = pts[ok].reshape(-1, 2), nxt[ok].reshape(-1, 2)
+            M, inl = cv2.estimateAffinePartial2D(src, dst, method=cv2.RANSAC, ransacReprojThreshold=1.0,
+                                                 maxIters=500, confidence=0.995, refineIters=10)
+            n_in = int(inl.sum()) if inl is not None else 0
+            if M is not None and n_in >= max(_MIN_TRACKS, 0.4 * ok.sum()):
+                m = Motion(M, "features", n_in)
+                t = m.displacement((w / 2.0, h / 2.0))
+                if abs(m.scale - 1.0) <= _MAX_STEP and abs(t[0]) <= _MAX_STEP * w and abs(t[1]) <= _MAX_STEP * h:
+                    return m
+                return Motion()
+    if min(h, w) < 8:
+        return Motion()
+    if hann is None or hann.shape != grey.shape:
+        hann = cv2.createHanningWindow((w, h), cv2.CV_32F)
+    return _phase(np.float32(prev), np.float32(grey), hann)
+
+
+def _as_u8(img: np.ndarray) -> np.ndarray:
+    if img.dtype == np.uint8:
+        return img
+    return np.clip(img, 0, 255).astype(np.uint8)
+
+
+# ----------------------------------------------------------------------------------
+# Elements carried with the camera
+# ----------------------------------------------------------------------------------
+def shift_object(o: SalientObject, d: np.ndarray, W: float, H: float) -> SalientObject | None:
+    """``o`` moved by ``d`` and clipped to the ``W × H`` frame (None when nothing is left)."""
+    try:
+        if o.polygon is not None:
+            return SalientObject.from_polygon(np.clip(o.polygon + d, 0, [W, H]), o.saliency, extra=o.extra,
+                                              check_simple=False)  # clamping may make edges touch
+        if o.mask is not None:
+            ox, oy = int(round(o.mask_origin[0] + d[0])), int(round(o.mask_origin[1] + d[1]))
+            return None if ox < 0 or oy < 0 or ox + o.mask.shape[1] > W or oy + o.mask.shape[0] > H else \
+                SalientObject.from_mask(o.mask, o.saliency, origin_xy=(ox, oy), extra=o.extra)
+        x0, y0, x1, y1 = np.clip(np.asarray(o.bbox) + np.tile(d, 2), 0, [W, H, W, H])
+        return SalientObject.from_bbox((x0, y0, x1, y1), o.saliency, extra=o.extra)
+    except ValueError:  # nothing of it is left in the frame
+        return None
+
+
+def shift_line(ln: FeatureLine, d: np.ndarray, W: float, H: float) -> FeatureLine | None:
+    """``ln`` moved by ``d`` and clipped to the frame (None when under 2 px is left)."""
+    from .mesh import clip_segment
+
+    c = clip_segment(np.add(ln.p0, d), np.add(ln.p1, d), W, H)
+    if c is None or np.hypot(*(c[1] - c[0])) < 2.0:
+        return None
+    return FeatureLine.from_points(np.clip(c[0], 0, [W, H]), np.clip(c[1], 0, [W, H]), ln.saliency, extra=ln.extra)
+
+
+def shift_elements(el: Elements, d: np.ndarray) -> Elements:
+    """The elements moved by ``d`` (frame pixels), clipped to the frame."""
+    if not np.any(d):
+        return el
+    W, H = el.width, el.height
+    objects = [o for o in (shift_object(o, d, W, H) for o in el.objects) if o is not None]
+    lines = [ln for ln in (shift_line(ln, d, W, H) for ln in el.lines) if ln is not None]
+    return Elements(W, H, objects=tuple(objects), lines=tuple(lines), min_scale=el.min_scale, extra=el.extra)
+
+
+def translate_elements(el: Elements, d, size_wh: tuple[float, float]) -> Elements:
+    """The elements moved by ``d`` into a frame of ``size_wh`` that holds them all (no
+    clipping, moments kept exactly): e.g. the frame inside a larger virtual one."""
+    d = np.asarray(d, dtype=np.float64)
+    dx, dy = float(d[0]), float(d[1])
+    objects = []
+    for o in el.objects:
+        x0, y0, x1, y1 = o.bbox
+        objects.append(replace(
+            o, centroid=(o.centroid[0] + dx, o.centroid[1] + dy), bbox=(x0 + dx, y0 + dy, x1 + dx, y1 + dy),
+            polygon=None if o.polygon is None else o.polygon + d,
+            mask_origin=(o.mask_origin[0] + dx, o.mask_origin[1] + dy)))
+    lines = [replace(ln, p0=(ln.p0[0] + dx, ln.p0[1] + dy), p1=(ln.p1[0] + dx, ln.p1[1] + dy)) for ln in el.lines]
+    return Elements(size_wh[0], size_wh[1], objects=tuple(objects), lines=tuple(lines), min_scale=el.min_scale,
+                    extra=el.extra)
+
+
+# ----------------------------------------------------------------------------------
+# A framing kept across frames
+# ----------------------------------------------------------------------------------
+class OneEuro:
+    """One-Euro filter (Casiez, Roussel and Vogel, CHI 2012) on a vector, with a speed
+    limit; :meth:`move` carries its state with the camera."""
+
+    def __init__(self, cfg) -> None:
+        self.cfg = cfg
+        self.x = None
+        self.dx = None
+
+    @staticmethod
+    def _alpha(cutoff: np.ndarray, te: float) -> np.ndarray:
+        tau = 1.0 / (2.0 * math.pi * cutoff)
+        return 1.0 / (1.0 + tau / te)
+
+    def set(self, x: np.ndarray) -> None:
+        self.x = np.asarray(x, dtype=np.float64).copy()
+        self.dx = np.zeros_like(self.x)
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        x = np.asarray(x, dtype=np.float64)
+        if self.x is None:
+            self.set(x)
+            return self.x.copy()
+        te = 1.0 / self.cfg.fps
+        d = (x - self.x) / te
+        self.dx = self.dx + self._alpha(np.full_like(x, self.cfg.d_cutoff), te) * (d - self.dx)
+        cutoff = self.cfg.min_cutoff + self.cfg.beta * np.abs(self.dx)
+        step = self._alpha(cutoff, te) * (x - self.x)
+        if self.cfg.max_speed > 0:
+            step = np.clip(step, -self.cfg.max_speed * te, self.cfg.max_speed * te)
+        self.x = self.x + step
+        return self.x.copy()
+
+
+class Framing:
+    """The framing shown across frames: hysteresis between rivals, then the One-Euro
+    filter on ``(cx, cy, w) / W``, all locked to the scene.
+
+    Parameters
+    ----------
+    smoothing : SmoothingConfig
+    hysteresis : float
+        A framing of another region replaces the shown one only when its energy is
+        lower by this relative margin.
+    match_iou : float
+        A candidate overlapping the shown window by this IoU is the same framing.
+    """
+
+    def __init__(self, smoothing, *, hysteresis: float, match_iou: float) -> None:
+        self.smoothing, self.hysteresis, self.match_iou = smoothing, hysteresis, match_iou
+        self.region = -1  # ids of the shown framings: new ones after a reset too
+        self.clear()
+
+    def clear(self) -> None:
+        self.shown: CropWindow | None = None  # the winning window, moved with the camera
+        self.filter = OneEuro(self.smoothing)
+
+    def move(self, motion: Motion, W: float) -> None:
+        """Carry the state with the camera's similarity (frame pixels)."""
+        if self.shown is not None:
+            self.shown = motion.window(self.shown)
+        f = self.filter
+        if f.x is not None:
+            c = motion.apply(f.x[:2] * W)[0] / W
+            f.x = np.array([c[0], c[1], f.x[2] * motion.scale])
+
+    def choose(self, raw: CropResult) -> CropWindow:
+        """The framing to show: the last one, unless another wins by the hysteresis."""
+        cands = [(raw.window, raw.energy)] + [(c.window, c.energy) for c in raw.alternatives]
+        if self.shown is None:
+            self.region += 1
+            win = raw.window
+        else:
+            ious = [w.iou(self.shown) for w, _ in cands]
+            k = int(np.argmax(ious))
+            if ious[0] >= self.match_iou:  # the best is the shown framing, moved
+                win = raw.window
+            elif ious[k] >= self.match_iou and raw.energy >= (1.0 - self.hysteresis) * cands[k][1]:
+                win = cands[k][0]  # the shown framing holds: the best does not win by the margin
+            else:
+                self.region += 1
+                win = raw.window
+        self.shown = win
+        return win
+
+    def smooth(self, win: CropWindow, W: float) -> np.ndarray:
+        """The filtered ``(cx, cy, w)``, in frame widths."""
+        cx, cy = win.center
+        return self.filter(np.array([cx, cy, win.w]) / W)
