@@ -60,6 +60,13 @@ class CoachConfig:
         most this per hint.
     keep_margin : float
         The target keeps every object this fraction of its own width clear of its edges.
+    area_doubt : float
+        How much too large a detected object's area may be (its outline is traced on a
+        coarse segmentation). E_sz jumps where an object's share of the window crosses
+        the middle of two size peaks (a *size plane*); a target on such a plane is kept
+        on its good side by this much of the area (``plane_margin`` of
+        :class:`~engine.crop.CropConfig`), and the frame is scored as the worse of its
+        energy with the areas as detected and reduced by it.
     good_enter, good_leave : float
         Score at which the state becomes ``'good'``, and under which it stops being so.
     energy_floor : float
@@ -73,7 +80,8 @@ class CoachConfig:
 
     reach: float = 0.25
     max_zoom: float = 1.5
-    keep_margin: float = 0.03
+    keep_margin: float = 0.05
+    area_doubt: float = 0.08
     good_enter: float = 90.0
     good_leave: float = 80.0
     energy_floor: float = 1e-3
@@ -89,6 +97,7 @@ class CoachConfig:
         number("reach", 0.0, 2.0)
         number("max_zoom", 1.0, 10.0)
         number("keep_margin", 0.0, 0.2)
+        number("area_doubt", 0.0, 0.5)
         number("good_enter", 0.0, 100.0)
         number("good_leave", 0.0, 100.0)
         number("energy_floor", 0.0, 1.0)
@@ -205,6 +214,21 @@ def camera_hint(window: CropWindow, elements: Elements, *, config=None) -> Camer
                       None if tilt is None else float(tilt), ", ".join(words) if words else "hold still")
 
 
+def _at_least_a_dead_zone(target: CropWindow, W: float, H: float, cfg) -> CropWindow:
+    """``target``'s move from the frame, scaled so that its largest part (relative to
+    its dead zone) just reaches the dead zone."""
+    cx, cy = target.center
+    dx, dy, lz = (cx - W / 2.0) / W, (cy - H / 2.0) / H, math.log(W / target.w)
+    k = max(abs(dx) / max(cfg.pan_deadzone, 1e-9), abs(dy) / max(cfg.pan_deadzone, 1e-9),
+            abs(lz) / max(math.log(cfg.zoom_deadzone), 1e-9))
+    if k <= 0.0:
+        return target
+    g = 1.0001 / k
+    w = W / math.exp(g * lz)
+    h = w * target.h / target.w
+    return CropWindow(W / 2.0 + g * dx * W - w / 2.0, H / 2.0 + g * dy * H - h / 2.0, w, h)
+
+
 def _asks_a_move(h: CameraHint, cfg) -> bool:
     return (abs(h.pan[0]) >= cfg.pan_deadzone or abs(h.pan[1]) >= cfg.pan_deadzone
             or h.zoom >= cfg.zoom_deadzone or h.zoom <= 1.0 / cfg.zoom_deadzone)
@@ -241,7 +265,8 @@ class Coach:
         self._crop_cfg = CropConfig(
             min_scale=1.0 / (c.max_zoom * (1.0 + 2.0 * c.reach)), aspect_wh=None, top_k=2,
             distinct_iou=base.distinct_iou, weights=base.weights, size_peaks=base.size_peaks,
-            shortcuts=base.shortcuts, keep_margin=c.keep_margin / (1.0 + 2.0 * c.reach))
+            shortcuts=base.shortcuts, keep_margin=c.keep_margin / (1.0 + 2.0 * c.reach),
+            plane_margin=1.0 - math.sqrt(1.0 - c.area_doubt))
         self.solver = CropSolver(self._crop_cfg)
         self.framing = Framing(self.stream.smoothing or SmoothingConfig(), hysteresis=self.stream.hysteresis,
                                match_iou=self.stream.match_iou)
@@ -260,17 +285,15 @@ class Coach:
         self.framing.move(motion, W)
 
     def _near_frame(self, W: float, H: float, mx: float, my: float) -> np.ndarray:
-        """The frame and the windows a dead zone away from it (pan by ``±pan_deadzone``,
-        zoom by ``zoom_deadzone``±1), in the virtual frame: moves nobody is asked for."""
+        """The frame and the frames a pan dead zone away from it (``±pan_deadzone``), in
+        the virtual frame: pans nobody is asked for. (Not zooms: E_sz jumps where an
+        object's area fraction passes from one size peak to the next, and a frame just on
+        the wrong side of such a jump is worse, however small the zoom that fixes it.)"""
         c = self.stream
         out = []
-        for z in (1.0 / c.zoom_deadzone, 1.0, c.zoom_deadzone):
-            w, h = W / z, H / z
-            for fy in (-1.0, 0.0, 1.0):
-                for fx in (-1.0, 0.0, 1.0):
-                    cx = mx + W / 2 + fx * c.pan_deadzone * W
-                    cy = my + H / 2 + fy * c.pan_deadzone * H
-                    out.append((cx - w / 2, cy - h / 2, w, h))
+        for fy in (-1.0, 0.0, 1.0):
+            for fx in (-1.0, 0.0, 1.0):
+                out.append((mx + fx * c.pan_deadzone * W, my + fy * c.pan_deadzone * H, W, H))
         return np.array(out)
 
     def _solve(self, elements: Elements) -> tuple[CropResult, float, float]:
@@ -286,7 +309,13 @@ class Coach:
         holds = ((near[:, 0] <= x0) & (near[:, 1] <= y0) & (near[:, 0] + near[:, 2] >= x1)
                  & (near[:, 1] + near[:, 3] >= y1))
         holds[len(near) // 2] = True  # the frame itself
-        e0 = float(crop_energies(virtual, near[holds], config=self._crop_cfg).min())
+        # the frame is scored as the worse of its energy with the areas as detected and a
+        # little smaller (E_sz only changes): a frame just past a size plane by the
+        # detected outline may lie short of it by the true one
+        doubt = replace(virtual, objects=tuple(replace(o, area=o.area * (1.0 - self.config.area_doubt))
+                                                for o in virtual.objects))
+        e0 = float(np.maximum(crop_energies(virtual, near[holds], config=self._crop_cfg),
+                              crop_energies(doubt, near[holds], config=self._crop_cfg)).min())
         def back(w: CropWindow) -> CropWindow:
             return CropWindow(w.x - mx, w.y - my, w.w, w.h)
 
@@ -322,9 +351,12 @@ class Coach:
             w = cfg.step_back * W
             cx, cy = target.center
             target = CropWindow(cx - w / 2, cy - R * w / 2, w, R * w)
+        self.good = not cut and score >= (cfg.good_leave if self.good else cfg.good_enter)
         hint = camera_hint(target, elements, config=scfg)
-        moves = _asks_a_move(hint, scfg)
-        self.good = not cut and (not moves or score >= (cfg.good_leave if self.good else cfg.good_enter))
+        if not self.good and not _asks_a_move(hint, scfg):
+            # advice that asks nothing cannot be followed: the same move, made just large
+            # enough to be asked (a person then overshoots it a little, and rests)
+            hint = camera_hint(_at_least_a_dead_zone(target, W, H, scfg), elements, config=scfg)
         if self.good:
             text = ", ".join(["looks good"] + _tilt_words(tilt, scfg.tilt_min_deg))
             return CameraHint(hint.pan, hint.pan_deg, hint.zoom, hint.tilt_deg, text, "good", score, target)

@@ -99,6 +99,11 @@ class CropConfig:
     keep_margin : float
         Every window keeps the objects this fraction of the frame's long side clear of
         its edges (their union box, grown by it, must fit inside).
+    plane_margin : float
+        E_sz jumps where an object's share of the window crosses the middle of two size
+        peaks (a *size plane*). An optimum on such a plane is kept this fraction of the
+        width on its good side, so that an area a few percent off (a detected outline)
+        still falls on that side; 0 keeps it just inside (the exact optimum).
     shortcuts : bool
         Answer a region without OSQP when an exact, certified answer is at hand: its
         minimum with no or one active constraint (closed form), or, in a stream, the
@@ -113,8 +118,11 @@ class CropConfig:
     size_peaks: tuple[float, float, float] = (0.1, 0.56, 0.82)
     shortcuts: bool = True
     keep_margin: float = 0.0
+    plane_margin: float = 0.0
 
     def __post_init__(self) -> None:
+        if not (isinstance(self.plane_margin, (int, float)) and 0.0 <= self.plane_margin < 0.5):
+            raise ValueError(f"plane_margin must lie in [0, 0.5), got {self.plane_margin!r}")
         if not (isinstance(self.keep_margin, (int, float)) and math.isfinite(self.keep_margin)
                 and 0.0 <= self.keep_margin < 0.5):
             raise ValueError(f"keep_margin must lie in [0, 0.5), got {self.keep_margin!r}")
@@ -701,7 +709,7 @@ class CropSolver:
                     continue
                 stats["pruned"] += len(queue) - pos
                 break
-            z = self._nudge(sc, reg, r, self._solve_region(reg, r, key, A, cfg.shortcuts))
+            z = self._nudge(sc, reg, r, self._solve_region(reg, r, key, A, cfg.shortcuts), cfg.plane_margin)
             e = float(z @ reg.G[r] @ z + 2.0 * reg.b[r] @ z + reg.k[r])  # region's own
             found_z.append(z)
             found_e.append(e)
@@ -854,12 +862,13 @@ class CropSolver:
             self._qp_aspect = aspect
         return self._qp
 
-    def _nudge(self, sc: _Scene, reg: _Regions, r: int, z: np.ndarray) -> np.ndarray:
+    def _nudge(self, sc: _Scene, reg: _Regions, r: int, z: np.ndarray, margin: float = 0.0) -> np.ndarray:
         """Snap onto the feasible set, and step off the open face ``w = w_{k+1}``.
 
         E_sz jumps across a size plane, and region k's quadratic holds on
         ``w < w_{k+1}`` only, so an optimum on that face is moved 1e-9 inside, where the
-        energy is the region's own. The frame and the objects always win.
+        energy is the region's own. With ``plane_margin`` it is moved that fraction of
+        the width inside instead. The frame and the objects always win.
         """
         x, y, w = (float(v) for v in z)
         l, u = reg.l[r], reg.u[r]
@@ -867,7 +876,8 @@ class CropSolver:
         top = reg.wp[reg.idx[r, 2] + 1]
         R = sc.aspect
         x0, y0, x1, y1 = sc.bbox
-        for cand in ((top - 1e-9) if w >= top - 1e-12 else w, w):
+        inside = top * (1.0 - margin) - 1e-9 if margin > 0 else top - 1e-9
+        for cand in (inside if w >= inside - 1e-12 else w, w):
             x_lo, x_hi = max(0.0, x1 - cand, l[0] - cand / 2), min(x0, sc.width - cand, u[0] - cand / 2)
             y_lo, y_hi = max(0.0, y1 - R * cand, l[1] - R * cand / 2), min(y0, sc.height - R * cand, u[1] - R * cand / 2)
             if x_lo <= x_hi + _FEAS_TOL and y_lo <= y_hi + _FEAS_TOL:

@@ -51,9 +51,13 @@ class DetectConfig:
     min_object_area : float
         Objects under this fraction of the frame are dropped.
     enclosed_grow : bool
-        A segment that touches no side of the frame, of at most ``enclosed_max_area``
-        of it, joins an adjacent object whatever its own saliency: the inside of a
-        plain subject that the saliency map lights along its outline only.
+        A segment *enclosed* by others (the frame's sides hold at most
+        ``enclosed_side`` of its outline), of at most ``enclosed_max_area`` of the
+        frame, joins an adjacent object whatever its own saliency: the inside of a
+        plain subject that the saliency map lights along its outline only. Such a
+        segment of at least ``enclosed_seed_area`` of the frame whose outline's mean
+        saliency (relative to the map's peak) reaches ``enclosed_outline`` starts an
+        object of its own.
     max_objects, max_lines : int
         At most this many of each, the most salient first.
     elongation : float
@@ -76,6 +80,9 @@ class DetectConfig:
     min_object_area: float = 0.003
     enclosed_grow: bool = True
     enclosed_max_area: float = 0.5
+    enclosed_side: float = 0.3
+    enclosed_seed_area: float = 0.02
+    enclosed_outline: float = 0.3
     opening: float = 0.015
     max_objects: int = 4
     elongation: float = 3.0
@@ -179,16 +186,30 @@ def find_objects(frame: np.ndarray, saliency: np.ndarray, *, config: DetectConfi
     # covered more (the halo around an object covers little of a large background).
     hot = np.bincount(flat, weights=(sal.ravel() >= cfg.seed_threshold), minlength=n) / np.maximum(count, 1)
     can_grow = (mean >= cfg.grow_threshold) | (hot >= cfg.grow_fraction)
+    is_seed = hot >= cfg.seed_fraction
     if cfg.enclosed_grow:
         # a figure on its ground: GBVS lights a large plain subject along its outline
         # only, so its inside is a segment of low saliency that the hot outline
-        # segments touch. A segment that no frame side touches and that covers at most
-        # ``enclosed_max_area`` of the frame may join an adjacent object; the ground
-        # around a subject reaches the frame's sides and never does.
-        edge = np.zeros(n, bool)
-        edge[np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))] = True
-        can_grow |= ~edge & (count <= cfg.enclosed_max_area * h * w)
-    is_seed = hot >= cfg.seed_fraction
+        # segments touch. An enclosed segment covering at most ``enclosed_max_area`` of
+        # the frame may join an adjacent object; the ground around a subject runs
+        # along the frame's sides and never does.
+        rim = np.zeros((h, w), bool)  # pixels on a segment's outline
+        rim[:, 1:] |= labels[:, 1:] != labels[:, :-1]
+        rim[:, :-1] |= labels[:, :-1] != labels[:, 1:]
+        rim[1:] |= labels[1:] != labels[:-1]
+        rim[:-1] |= labels[:-1] != labels[1:]
+        side = np.zeros((h, w), bool)  # ... and on the frame's sides
+        side[[0, -1]] = side[:, [0, -1]] = True
+        rim_n = np.bincount(flat[rim.ravel()], minlength=n)
+        side_n = np.bincount(flat[side.ravel()], minlength=n)
+        # enclosed: the frame's sides hold at most ``enclosed_side`` of its outline (a
+        # subject the frame cuts still is; the sky and the ground are not)
+        enclosed = ((side_n <= cfg.enclosed_side * (rim_n + side_n)) & (count <= cfg.enclosed_max_area * h * w))
+        can_grow |= enclosed
+        # ... and a large enclosed segment whose own outline is salient is a seed even
+        # when the hot patches lie mostly on the neighbours' side of that outline
+        outline = np.bincount(flat[rim.ravel()], weights=sal.ravel()[rim.ravel()], minlength=n) / np.maximum(rim_n, 1)
+        is_seed |= enclosed & (count >= cfg.enclosed_seed_area * h * w) & (outline >= cfg.enclosed_outline)
     owner = np.full(n, -1)
     objects = []
     for seed in np.argsort(-mean):
