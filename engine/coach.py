@@ -43,6 +43,7 @@ from .types import CropResult, CropWindow
 __all__ = ["CameraHint", "CoachConfig", "Coach", "camera_hint"]
 
 STATES = ("adjust", "good", "no subject")
+_DIRECTIONS = ("left", "right", "up", "down", "in", "out")
 
 
 @dataclass(frozen=True)
@@ -76,6 +77,14 @@ class CoachConfig:
         touches it.
     step_back : float
         The zoom out asked when an object touches a side.
+    block_frames, block_share : int, float
+        A direction (left, right, up, down, zoom in, zoom out) asked on this many frames
+        in a row, in which the camera moved less than this share of what was asked, is
+        *blocked*: the target stops reaching that way (a wall behind the photographer,
+        the lens at its widest, the edge of what can be framed).
+    unblock_move : float
+        A camera seen moving a blocked way by this much in one frame (frame widths or
+        log zoom) unblocks it.
     """
 
     reach: float = 0.25
@@ -84,9 +93,12 @@ class CoachConfig:
     area_doubt: float = 0.08
     good_enter: float = 90.0
     good_leave: float = 80.0
-    energy_floor: float = 1e-3
+    energy_floor: float = 2e-3
     edge_touch: float = 0.01
     step_back: float = 1.2
+    block_frames: int = 15
+    block_share: float = 0.05
+    unblock_move: float = 0.03
 
     def __post_init__(self) -> None:
         def number(name, lo, hi):
@@ -103,6 +115,10 @@ class CoachConfig:
         number("energy_floor", 0.0, 1.0)
         number("edge_touch", 0.0, 0.2)
         number("step_back", 1.0, 1.0 + 2.0 * self.reach)
+        number("block_share", 0.0, 1.0)
+        number("unblock_move", 0.0, 1.0)
+        if isinstance(self.block_frames, bool) or not isinstance(self.block_frames, int) or self.block_frames < 1:
+            raise ValueError(f"block_frames must be an int >= 1, got {self.block_frames!r}")
         if self.good_leave > self.good_enter:
             raise ValueError(f"good_leave ({self.good_leave}) must not exceed good_enter ({self.good_enter})")
 
@@ -229,6 +245,19 @@ def _at_least_a_dead_zone(target: CropWindow, W: float, H: float, cfg) -> CropWi
     return CropWindow(W / 2.0 + g * dx * W - w / 2.0, H / 2.0 + g * dy * H - h / 2.0, w, h)
 
 
+def _asked_moves(h: CameraHint, cfg) -> dict[str, float]:
+    """The directions a hint asks (outside the dead zones) and how far: pans in frame
+    widths and heights, zooms in log scale."""
+    out = {}
+    if abs(h.pan[0]) >= cfg.pan_deadzone:
+        out["left" if h.pan[0] < 0 else "right"] = abs(h.pan[0])
+    if abs(h.pan[1]) >= cfg.pan_deadzone:
+        out["up" if h.pan[1] < 0 else "down"] = abs(h.pan[1])
+    if h.zoom >= cfg.zoom_deadzone or h.zoom <= 1.0 / cfg.zoom_deadzone:
+        out["in" if h.zoom > 1 else "out"] = abs(math.log(h.zoom))
+    return out
+
+
 def _asks_a_move(h: CameraHint, cfg) -> bool:
     return (abs(h.pan[0]) >= cfg.pan_deadzone or abs(h.pan[1]) >= cfg.pan_deadzone
             or h.zoom >= cfg.zoom_deadzone or h.zoom <= 1.0 / cfg.zoom_deadzone)
@@ -262,27 +291,81 @@ class Coach:
         self.stream = stream or StreamConfig()
         base = self.stream.crop or CropConfig()
         c = self.config
-        self._crop_cfg = CropConfig(
-            min_scale=1.0 / (c.max_zoom * (1.0 + 2.0 * c.reach)), aspect_wh=None, top_k=2,
-            distinct_iou=base.distinct_iou, weights=base.weights, size_peaks=base.size_peaks,
-            shortcuts=base.shortcuts, keep_margin=c.keep_margin / (1.0 + 2.0 * c.reach),
-            plane_margin=1.0 - math.sqrt(1.0 - c.area_doubt))
-        self.solver = CropSolver(self._crop_cfg)
+        self._crop_base = dict(top_k=2, distinct_iou=base.distinct_iou, weights=base.weights,
+                               size_peaks=base.size_peaks, shortcuts=base.shortcuts,
+                               plane_margin=1.0 - math.sqrt(1.0 - c.area_doubt))
+        self.solver = CropSolver(CropConfig(**self._crop_base))
         self.framing = Framing(self.stream.smoothing or SmoothingConfig(), hysteresis=self.stream.hysteresis,
                                match_iou=self.stream.match_iou)
-        self.raw: CropResult | None = None
-        self.good = False
+        self.reset()
 
     def reset(self) -> None:
         """Forget the stream (after a scene cut)."""
         self.solver.reset()
         self.framing.clear()
-        self.raw = None
+        self.raw: CropResult | None = None
         self.good = False
+        self.limits: dict[str, float] = {}  # blocked direction -> its limit (frame pixels, scene-locked)
+        self._asked: dict[str, float] = {}  # last hint's move per direction
+        self._follow = {d: [0, 0.0, 0.0] for d in _DIRECTIONS}  # frames asked, amount asked, amount moved
 
-    def move(self, motion: Motion, W: float) -> None:
-        """Carry the kept target with the camera."""
+    def move(self, motion: Motion, W: float, H: float | None = None) -> None:
+        """Carry the kept target and the limits with the camera, and note how the camera
+        followed the last hint.
+
+        A direction asked on ``block_frames`` frames in a row, in which the camera moved
+        less than ``block_share`` of what was asked, is *blocked* (a wall, the lens at its
+        widest, a person who will not): the frame's edge on that side (or its width, for
+        a zoom) becomes a limit, locked to the scene, that the target does not cross
+        until the camera is seen moving that way again.
+        """
         self.framing.move(motion, W)
+        H = W * 0.75 if H is None else H
+        d = motion.displacement((W / 2.0, H / 2.0))
+        moved = {"left": d[0] / W, "right": -d[0] / W, "up": d[1] / H, "down": -d[1] / H,
+                 "in": math.log(max(motion.scale, 1e-9)), "out": -math.log(max(motion.scale, 1e-9))}
+        lim = self.limits
+        for k in ("left", "right"):
+            if k in lim:
+                lim[k] = float(motion.apply((lim[k], H / 2.0))[0, 0])
+        for k in ("up", "down"):
+            if k in lim:
+                lim[k] = float(motion.apply((W / 2.0, lim[k]))[0, 1])
+        for k in ("in", "out"):
+            if k in lim:
+                lim[k] *= motion.scale
+        edge = {"left": 0.0, "right": W, "up": 0.0, "down": H, "in": W, "out": W}
+        cfg = self.config
+        for k in _DIRECTIONS:
+            f = self._follow[k]
+            if moved[k] > cfg.unblock_move:
+                lim.pop(k, None)
+            if k in self._asked:
+                f[0] += 1
+                f[1] += self._asked[k]
+                f[2] += moved[k]
+                if f[0] >= cfg.block_frames and f[2] < cfg.block_share * f[1]:
+                    lim[k] = edge[k]
+                    f[:] = [0, 0.0, 0.0]
+            else:
+                f[:] = [0, 0.0, 0.0]
+
+    @property
+    def blocked(self) -> set[str]:
+        """The directions the camera was found not to follow."""
+        return set(self.limits)
+
+    def _bounds(self, W: float, H: float) -> tuple[float, float, float, float, float, float]:
+        """Where the target may lie, in frame pixels: ``x0, y0, x1, y1`` and its least
+        and greatest width."""
+        r, lim = self.config.reach, self.limits
+        x0 = min(0.0, max(-r * W, lim.get("left", -math.inf)))
+        x1 = max(W, min(W + r * W, lim.get("right", math.inf)))
+        y0 = min(0.0, max(-r * H, lim.get("up", -math.inf)))
+        y1 = max(H, min(H + r * H, lim.get("down", math.inf)))
+        w_hi = max(W, min(x1 - x0, (y1 - y0) * W / H, lim.get("out", math.inf)))
+        w_lo = min(w_hi, max(W / self.config.max_zoom, lim.get("in", 0.0)))
+        return x0, y0, x1, y1, w_lo, w_hi
 
     def _near_frame(self, W: float, H: float, mx: float, my: float) -> np.ndarray:
         """The frame and the frames a pan dead zone away from it (``±pan_deadzone``), in
@@ -298,30 +381,38 @@ class Coach:
 
     def _solve(self, elements: Elements) -> tuple[CropResult, float, float]:
         """The best window near the frame (in frame pixels), E_T and E_0."""
+        cfg = self.config
         W, H = elements.width, elements.height
-        mx, my = self.config.reach * W, self.config.reach * H
-        virtual = translate_elements(elements, (mx, my), (W + 2 * mx, H + 2 * my))
-        raw = self.solver.update(virtual)
-        near = self._near_frame(W, H, mx, my)
+        bx0, by0, bx1, by1, w_lo, w_hi = self._bounds(W, H)
+        left, top = -bx0, -by0
+        Wv, Hv = bx1 - bx0, by1 - by0
+        virtual = translate_elements(elements, (left, top), (Wv, Hv))
+        w_max = min(Wv, Hv * W / H)  # the widest window of the frame's aspect
+        crop_cfg = CropConfig(**self._crop_base, aspect_wh=(W, H), min_scale=min(1.0, w_lo / w_max),
+                              max_scale=min(1.0, w_hi / w_max), keep_margin=cfg.keep_margin * W / max(Wv, Hv))
+        raw = self.solver.update(virtual, config=crop_cfg)
+        near = self._near_frame(W, H, left, top)
         boxes = np.array([o.bbox for o in virtual.objects])
         x0, y0 = boxes[:, :2].min(0)
         x1, y1 = boxes[:, 2:].max(0)
-        holds = ((near[:, 0] <= x0) & (near[:, 1] <= y0) & (near[:, 0] + near[:, 2] >= x1)
-                 & (near[:, 1] + near[:, 3] >= y1))
+        holds = ((near[:, 0] >= 0) & (near[:, 1] >= 0) & (near[:, 0] + W <= Wv) & (near[:, 1] + H <= Hv)
+                 & (near[:, 0] <= x0) & (near[:, 1] <= y0) & (near[:, 0] + W >= x1) & (near[:, 1] + H >= y1))
         holds[len(near) // 2] = True  # the frame itself
         # the frame is scored as the worse of its energy with the areas as detected and a
         # little smaller (E_sz only changes): a frame just past a size plane by the
         # detected outline may lie short of it by the true one
-        doubt = replace(virtual, objects=tuple(replace(o, area=o.area * (1.0 - self.config.area_doubt))
+        doubt = replace(virtual, objects=tuple(replace(o, area=o.area * (1.0 - cfg.area_doubt))
                                                 for o in virtual.objects))
-        e0 = float(np.maximum(crop_energies(virtual, near[holds], config=self._crop_cfg),
-                              crop_energies(doubt, near[holds], config=self._crop_cfg)).min())
+        near = np.vstack([near[holds], [raw.window.x, raw.window.y, raw.window.w, raw.window.h]])
+        e = np.maximum(crop_energies(virtual, near, config=crop_cfg), crop_energies(doubt, near, config=crop_cfg))
+        e0, et = float(e[:-1].min()), float(e[-1])  # the target is doubted alike
+
         def back(w: CropWindow) -> CropWindow:
-            return CropWindow(w.x - mx, w.y - my, w.w, w.h)
+            return CropWindow(w.x - left, w.y - top, w.w, w.h)
 
         raw = replace(raw, window=back(raw.window),
                       alternatives=tuple(replace(a, window=back(a.window)) for a in raw.alternatives))
-        return raw, min(raw.energy, e0), e0
+        return raw, min(et, e0), e0
 
     def update(self, elements: Elements) -> CameraHint:
         """The hint for this frame's elements (call :meth:`move` first with the camera's
@@ -331,7 +422,7 @@ class Coach:
         tilt = _horizon_tilt(elements, scfg.horizon_weight)
         if not elements.objects:
             self.framing.clear()
-            self.raw, self.good = None, False
+            self.raw, self.good, self._asked = None, False, {}
             return CameraHint((0.0, 0.0), (0.0, 0.0), 1.0, None if tilt is None else float(tilt), "",
                               "no subject", None, None)
         raw, e_t, e_0 = self._solve(elements)
@@ -341,15 +432,18 @@ class Coach:
         # the current frame is a candidate: when nothing near it is better, it is the target
         chosen = self.framing.choose(raw if e_t < e_0 else replace(raw, window=CropWindow(0.0, 0.0, W, H), energy=e_0))
         R = H / W
+        bx0, by0, bx1, by1, w_lo, w_hi = self._bounds(W, H)
         v = self.framing.smooth(chosen, W)
-        w = float(np.clip(v[2] * W, W / cfg.max_zoom, W * (1 + 2 * cfg.reach)))
-        target = CropWindow(v[0] * W - w / 2, v[1] * W - R * w / 2, w, R * w)
+        w = float(np.clip(v[2] * W, w_lo, w_hi))
+        cx = float(np.clip(v[0] * W, bx0 + w / 2, bx1 - w / 2))
+        cy = float(np.clip(v[1] * W, by0 + R * w / 2, by1 - R * w / 2))
+        target = CropWindow(cx - w / 2, cy - R * w / 2, w, R * w)
         touch = cfg.edge_touch * W
-        cut = any(o.bbox[0] <= touch or o.bbox[1] <= touch or o.bbox[2] >= W - touch or o.bbox[3] >= H - touch
-                  for o in elements.objects)
+        cut = w_hi > W * (1 + 1e-9) and any(
+            o.bbox[0] <= touch or o.bbox[1] <= touch or o.bbox[2] >= W - touch or o.bbox[3] >= H - touch
+            for o in elements.objects)
         if cut and target.w < cfg.step_back * W:
-            w = cfg.step_back * W
-            cx, cy = target.center
+            w = min(cfg.step_back * W, w_hi)
             target = CropWindow(cx - w / 2, cy - R * w / 2, w, R * w)
         self.good = not cut and score >= (cfg.good_leave if self.good else cfg.good_enter)
         hint = camera_hint(target, elements, config=scfg)
@@ -357,6 +451,7 @@ class Coach:
             # advice that asks nothing cannot be followed: the same move, made just large
             # enough to be asked (a person then overshoots it a little, and rests)
             hint = camera_hint(_at_least_a_dead_zone(target, W, H, scfg), elements, config=scfg)
+        self._asked = {} if self.good else _asked_moves(hint, scfg)
         if self.good:
             text = ", ".join(["looks good"] + _tilt_words(tilt, scfg.tilt_min_deg))
             return CameraHint(hint.pan, hint.pan_deg, hint.zoom, hint.tilt_deg, text, "good", score, target)

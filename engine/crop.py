@@ -86,6 +86,8 @@ class CropConfig:
     min_scale : float or None
         Smallest window width as a fraction of the widest window of the target aspect
         that fits the frame. None takes the elements' own ``min_scale``, else 0.5.
+    max_scale : float
+        Largest window width, as the same fraction (1: the widest window).
     aspect_wh : tuple of float or None
         Target aspect as ``(width, height)``, e.g. ``(16, 9)``; None keeps the frame's.
     top_k : int
@@ -119,8 +121,11 @@ class CropConfig:
     shortcuts: bool = True
     keep_margin: float = 0.0
     plane_margin: float = 0.0
+    max_scale: float = 1.0
 
     def __post_init__(self) -> None:
+        if not (isinstance(self.max_scale, (int, float)) and 0.0 < self.max_scale <= 1.0):
+            raise ValueError(f"max_scale must lie in (0, 1], got {self.max_scale!r}")
         if not (isinstance(self.plane_margin, (int, float)) and 0.0 <= self.plane_margin < 0.5):
             raise ValueError(f"plane_margin must lie in [0, 0.5), got {self.plane_margin!r}")
         if not (isinstance(self.keep_margin, (int, float)) and math.isfinite(self.keep_margin)
@@ -187,6 +192,7 @@ def _scene(elements: Elements, config: CropConfig) -> _Scene:
     Wn, Hn = W / s, H / s
     R = (config.aspect_wh[1] / config.aspect_wh[0]) if config.aspect_wh else H / W
     w_max = min(Wn, Hn / R)
+    w_top = config.max_scale * w_max
     min_scale = config.min_scale if config.min_scale is not None else (
         elements.min_scale if elements.min_scale is not None else 0.5)
     w_ob, w_li, w_vb, w_sz = config.weights
@@ -233,7 +239,7 @@ def _scene(elements: Elements, config: CropConfig) -> _Scene:
     diag_pos, diag_neg = pick(is_d & (sign > 0)), pick(is_d & (sign < 0))
 
     return _Scene(
-        scale=s, width=Wn, height=Hn, aspect=R, w_max=w_max, w_min=min_scale * w_max, bbox=bbox,
+        scale=s, width=Wn, height=Hn, aspect=R, w_max=w_top, w_min=min(min_scale * w_max, w_top), bbox=bbox,
         obj_c=obj_c, obj_area=area, obj_ob=w_ob * norm, obj_sz=w_sz * norm, w12=w12, w23=w23, mass=mass,
         horiz=horiz, vert=vert, diag_pos=diag_pos, diag_neg=diag_neg,
         x_vals=np.concatenate([obj_c[:, 0], vert[0]]), x_wts=np.concatenate([w_ob * norm, vert[1]]),

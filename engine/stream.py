@@ -682,7 +682,7 @@ class StreamEngine:
         if self._face_age is not None:
             self._face_age += 1
         self._framing.move(motion, W)
-        self.coach.move(motion, W)
+        self.coach.move(motion, W, H)
 
         # elements: carried with the camera, or detected
         det_cfg = getattr(self.detector, "config", None)
