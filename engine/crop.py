@@ -558,6 +558,8 @@ def _active_set_optimum(P, q, A, l, u, lo, hi):
     subset, worth reusing next frame), or None.
     """
     rows = np.flatnonzero(lo | hi)
+    if np.any((lo & hi)[rows] & (u[rows] - l[rows] > _FEAS_TOL)):
+        return None  # a row both at its lower and upper bound is an equality only where l = u
     target = np.where(hi[rows], u[rows], l[rows])
     m = len(rows)
     K = np.zeros((3 + m, 3 + m))

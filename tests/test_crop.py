@@ -361,3 +361,32 @@ def test_axis_assignment_matches_the_nearest_rule(vals, c):
     for e in range(len(v)):
         if v[e] != c:
             assert after[i, e] == (v[e] > c)
+
+
+def test_warm_solver_does_not_reuse_an_equality_that_no_longer_holds():
+    """An object that fills the frame and touches one of its edges makes a bound of the
+    window an equality (e.g. ``y + h`` both at least the object's bottom and at most the
+    frame's); a frame later the object is a pixel or two off the edge and that row is
+    an interval. The active set kept from the first frame pinned the row to one end,
+    which was wrong (regression, found on the astronaut clip): a warm solver fed such a
+    stream must agree with a cold one on every frame."""
+    rng = np.random.RandomState(0)
+    checked = 0
+    for _ in range(60):
+        warm = CropSolver(CropConfig(top_k=2))
+        base = np.array([rng.uniform(0, 4), rng.uniform(0, 4), rng.uniform(636, 640), rng.uniform(476, 480)])
+        notch = rng.uniform(0.1, 0.45, 2)
+        for _ in range(6):
+            x0, y0, x1, y1 = b = np.clip(base + rng.uniform(-1.5, 1.5, 4), 0, [640, 480, 640, 480])
+            side = rng.randint(4)
+            if rng.rand() < 0.5:  # touching that side of the frame
+                b[side] = (0, 0, 640, 480)[side]
+                x0, y0, x1, y1 = b
+            # the box with a corner notched out, so that the centroid is off its centre
+            nx, ny = x0 + notch[0] * (x1 - x0), y0 + notch[1] * (y1 - y0)
+            poly = [(x0, y0), (nx, y0), (nx, ny), (x1, ny), (x1, y1), (x0, y1)]
+            el = Elements(640, 480, objects=(SalientObject.from_polygon(poly, 0.95),))
+            a, cold = warm.update(el), CropSolver(CropConfig(top_k=2)).update(el)
+            assert a.energy == pytest.approx(cold.energy, rel=1e-9, abs=1e-9)
+            checked += 1
+    assert checked == 360
