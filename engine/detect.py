@@ -52,12 +52,13 @@ class DetectConfig:
         Objects under this fraction of the frame are dropped.
     enclosed_grow : bool
         A segment *enclosed* by others (the frame's sides hold at most
-        ``enclosed_side`` of its outline), of at most ``enclosed_max_area`` of the
-        frame, joins an adjacent object whatever its own saliency: the inside of a
-        plain subject that the saliency map lights along its outline only. Such a
-        segment of at least ``enclosed_seed_area`` of the frame whose outline's mean
-        saliency (relative to the map's peak) reaches ``enclosed_outline`` starts an
-        object of its own.
+        ``enclosed_side`` of its outline, and when they hold any, its outline's mean
+        saliency relative to the map's peak reaches ``enclosed_cut_outline``), not
+        elongated (``elongation``), of at most ``enclosed_max_area`` of the frame, joins
+        an adjacent object whatever its own saliency: the inside of a plain subject
+        that the saliency map lights along its outline only. Such a segment that
+        touches no side, of at least ``enclosed_seed_area`` of the frame, whose outline
+        reaches ``enclosed_outline`` starts an object of its own.
     max_objects, max_lines : int
         At most this many of each, the most salient first.
     elongation : float
@@ -81,6 +82,7 @@ class DetectConfig:
     enclosed_grow: bool = True
     enclosed_max_area: float = 0.5
     enclosed_side: float = 0.3
+    enclosed_cut_outline: float = 0.25
     enclosed_seed_area: float = 0.02
     enclosed_outline: float = 0.3
     opening: float = 0.015
@@ -203,13 +205,22 @@ def find_objects(frame: np.ndarray, saliency: np.ndarray, *, config: DetectConfi
         rim_n = np.bincount(flat[rim.ravel()], minlength=n)
         side_n = np.bincount(flat[side.ravel()], minlength=n)
         # enclosed: the frame's sides hold at most ``enclosed_side`` of its outline (a
-        # subject the frame cuts still is; the sky and the ground are not)
-        enclosed = ((side_n <= cfg.enclosed_side * (rim_n + side_n)) & (count <= cfg.enclosed_max_area * h * w))
+        # subject the frame cuts still is; the sky and the ground are not), and it does
+        # not run from one side to the opposite one (a strip along the horizon)
+        touches = [np.bincount(v, minlength=n) > 0 for v in (labels[:, 0], labels[:, -1], labels[0], labels[-1])]
+        spans = (touches[0] & touches[1]) | (touches[2] & touches[3])  # a band across the frame
+        outline = np.bincount(flat[rim.ravel()], weights=sal.ravel()[rim.ravel()], minlength=n) / np.maximum(rim_n, 1)
+        enclosed = ((side_n <= cfg.enclosed_side * (rim_n + side_n)) & ~spans
+                    & (count <= cfg.enclosed_max_area * h * w) & ((side_n == 0) | (outline >= cfg.enclosed_cut_outline)))
+        for k in np.flatnonzero(enclosed & ~can_grow):  # compact: not a sliver along an edge
+            ys, xs = np.nonzero(labels == k)
+            bw, bh = xs.max() - xs.min() + 1, ys.max() - ys.min() + 1
+            enclosed[k] = max(bw, bh) <= cfg.elongation * min(bw, bh)
         can_grow |= enclosed
         # ... and a large enclosed segment whose own outline is salient is a seed even
         # when the hot patches lie mostly on the neighbours' side of that outline
-        outline = np.bincount(flat[rim.ravel()], weights=sal.ravel()[rim.ravel()], minlength=n) / np.maximum(rim_n, 1)
-        is_seed |= enclosed & (count >= cfg.enclosed_seed_area * h * w) & (outline >= cfg.enclosed_outline)
+        is_seed |= enclosed & (side_n == 0) & (count >= cfg.enclosed_seed_area * h * w) & (
+            outline >= cfg.enclosed_outline)
     owner = np.full(n, -1)
     objects = []
     for seed in np.argsort(-mean):
@@ -563,13 +574,16 @@ class ElementDetector:
                 self._fld = cv2.ximgproc.createFastLineDetector(max(8, int(0.03 * max(lg.shape))), 1.414, lo, hi, 3,
                                                                 False)
                 self._fld_side = max(lg.shape)
-            union = np.zeros((mh, mw), bool)
+            union = np.zeros((mh, mw), np.uint8)
             for m in obj_masks:
-                union |= m
+                union |= m.astype(np.uint8)
+            # grown by two cells: a line along an object's outline is its edge too
+            union = cv2.dilate(union, np.ones((5, 5), np.uint8)).astype(bool)
             for seg, sl in detect_lines(lg, sal, min_length=cfg.min_line_length, max_lines=cfg.max_lines + 2,
                                         detector=self._fld):
                 p = np.clip(seg / (ls * s), 0, [W0, H0, W0, H0])
-                # a line mostly inside an object is that object's own edge, not a line of the scene
+                # a line mostly on an object (inside or along its outline) is that object's
+                # own edge, not a line of the scene
                 t = np.linspace(0.0, 1.0, 32)[:, None]
                 pts = (p[:2] + t * (p[2:] - p[:2])) / to_input
                 inside = union[np.clip(pts[:, 1].astype(int), 0, mh - 1), np.clip(pts[:, 0].astype(int), 0, mw - 1)]

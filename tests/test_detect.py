@@ -133,8 +133,11 @@ def test_huge_frame_is_analysed_downscaled_and_reported_in_its_own_pixels(detect
     small = detector.detect(frame).elements
     assert res.elements.objects and small.objects
     bb = np.array(res.elements.objects[0].bbox) / 5.0
-    assert box_iou(tuple(bb), truth.subject_bbox) > 0.5
-    assert box_iou(tuple(bb), small.objects[0].bbox) > 0.7
+    # both find the subject (in their own pixels: a wrong scale would miss it by far),
+    # and they agree with each other as two outlines within a segment cell of the truth
+    assert box_iou(tuple(bb), truth.subject_bbox) > 0.6
+    assert box_iou(small.objects[0].bbox, truth.subject_bbox) > 0.6
+    assert box_iou(tuple(bb), small.objects[0].bbox) > 0.6
 
 
 def test_detection_is_deterministic(detector):
