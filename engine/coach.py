@@ -91,8 +91,8 @@ class CoachConfig:
     max_zoom: float = 1.5
     keep_margin: float = 0.05
     area_doubt: float = 0.08
-    good_enter: float = 90.0
-    good_leave: float = 80.0
+    good_enter: float = 85.0
+    good_leave: float = 75.0
     energy_floor: float = 2e-3
     edge_touch: float = 0.01
     step_back: float = 1.2
@@ -450,7 +450,8 @@ class Coach:
         if not self.good and not _asks_a_move(hint, scfg):
             # advice that asks nothing cannot be followed: the same move, made just large
             # enough to be asked (a person then overshoots it a little, and rests)
-            hint = camera_hint(_at_least_a_dead_zone(target, W, H, scfg), elements, config=scfg)
+            target = _at_least_a_dead_zone(target, W, H, scfg)
+            hint = camera_hint(target, elements, config=scfg)
         self._asked = {} if self.good else _asked_moves(hint, scfg)
         if self.good:
             text = ", ".join(["looks good"] + _tilt_words(tilt, scfg.tilt_min_deg))

@@ -5,8 +5,7 @@ is the scene's crop, a photographer who follows an oracle pointing at a known wi
 comes to rest there, and a hint that never stops asking is never "at rest".
 
 Then the engine's hints, 6 generated scenes × 120 frames, with issue 9's acceptance
-criteria as assertions. Today they fail (the zoom runs away), hence the strict xfail:
-when issue 9's fix makes them pass, the test turns red (XPASS) — remove the marker then.
+criteria as assertions.
 """
 
 from __future__ import annotations
@@ -185,7 +184,6 @@ def test_the_loop_runs_and_reports(engine_runs):
     assert len(coach.acceptance(s)) == len(coach.ACCEPTANCE)
 
 
-@pytest.mark.xfail(strict=True, reason="issue 9: the hints have no fixed point yet")
 def test_following_the_hints_converges_to_a_better_framing(engine_runs):
     _, s = engine_runs
     failed = []
