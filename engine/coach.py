@@ -77,6 +77,10 @@ class CoachConfig:
         touches it.
     step_back : float
         The zoom out asked when an object touches a side.
+    searches : int
+        When the best window lies on the edge of what was searched, search again
+        around it, up to this many searches in all (so that the target is the best of
+        its own neighbourhood: a fixed point).
     block_frames, block_share : int, float
         A direction (left, right, up, down, zoom in, zoom out) asked on this many frames
         in a row, in which the camera moved less than this share of what was asked, is
@@ -96,6 +100,7 @@ class CoachConfig:
     energy_floor: float = 2e-3
     edge_touch: float = 0.01
     step_back: float = 1.2
+    searches: int = 3
     block_frames: int = 15
     block_share: float = 0.05
     unblock_move: float = 0.03
@@ -117,6 +122,8 @@ class CoachConfig:
         number("step_back", 1.0, 1.0 + 2.0 * self.reach)
         number("block_share", 0.0, 1.0)
         number("unblock_move", 0.0, 1.0)
+        if isinstance(self.searches, bool) or not isinstance(self.searches, int) or self.searches < 1:
+            raise ValueError(f"searches must be an int >= 1, got {self.searches!r}")
         if isinstance(self.block_frames, bool) or not isinstance(self.block_frames, int) or self.block_frames < 1:
             raise ValueError(f"block_frames must be an int >= 1, got {self.block_frames!r}")
         if self.good_leave > self.good_enter:
@@ -355,17 +362,23 @@ class Coach:
         """The directions the camera was found not to follow."""
         return set(self.limits)
 
-    def _bounds(self, W: float, H: float) -> tuple[float, float, float, float, float, float]:
-        """Where the target may lie, in frame pixels: ``x0, y0, x1, y1`` and its least
-        and greatest width."""
+    def _bounds(self, W: float, H: float, around: CropWindow | None = None) -> tuple[float, ...]:
+        """Where the target may lie when searched ``around`` a window (the frame by
+        default), in frame pixels: ``x0, y0, x1, y1`` (always holding the frame, whose
+        elements are all that is known) and the least and greatest width. At most
+        ``reach`` of the window beyond each of its sides, never past a limit, and in
+        all at most ``2·reach`` beyond the frame; the zoom in is ``max_zoom`` of the
+        frame at most (a larger one is found, and asked, a step at a time: a subject
+        seen from afar is seen coarsely)."""
         r, lim = self.config.reach, self.limits
-        x0 = min(0.0, max(-r * W, lim.get("left", -math.inf)))
-        x1 = max(W, min(W + r * W, lim.get("right", math.inf)))
-        y0 = min(0.0, max(-r * H, lim.get("up", -math.inf)))
-        y1 = max(H, min(H + r * H, lim.get("down", math.inf)))
-        w_hi = max(W, min(x1 - x0, (y1 - y0) * W / H, lim.get("out", math.inf)))
+        a = around or CropWindow(0.0, 0.0, W, H)
+        x0 = min(0.0, max(a.x - r * a.w, lim.get("left", -math.inf), -2 * r * W))
+        x1 = max(W, min(a.x + a.w + r * a.w, lim.get("right", math.inf), W + 2 * r * W))
+        y0 = min(0.0, max(a.y - r * a.h, lim.get("up", -math.inf), -2 * r * H))
+        y1 = max(H, min(a.y + a.h + r * a.h, lim.get("down", math.inf), H + 2 * r * H))
+        w_hi = min(x1 - x0, (y1 - y0) * W / H, lim.get("out", math.inf), a.w * (1 + 2 * r))
         w_lo = min(w_hi, max(W / self.config.max_zoom, lim.get("in", 0.0)))
-        return x0, y0, x1, y1, w_lo, w_hi
+        return x0, y0, x1, y1, w_lo, max(w_hi, w_lo)
 
     def _near_frame(self, W: float, H: float, mx: float, my: float) -> np.ndarray:
         """The frame and the frames a pan dead zone away from it (``±pan_deadzone``), in
@@ -379,40 +392,71 @@ class Coach:
                 out.append((mx + fx * c.pan_deadzone * W, my + fy * c.pan_deadzone * H, W, H))
         return np.array(out)
 
-    def _solve(self, elements: Elements) -> tuple[CropResult, float, float]:
-        """The best window near the frame (in frame pixels), E_T and E_0."""
-        cfg = self.config
+    def _search(self, elements: Elements, bounds) -> tuple[CropResult, Elements, CropConfig, tuple[float, float]]:
+        """E_cr's optimum over the windows of the frame's aspect within ``bounds``
+        (:meth:`_bounds`), in the virtual frame that the bounds span."""
         W, H = elements.width, elements.height
-        bx0, by0, bx1, by1, w_lo, w_hi = self._bounds(W, H)
-        left, top = -bx0, -by0
+        bx0, by0, bx1, by1, w_lo, w_hi = bounds
         Wv, Hv = bx1 - bx0, by1 - by0
-        virtual = translate_elements(elements, (left, top), (Wv, Hv))
+        virtual = translate_elements(elements, (-bx0, -by0), (Wv, Hv))
         w_max = min(Wv, Hv * W / H)  # the widest window of the frame's aspect
         crop_cfg = CropConfig(**self._crop_base, aspect_wh=(W, H), min_scale=min(1.0, w_lo / w_max),
-                              max_scale=min(1.0, w_hi / w_max), keep_margin=cfg.keep_margin * W / max(Wv, Hv))
-        raw = self.solver.update(virtual, config=crop_cfg)
+                              max_scale=min(1.0, w_hi / w_max),
+                              keep_margin=self.config.keep_margin * W / max(Wv, Hv))
+        return self.solver.update(virtual, config=crop_cfg), virtual, crop_cfg, (-bx0, -by0)
+
+    def _solve(self, elements: Elements) -> tuple[CropResult, float, float, tuple]:
+        """The best window near the frame (in frame pixels), E_T, E_0 and the bounds it
+        was found in.
+
+        When the optimum lies on the edge of what was searched (a side of the virtual
+        frame, or its zoom out limit), the search is made again around it, up to
+        ``searches`` times: the target is then the best window of its own
+        neighbourhood, so that a camera brought there is told it is good.
+        """
+        cfg = self.config
+        W, H = elements.width, elements.height
+        bounds = self._bounds(W, H)
+        raw, virtual, crop_cfg, (left, top) = self._search(elements, bounds)
+        # the frame's energy, in the first virtual frame (which holds the frame's pans)
         near = self._near_frame(W, H, left, top)
         boxes = np.array([o.bbox for o in virtual.objects])
         x0, y0 = boxes[:, :2].min(0)
         x1, y1 = boxes[:, 2:].max(0)
+        Wv, Hv = virtual.width, virtual.height
         holds = ((near[:, 0] >= 0) & (near[:, 1] >= 0) & (near[:, 0] + W <= Wv) & (near[:, 1] + H <= Hv)
                  & (near[:, 0] <= x0) & (near[:, 1] <= y0) & (near[:, 0] + W >= x1) & (near[:, 1] + H >= y1))
         holds[len(near) // 2] = True  # the frame itself
+        near = near[holds] - [left, top, 0.0, 0.0]  # frame pixels
+        for _ in range(cfg.searches - 1):
+            t = raw.window
+            bx0, by0, bx1, by1, w_lo, w_hi = bounds
+            tx0, ty0 = t.x - left, t.y - top
+            tol = 1e-6 * W
+            on_edge = (t.w >= w_hi - tol and w_hi < W * (1 + 4 * cfg.reach) - tol) or (
+                tx0 <= bx0 + tol or ty0 <= by0 + tol or tx0 + t.w >= bx1 - tol or ty0 + t.h >= by1 - tol)
+            if not on_edge:
+                break
+            nxt = self._bounds(W, H, CropWindow(tx0, ty0, t.w, t.h))
+            if np.allclose(nxt, bounds):
+                break
+            bounds = nxt
+            raw, virtual, crop_cfg, (left, top) = self._search(elements, bounds)
         # the frame is scored as the worse of its energy with the areas as detected and a
         # little smaller (E_sz only changes): a frame just past a size plane by the
-        # detected outline may lie short of it by the true one
+        # detected outline may lie short of it by the true one; the target alike
         doubt = replace(virtual, objects=tuple(replace(o, area=o.area * (1.0 - cfg.area_doubt))
                                                 for o in virtual.objects))
-        near = np.vstack([near[holds], [raw.window.x, raw.window.y, raw.window.w, raw.window.h]])
-        e = np.maximum(crop_energies(virtual, near, config=crop_cfg), crop_energies(doubt, near, config=crop_cfg))
-        e0, et = float(e[:-1].min()), float(e[-1])  # the target is doubted alike
+        wins = np.vstack([near + [left, top, 0.0, 0.0], [raw.window.x, raw.window.y, raw.window.w, raw.window.h]])
+        e = np.maximum(crop_energies(virtual, wins, config=crop_cfg), crop_energies(doubt, wins, config=crop_cfg))
+        e0, et = float(e[:-1].min()), float(e[-1])
 
         def back(w: CropWindow) -> CropWindow:
             return CropWindow(w.x - left, w.y - top, w.w, w.h)
 
         raw = replace(raw, window=back(raw.window),
                       alternatives=tuple(replace(a, window=back(a.window)) for a in raw.alternatives))
-        return raw, min(et, e0), e0
+        return raw, min(et, e0), e0, bounds
 
     def update(self, elements: Elements) -> CameraHint:
         """The hint for this frame's elements (call :meth:`move` first with the camera's
@@ -425,14 +469,14 @@ class Coach:
             self.raw, self.good, self._asked = None, False, {}
             return CameraHint((0.0, 0.0), (0.0, 0.0), 1.0, None if tilt is None else float(tilt), "",
                               "no subject", None, None)
-        raw, e_t, e_0 = self._solve(elements)
+        raw, e_t, e_0, bounds = self._solve(elements)
         self.raw = raw
         eps = cfg.energy_floor * max(W, H) ** 2
         score = float(np.clip(100.0 * (e_t + eps) / (e_0 + eps), 0.0, 100.0))
         # the current frame is a candidate: when nothing near it is better, it is the target
         chosen = self.framing.choose(raw if e_t < e_0 else replace(raw, window=CropWindow(0.0, 0.0, W, H), energy=e_0))
         R = H / W
-        bx0, by0, bx1, by1, w_lo, w_hi = self._bounds(W, H)
+        bx0, by0, bx1, by1, w_lo, w_hi = bounds
         v = self.framing.smooth(chosen, W)
         w = float(np.clip(v[2] * W, w_lo, w_hi))
         cx = float(np.clip(v[0] * W, bx0 + w / 2, bx1 - w / 2))

@@ -1,0 +1,254 @@
+"""The viewfinder coach (engine/coach.py) on exact elements, without pictures.
+
+A scene is known exactly: a subject (a box) and a horizon, in scene coordinates. A
+virtual camera sees a 640×480 view of a 4:3 window of it; the view's elements are the
+scene's, mapped into the view (the box clipped by the view's sides, as a detector would
+see it). The camera's motion between two views is known exactly too, so the coach is
+told it as a similarity. A photographer follows a fraction of each hint. With no
+detector in the loop, the coach's own logic is what is tested:
+
+- following the hints comes to rest, at a framing that the engine calls good, whose
+  E_cr is no worse than the start's, with the subject whole;
+- a camera put at the target hears "good" at once;
+- no subject is quiet; a subject at the frame's edge asks to step back; a direction the
+  camera does not follow becomes a limit the target keeps to; the score is 100 at the
+  target and the state has hysteresis.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from engine import CropWindow, Elements, FeatureLine, SalientObject, crop_energy
+from engine.coach import CameraHint, Coach, CoachConfig, _at_least_a_dead_zone, camera_hint
+from engine.motion import Motion
+from engine.stream import StreamConfig
+
+VIEW = (640, 480)
+R = 0.75
+
+
+def _scene(rng):
+    """A subject box and a horizon in a 1600×1200 scene, and a start window holding the box."""
+    bw, bh = rng.uniform(120, 320), rng.uniform(120, 320)
+    x0, y0 = rng.uniform(300, 1300 - bw), rng.uniform(300, 900 - bh)
+    box = np.array([x0, y0, x0 + bw, y0 + bh])
+    hy = rng.uniform(400, 800)
+    tilt = math.radians(rng.uniform(-3, 3))
+    horizon = (np.array([0.0, hy]), np.array([1600.0, hy + 1600 * math.tan(tilt)]))
+    w_lo, w_hi = max(bw, bh / R) * 1.25, min(1600.0, 1200 / R) * 0.9
+    w = rng.uniform(w_lo, max(w_lo, min(w_hi, 3.0 * w_lo)))
+    cx = rng.uniform(box[2] - w / 2 + 0.03 * w, box[0] + w / 2 - 0.03 * w)
+    cy = rng.uniform(box[3] - R * w / 2 + 0.03 * w, box[1] + R * w / 2 - 0.03 * w)
+    return box, horizon, np.array([cx, cy, w])
+
+
+def _view_elements(box, horizon, win) -> Elements:
+    cx, cy, w = win
+    k = VIEW[0] / w
+    x0, y0 = cx - w / 2, cy - R * w / 2
+    b = (box - [x0, y0, x0, y0]) * k
+    objects = ()
+    c = np.clip(b, 0, [VIEW[0], VIEW[1], VIEW[0], VIEW[1]])
+    if c[2] - c[0] > 2 and c[3] - c[1] > 2:
+        objects = (SalientObject.from_bbox(tuple(c), 0.8),)
+    p0, p1 = ((p - [x0, y0]) * k for p in horizon)
+    lines = ()
+    # the horizon across the view (clipped to its sides), if the view holds it
+    t = np.array([0.0, VIEW[0]])
+    ys = p0[1] + (t - p0[0]) * (p1[1] - p0[1]) / (p1[0] - p0[0])
+    if (0 < ys).all() and (ys < VIEW[1]).all():
+        lines = (FeatureLine.from_points((0.0, ys[0]), (VIEW[0], ys[1]), 0.9),)
+    return Elements(*VIEW, objects=objects, lines=lines)
+
+
+def _motion(a, b) -> Motion:
+    """The content's similarity from the view of window ``a`` to that of ``b``."""
+    s = a[2] / b[2]
+    # scene point p: view_a = (p - tl_a)·ka, view_b = (p - tl_b)·kb
+    ka, kb = VIEW[0] / a[2], VIEW[0] / b[2]
+    tla = np.array([a[0] - a[2] / 2, a[1] - R * a[2] / 2])
+    tlb = np.array([b[0] - b[2] / 2, b[1] - R * b[2] / 2])
+    t = (tla - tlb) * kb  # view_b = s·view_a + t
+    return Motion([[s, 0.0, t[0]], [0.0, s, t[1]]], "features", 99)
+
+
+def _follow(win, h: CameraHint, f, cfg: StreamConfig):
+    if h.state != "adjust":
+        return win.copy()
+    cx, cy, w = win
+    dx = h.pan[0] if abs(h.pan[0]) >= cfg.pan_deadzone else 0.0
+    dy = h.pan[1] if abs(h.pan[1]) >= cfg.pan_deadzone else 0.0
+    z = h.zoom if (h.zoom >= cfg.zoom_deadzone or h.zoom <= 1 / cfg.zoom_deadzone) else 1.0
+    return np.array([cx + f * dx * w, cy + f * dy * R * w, w / z**f])
+
+
+def _run(box, horizon, start, f, frames=120, coach=None):
+    coach = coach or Coach()
+    cfg = coach.stream
+    win, prev = start.copy(), None
+    trace = []
+    for _ in range(frames):
+        if prev is not None:
+            coach.move(_motion(prev, win), *VIEW)
+        h = coach.update(_view_elements(box, horizon, win))
+        trace.append((win.copy(), h))
+        prev, win = win, _follow(win, h, f, cfg)
+    return trace
+
+
+def _energy(box, horizon, win) -> float:
+    return crop_energy(_view_elements(box, horizon, win), (0, 0, *VIEW))
+
+
+def _whole(box, win) -> bool:
+    cx, cy, w = win
+    return bool(box[0] >= cx - w / 2 - 1e-6 and box[2] <= cx + w / 2 + 1e-6 and box[1] >= cy - R * w / 2 - 1e-6
+                and box[3] <= cy + R * w / 2 + 1e-6)
+
+
+@pytest.fixture(scope="module")
+def runs():
+    rng = np.random.RandomState(2026)
+    out = []
+    for _ in range(24):
+        box, horizon, start = _scene(rng)
+        f = rng.uniform(0.1, 0.5)
+        out.append((box, horizon, start, f, _run(box, horizon, start, f)))
+    return out
+
+
+def test_following_the_hints_comes_to_rest_at_a_good_framing(runs):
+    rested = 0
+    for box, horizon, start, f, trace in runs:
+        last = trace[-15:]
+        still = all(np.allclose(w, last[0][0]) for w, _ in last)
+        good = all(h.state == "good" for _, h in last)
+        rested += still and good
+    assert rested >= 0.95 * len(runs), rested
+
+
+def test_the_framing_at_rest_is_no_worse_and_keeps_the_subject(runs):
+    for box, horizon, start, f, trace in runs:
+        end = trace[-1][0]
+        assert _whole(box, end)
+        e0, e1 = _energy(box, horizon, start), _energy(box, horizon, end)
+        assert e1 <= 1.02 * e0 + 1.0, (e0, e1)
+    # better, unless the start was already good (then the camera was asked nothing)
+    better = sum(_energy(box, horizon, tr[-1][0]) < _energy(box, horizon, s) or tr[0][1].state == "good"
+                 for box, horizon, s, _, tr in runs)
+    assert better >= 0.95 * len(runs), better
+
+
+def test_a_camera_at_the_target_hears_good_at_once(runs):
+    """The first frame's target, taken as the camera's window: the coach says good on
+    its first frame there (with the elements exact, the target is a fixed point) in
+    nearly every scene, and within 5 frames of following in all."""
+    at_once = 0
+    for box, horizon, start, f, trace in runs:
+        t = trace[0][1].target
+        cx, cy, w = start
+        k = w / VIEW[0]
+        x0, y0 = cx - w / 2, cy - R * w / 2
+        at = np.array([x0 + (t.x + t.w / 2) * k, y0 + (t.y + t.h / 2) * k, t.w * k])
+        check = _run(box, horizon, at, f, frames=5)
+        states = [h.state for _, h in check]
+        at_once += states[0] == "good"
+        assert "good" in states, states
+    assert at_once >= 0.9 * len(runs), at_once
+
+
+def test_no_subject_is_quiet():
+    el = Elements(*VIEW, lines=(FeatureLine.from_points((0, 200), (640, 215), 0.9),))
+    h = Coach().update(el)
+    assert h.state == "no subject" and h.text == "" and h.target is None and h.score is None
+    assert h.pan == (0.0, 0.0) and h.zoom == 1.0
+    assert h.tilt_deg == pytest.approx(math.degrees(math.atan2(15, 640)))  # the level is still measured
+    assert h.to_dict()["target"] is None
+
+
+def test_a_subject_at_the_frame_edge_asks_to_step_back():
+    el = Elements(*VIEW, objects=(SalientObject.from_bbox((0, 150, 200, 330), 0.8),))
+    h = Coach().update(el)
+    assert h.state == "adjust" and h.zoom <= 1 / CoachConfig().step_back + 1e-9
+    assert "step back / zoom out" in h.text and h.target.x < 0  # the target reaches past the cut side
+
+
+def test_the_target_keeps_the_subject_and_the_frames_aspect():
+    rng = np.random.RandomState(5)
+    for _ in range(30):
+        x0, y0 = rng.uniform(40, 400), rng.uniform(40, 280)
+        box = (x0, y0, x0 + rng.uniform(40, 200), y0 + rng.uniform(40, 160))
+        el = Elements(*VIEW, objects=(SalientObject.from_bbox(box, 0.8),))
+        h = Coach().update(el)
+        t = h.target
+        assert t.h == pytest.approx(R * t.w)
+        m = CoachConfig().keep_margin * t.w
+        assert t.x <= box[0] - m + 1e-6 and box[2] + m <= t.x + t.w + 1e-6
+        assert t.y <= box[1] - m + 1e-6 and box[3] + m <= t.y + t.h + 1e-6
+        assert VIEW[0] / 1.5 - 1e-6 <= t.w <= 1.5 * VIEW[0] + 1e-6  # max_zoom, 1 + 2·reach
+        # the hint is the move that brings the target to the frame
+        assert h.pan[0] == pytest.approx((t.x + t.w / 2 - 320) / 640) and h.zoom == pytest.approx(640 / t.w)
+        assert 0.0 <= h.score <= 100.0
+
+
+def test_score_is_100_at_the_target_and_good_has_hysteresis():
+    box, horizon = np.array([700.0, 500.0, 900.0, 700.0]), (np.array([0.0, 640.0]), np.array([1600.0, 640.0]))
+    coach = Coach()
+    trace = _run(box, horizon, np.array([800.0, 600.0, 1000.0]), 0.4, coach=coach)
+    final, h = trace[-1]
+    assert h.state == "good" and h.score >= CoachConfig().good_enter
+    fresh = Coach().update(_view_elements(box, horizon, final))
+    assert fresh.score == pytest.approx(100.0, abs=CoachConfig().good_enter * 0 + 15)
+    # hysteresis: a kept "good" survives a score between good_leave and good_enter
+    cfg = CoachConfig(good_enter=99.9, good_leave=1.0)
+    c = Coach(cfg)
+    el = _view_elements(box, horizon, final)
+    c.good = True
+    assert c.update(el).state == "good"
+    c2 = Coach(cfg)
+    h2 = c2.update(_view_elements(box, horizon, np.array([760.0, 560.0, 1200.0])))
+    assert h2.state == "adjust" and h2.score < 99.9
+
+
+def test_a_direction_the_camera_does_not_follow_becomes_a_limit():
+    """A subject near the left of the view asks to move left; the camera cannot (a wall):
+    after ``block_frames`` frames the target keeps to the frame's left edge, locked to
+    the scene, and the coach stops asking to go left."""
+    el = Elements(*VIEW, objects=(SalientObject.from_bbox((30, 170, 150, 330), 0.8),))
+    coach = Coach()
+    first = coach.update(el)
+    assert first.pan[0] < -0.02 and first.target.x < 0
+    for _ in range(CoachConfig().block_frames + 1):
+        coach.move(Motion(), *VIEW)  # the camera does not move
+        h = coach.update(el)
+    assert "left" in coach.blocked
+    assert h.target.x >= -1e-6 and "left" not in h.text
+    # the limit moves with the camera: after a zoom in about the centre by 1.1, the
+    # frame's left edge of then lies 32 px outside the view
+    coach.move(Motion([[1.1, 0, -32.0], [0, 1.1, -24.0]]), *VIEW)
+    assert coach.limits["left"] == pytest.approx(-32.0)
+    # and a camera seen moving left clears it
+    coach.move(Motion([[1.0, 0, 40.0], [0, 1.0, 0.0]]), *VIEW)
+    assert "left" not in coach.blocked
+
+
+def test_a_move_inside_the_dead_zones_is_made_just_large_enough_to_be_asked():
+    cfg = StreamConfig()
+    t = CropWindow(6.4, 0.0, 640.0, 480.0)  # 1% right: inside the 2% dead zone
+    b = _at_least_a_dead_zone(t, 640.0, 480.0, cfg)
+    h = camera_hint(b, Elements(*VIEW), config=cfg)
+    assert h.pan[0] == pytest.approx(cfg.pan_deadzone, rel=1e-3) and h.text == "move right"
+    z = CropWindow(320 - 320 / 1.01, 240 - 240 / 1.01, 640 / 1.01, 480 / 1.01)  # zoom in 1.01x
+    hz = camera_hint(_at_least_a_dead_zone(z, 640.0, 480.0, cfg), Elements(*VIEW), config=cfg)
+    assert hz.zoom == pytest.approx(cfg.zoom_deadzone, rel=1e-3) and hz.text.startswith("zoom in")
+
+
+@pytest.mark.parametrize("bad", [dict(reach=-0.1), dict(max_zoom=0.5), dict(good_enter=50, good_leave=60),
+                                 dict(step_back=3.0), dict(block_frames=0), dict(area_doubt=0.9)])
+def test_config_refuses_bad_values(bad):
+    with pytest.raises(ValueError):
+        CoachConfig(**bad)
