@@ -13,7 +13,10 @@ elements moved with the camera while the picture changes little, faces every
 ``face_every`` frames, the warp while the elements keep still in the crop) is what a
 camera delivers, so it is measured, not switched off; ``extra_info`` records how often
 each stage really ran, and mean and max show the frames that run everything.
-Targets (p50): hints ≤ 20 ms with GBVS, ≤ 10 ms with the ONNX model, recompose ≤ 33 ms.
+Targets (p50): hints ≤ 20 ms with GBVS (p95 ≤ 30 ms), ≤ 10 ms with the ONNX model,
+recompose ≤ 33 ms. ``extra_info`` also has each round's p50 and p95 of the whole frame
+(``total_*``) and of the coach alone (``hint_*``, engine/coach.py), from the engine's
+own timings of the same rounds.
 """
 
 from __future__ import annotations
@@ -56,16 +59,24 @@ def _run(benchmark, engine, rounds=120):
     for _ in range(10):
         engine.update(next(it))
     seen = collections.Counter()
+    stages = collections.defaultdict(list)
 
     def step():
         res = engine.update(next(it))
         for k, v in res.stats.items():
             if isinstance(v, str):
                 seen[f"{k}:{v}"] += 1
+        for k, v in res.timings_ms.items():
+            stages[k].append(v)
         return res
 
     res = benchmark.pedantic(step, rounds=rounds, iterations=1, warmup_rounds=0)
     benchmark.extra_info.update(dict(seen))
+    # the tail a viewfinder feels, and what the coach itself costs (issue 9)
+    benchmark.extra_info["total_p50_ms"] = float(np.percentile(stages["total"], 50))
+    benchmark.extra_info["total_p95_ms"] = float(np.percentile(stages["total"], 95))
+    benchmark.extra_info["hint_p50_ms"] = float(np.percentile(stages["hint"], 50))
+    benchmark.extra_info["hint_p95_ms"] = float(np.percentile(stages["hint"], 95))
     return res
 
 
@@ -74,7 +85,7 @@ def _run(benchmark, engine, rounds=120):
 def test_bench_stream_hints(benchmark, backend):
     saliency = GBVS(n_threads=1) if backend == "gbvs" else make_saliency("onnx")
     res = _run(benchmark, StreamEngine(StreamConfig(mode="hints"), saliency=saliency))
-    assert res.image is None and res.crop.w > 0 and res.hint.text
+    assert res.image is None and res.crop.w > 0 and res.hint.state in ("adjust", "good", "no subject")
 
 
 @pytest.mark.benchmark(group="stream-640x480-no-element-reuse")

@@ -884,8 +884,10 @@ class CropSolver:
         top = reg.wp[reg.idx[r, 2] + 1]
         R = sc.aspect
         x0, y0, x1, y1 = sc.bbox
-        inside = top * (1.0 - margin) - 1e-9 if margin > 0 else top - 1e-9
-        for cand in (inside if w >= inside - 1e-12 else w, w):
+        # the margin inside the face if the objects allow it, else just inside, else w
+        cands = [top * (1.0 - margin) - 1e-9] if margin > 0 else []
+        cands = [c for c in cands + [top - 1e-9] if w >= c - 1e-12] or [w]
+        for cand in (*cands, w):
             x_lo, x_hi = max(0.0, x1 - cand, l[0] - cand / 2), min(x0, sc.width - cand, u[0] - cand / 2)
             y_lo, y_hi = max(0.0, y1 - R * cand, l[1] - R * cand / 2), min(y0, sc.height - R * cand, u[1] - R * cand / 2)
             if x_lo <= x_hi + _FEAS_TOL and y_lo <= y_hi + _FEAS_TOL:

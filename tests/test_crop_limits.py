@@ -391,10 +391,6 @@ def test_plane_margin_keeps_the_optimum_off_size_planes(margin):
     assert moved > 0.05  # the margin really moved the answers
 
 
-@pytest.mark.xfail(strict=True, reason="bug: with plane_margin > 0, when the objects forbid stepping back by "
-                                       "the margin, _nudge leaves the optimum exactly on the open face w = w12 "
-                                       "(not 1e-9 inside), where E_sz takes the other peak; another, far worse "
-                                       "region wins")
 def test_plane_margin_blocked_by_the_objects_stays_just_inside():
     """The box needs w >= 440 px; the plane w12 is at 462 px, so a step of 20% cannot
     be made. The answer should then be the exact optimum (just inside the plane), as
