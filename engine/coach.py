@@ -22,8 +22,9 @@ frame"), so that a camera that follows it comes to rest:
      least ``good_leave``: hysteresis, so it does not flicker), or the move to the target
      is inside the dead zones, i.e. there is nothing a person could follow.
    - ``'adjust'``: otherwise; the hint is the move that brings the target to the frame.
-4. **Step back.** An object within ``edge_touch`` of a side of the frame may be cut by
-   it: its outline there is not seen. The target is then widened to at least
+4. **Step back.** An object within ``edge_touch`` of a side of the frame (and not
+   running from one side to the opposite one) may be cut by it: its outline there is not
+   seen. The target is then widened to at least
    ``step_back`` times the frame about its own centre ("step back / zoom out"), and the
    state is ``'adjust'`` whatever the score.
 """
@@ -250,6 +251,14 @@ def _at_least_a_dead_zone(target: CropWindow, W: float, H: float, cfg) -> CropWi
     w = W / math.exp(g * lz)
     h = w * target.h / target.w
     return CropWindow(W / 2.0 + g * dx * W - w / 2.0, H / 2.0 + g * dy * H - h / 2.0, w, h)
+
+
+def _cut_by_the_frame(o, W: float, H: float, touch: float) -> bool:
+    """An object the frame cuts, that stepping back would show whole: it touches a side
+    but does not run from one side to the opposite one (a band of ground or sky)."""
+    x0, y0, x1, y1 = o.bbox
+    left, top, right, bottom = x0 <= touch, y0 <= touch, x1 >= W - touch, y1 >= H - touch
+    return (left or top or right or bottom) and not (left and right) and not (top and bottom)
 
 
 def _asked_moves(h: CameraHint, cfg) -> dict[str, float]:
@@ -483,9 +492,7 @@ class Coach:
         cy = float(np.clip(v[1] * W, by0 + R * w / 2, by1 - R * w / 2))
         target = CropWindow(cx - w / 2, cy - R * w / 2, w, R * w)
         touch = cfg.edge_touch * W
-        cut = w_hi > W * (1 + 1e-9) and any(
-            o.bbox[0] <= touch or o.bbox[1] <= touch or o.bbox[2] >= W - touch or o.bbox[3] >= H - touch
-            for o in elements.objects)
+        cut = w_hi >= W * scfg.zoom_deadzone and any(_cut_by_the_frame(o, W, H, touch) for o in elements.objects)
         if cut and target.w < cfg.step_back * W:
             w = min(cfg.step_back * W, w_hi)
             target = CropWindow(cx - w / 2, cy - R * w / 2, w, R * w)
