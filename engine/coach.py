@@ -9,24 +9,30 @@ frame"), so that a camera that follows it comes to rest:
    operator (§5, exact) finds the best window of the frame's aspect there, no narrower
    than ``1 / max_zoom`` of the frame and keeping every object ``keep_margin`` clear of
    its edges. The current frame is one of those windows, so the target's energy
-   ``E_T <= E_0``, the frame's own. The target is then kept (hysteresis between
-   near-equal framings) and glided (One-Euro) in scene-locked coordinates by
-   :class:`engine.motion.Framing`.
+   ``E_T <= E_0``, the frame's own. A target on a side of the virtual frame is searched
+   again around itself (``searches``), so that it is the best window of its own
+   neighbourhood: a camera brought there hears "good". The target is then kept
+   (hysteresis between near-equal framings) and glided (One-Euro) in scene-locked
+   coordinates by :class:`engine.motion.Framing`.
 2. **The score** ``100·(E_T + ε) / (E_0 + ε)``: 100 at the target. ``ε`` (``energy_floor``
    times the frame's long side squared) keeps a frame that is already nearly perfect
-   from being judged on noise: with the default 2e-4, a frame whose only fault is an
-   object 4.5% of the frame off its power point (E_ob = ω_ob·d², ω_ob = 0.1) scores 50.
+   from being judged on noise: with the default 2e-3, a frame whose only fault is an
+   object 14% of the long side off its power point (E_ob = ω_ob·d², ω_ob = 0.1) scores
+   50. ``E_0`` is the least over the frame and the pans inside the dead zone; both
+   energies doubt the detected areas (``area_doubt``).
 3. **The state.**
    - ``'no subject'``: no object. Quiet: no move, no advice (the level is still measured).
-   - ``'good'``: the score is at least ``good_enter`` (and stays good while it is at
-     least ``good_leave``: hysteresis, so it does not flicker), or the move to the target
-     is inside the dead zones, i.e. there is nothing a person could follow.
+   - ``'good'``: the score is at least ``good_enter``, and it stays good while it is at
+     least ``good_leave`` (hysteresis, so it does not flicker).
    - ``'adjust'``: otherwise; the hint is the move that brings the target to the frame.
+     It always asks something: a move inside the dead zones is made just large enough
+     to be asked.
 4. **Step back.** An object within ``edge_touch`` of a side of the frame (and not
    running from one side to the opposite one) may be cut by it: its outline there is not
-   seen. The target is then widened to at least
-   ``step_back`` times the frame about its own centre ("step back / zoom out"), and the
-   state is ``'adjust'`` whatever the score.
+   seen. The target is then widened to at least ``step_back`` times the frame about its
+   own centre ("step back / zoom out"), and the state is ``'adjust'`` whatever the score.
+5. **Limits.** A direction the camera does not follow becomes a scene-locked limit of
+   the target (:meth:`Coach.move`).
 """
 
 from __future__ import annotations

@@ -191,7 +191,10 @@ def shift_elements(el: Elements, d: np.ndarray) -> Elements:
 
 def translate_elements(el: Elements, d, size_wh: tuple[float, float]) -> Elements:
     """The elements moved by ``d`` into a frame of ``size_wh`` that holds them all (no
-    clipping, moments kept exactly): e.g. the frame inside a larger virtual one."""
+    clipping, moments kept exactly): e.g. the frame inside a larger virtual one.
+
+    For scoring (E_cr reads centroids, areas and boxes): a mask's origin moves by ``d``
+    too and may then be fractional, which the JSON form of a mask does not allow."""
     d = np.asarray(d, dtype=np.float64)
     dx, dy = float(d[0]), float(d[1])
     objects = []

@@ -200,7 +200,10 @@ def test_following_the_hints_converges_to_a_better_framing(engine_runs):
     assert not failed, "; ".join(failed)
 
 
-@pytest.mark.xfail(strict=True, reason="issue 9: the hints have no fixed point yet")
+@pytest.mark.xfail(strict=True, reason="issue 9, open: on pictures a target chosen from afar is not the "
+                                       "target seen up close (the detector outlines a subject differently at "
+                                       "another zoom, issue 11): 80-88% of 100 scenes, 3 of these 6 fail; with "
+                                       "exact elements it holds (tests/test_coach.py)")
 def test_a_camera_at_the_target_hears_good_within_5_frames(engine_runs):
     _, s = engine_runs
     assert s["target_checks"] == SCENES, "the hint has no state and target"
