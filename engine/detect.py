@@ -51,6 +51,10 @@ class DetectConfig:
     min_object_area : float
         Objects under this fraction of the frame are dropped.
     enclosed_grow : bool
+        Off by default; the viewfinder (``StreamEngine`` in ``'hints'`` mode) turns it on.
+        On real photographs it makes objects that together span the frame, and while the
+        crop must hold every object that gives full-frame crops (12 of the 24 shared
+        photographs instead of 7), until the crop may leave objects out (issue 11).
         A segment *enclosed* by others (the frame's sides hold at most
         ``enclosed_side`` of its outline, and when they hold any, its outline's mean
         saliency relative to the map's peak reaches ``enclosed_cut_outline``), not
@@ -79,7 +83,7 @@ class DetectConfig:
     seed_fraction: float = 0.1
     grow_fraction: float = 0.3
     min_object_area: float = 0.003
-    enclosed_grow: bool = True
+    enclosed_grow: bool = False
     enclosed_max_area: float = 0.5
     enclosed_side: float = 0.3
     enclosed_cut_outline: float = 0.25

@@ -502,7 +502,9 @@ class StreamEngine:
             raise ValueError(f"saliency must be a callable or a backend name, got {type(saliency).__name__}")
         self._own_faces = detector is None
         if detector is None:
-            detector = ElementDetector(saliency, DetectConfig(faces=False))
+            # the viewfinder groups a plain subject's inside with its outline, at any zoom
+            detector = ElementDetector(saliency, DetectConfig(faces=False,
+                                                              enclosed_grow=self.config.mode == "hints"))
         elif not hasattr(detector, "detect"):
             raise ValueError(f"detector must have a detect(frame) method, got {type(detector).__name__}")
         self.detector = detector

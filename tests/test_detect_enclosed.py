@@ -39,7 +39,7 @@ def saliency():
 
 @pytest.fixture(scope="module")
 def detector(saliency):
-    return ElementDetector(saliency, DetectConfig(faces=False))
+    return ElementDetector(saliency, DetectConfig(faces=False, enclosed_grow=True))
 
 
 @pytest.fixture(scope="module")
