@@ -22,7 +22,6 @@ own timings of the same rounds.
 from __future__ import annotations
 
 import collections
-import math
 from pathlib import Path
 
 import cv2
@@ -31,6 +30,7 @@ import pytest
 
 from engine.saliency import GBVS, make_saliency
 from engine.stream import StreamConfig, StreamEngine
+from engine.synthetic import camera_clip
 
 cv2.setNumThreads(1)
 
@@ -38,18 +38,8 @@ PHOTO = Path(__file__).resolve().parents[1] / "sample_frames" / "astronaut.png"
 
 
 def _clip(n=90, frame_wh=(640, 480), jitter=1.5, seed=2376609660):
-    photo = cv2.imread(str(PHOTO))
-    rng = np.random.RandomState(seed)
-    W, H = frame_wh
-    start, end = (20.0, 60.0, 360.0), (150.0, 120.0, 300.0)
-    frames = []
-    for t in range(n):
-        a = 0.5 - 0.5 * math.cos(math.pi * t / (n - 1))
-        x, y, w = (s + a * (e - s) for s, e in zip(start, end))
-        k = w / W
-        M = np.float64([[k, 0, x + rng.normal(0, jitter) * k], [0, k, y + rng.normal(0, jitter) * k]])
-        frames.append(cv2.warpAffine(photo, M, (W, H), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
-                                     borderMode=cv2.BORDER_REFLECT))
+    frames, _ = camera_clip(cv2.imread(str(PHOTO)), (20.0, 60.0, 360.0), (150.0, 120.0, 300.0), n=n,
+                            frame_wh=frame_wh, jitter=jitter, seed=seed)
     return frames + frames[::-1]  # back and forth: no jump when the loop restarts
 
 

@@ -8,7 +8,7 @@ import numpy as np
 
 from .elements import Elements, FeatureLine, SalientObject
 
-__all__ = ["random_elements", "jitter_elements", "FRAME_SIZES"]
+__all__ = ["random_elements", "jitter_elements", "camera_clip", "FRAME_SIZES"]
 
 #: Landscape, portrait and square frames.
 FRAME_SIZES = ((640, 480), (800, 450), (480, 640), (450, 800), (500, 500))
@@ -248,3 +248,33 @@ def png_declaring(width: int, height: int) -> bytes:
     ihdr = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)  # 8-bit RGB
     return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", zlib.compress(b"\0" * 1000))
             + chunk(b"IEND", b""))
+
+
+def camera_clip(photo: np.ndarray, start, end, *, n: int = 120, frame_wh: tuple[int, int] = (640, 480),
+                jitter: float = 1.5, seed: int = 2376609660) -> tuple[list[np.ndarray], list[tuple]]:
+    """A hand-held clip: frames cut from ``photo`` by a camera going from ``start`` to
+    ``end`` (``(x, y, w)`` of its window in photo pixels, eased in and out), with Gaussian
+    hand-shake of ``jitter`` frame pixels. Returns the frames and the true windows.
+
+    Examples
+    --------
+    >>> frames, windows = camera_clip(np.zeros((300, 400, 3), np.uint8), (0, 0, 200), (50, 20, 100), n=3)
+    >>> len(frames), frames[0].shape, windows[0][2], windows[-1][2]
+    (3, (480, 640, 3), 200.0, 100.0)
+    """
+    import cv2
+
+    rng = np.random.RandomState(seed)
+    W, H = frame_wh
+    frames, windows = [], []
+    for t in range(n):
+        a = 0.5 - 0.5 * math.cos(math.pi * t / max(1, n - 1))
+        x, y, w = (float(s + a * (e - s)) for s, e in zip(start, end))
+        k = w / W
+        x += rng.normal(0, jitter) * k
+        y += rng.normal(0, jitter) * k
+        M = np.float64([[k, 0, x], [0, k, y]])
+        frames.append(cv2.warpAffine(photo, M, (W, H), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                                     borderMode=cv2.BORDER_REFLECT))
+        windows.append((x, y, w))
+    return frames, windows

@@ -17,6 +17,7 @@ import pytest
 
 from engine import CropConfig, CropWindow, Elements, FeatureLine, SalientObject
 from engine.crop import crop_energy
+from engine.synthetic import camera_clip
 from engine.motion import Framing, Motion, estimate_similarity, shift_elements, translate_elements
 from engine.stream import SmoothingConfig, StreamEngine
 from engine.types import CropResult
@@ -396,33 +397,13 @@ def test_shift_elements_clips_and_drops():
 FRAME_WH = (640, 480)
 
 
-def _camera_clip(photo, start, end, *, n, jitter=1.5, seed=SEED):
-    """Frames cut from ``photo`` by a camera going from ``start`` to ``end`` (``(x, y, w)``
-    of its window in photo pixels, eased in and out) with Gaussian hand-shake of
-    ``jitter`` frame pixels: the clip of tests/test_stream.py. Returns frames, windows."""
-    rng = np.random.RandomState(seed)
-    W, H = FRAME_WH
-    frames, windows = [], []
-    for t in range(n):
-        a = 0.5 - 0.5 * math.cos(math.pi * t / max(1, n - 1))
-        x, y, w = (s + a * (e - s) for s, e in zip(start, end))
-        k = w / W
-        x += rng.normal(0, jitter) * k
-        y += rng.normal(0, jitter) * k
-        M = np.float64([[k, 0, x], [0, k, y]])
-        frames.append(cv2.warpAffine(photo, M, (W, H), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
-                                     borderMode=cv2.BORDER_REFLECT))
-        windows.append((x, y, w))
-    return frames, windows
-
-
 @pytest.mark.parametrize("photo, start, end", [
     ("astronaut", (40, 60, 400), (140, 110, 240)),  # zoom in (and pan)
     ("rocket", (200, 120, 240), (20, 10, 400)),  # zoom out (and pan)
 ])
 def test_stream_measures_the_clip_zoom(photo, start, end):
     n = 30
-    frames, windows = _camera_clip(_photo(photo), start, end, n=n)
+    frames, windows = camera_clip(_photo(photo), start, end, n=n)
     engine = StreamEngine()
     results = [engine.update(f) for f in frames]
     W, H = FRAME_WH

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from engine import CropConfig, CropSolver, CropWindow, Elements, FeatureLine, SalientObject
+from engine.synthetic import camera_clip
 from engine.stream import CameraHint, SmoothingConfig, StreamConfig, StreamEngine, camera_hint
 
 SAMPLES = Path(__file__).resolve().parents[1] / "sample_frames"
@@ -27,26 +28,6 @@ def _photo(name: str) -> np.ndarray:
     img = cv2.imread(str(SAMPLES / f"{name}.png"))
     assert img is not None, name
     return img
-
-
-def camera_clip(photo, start, end, *, n=120, jitter=1.5, seed=2376609660):
-    """Frames cut from ``photo`` by a camera going from ``start`` to ``end`` (``(x, y, w)``
-    of its window in photo pixels, eased in and out), with Gaussian hand-shake of
-    ``jitter`` frame pixels; returns the frames and the true windows."""
-    rng = np.random.RandomState(seed)
-    W, H = FRAME_WH
-    frames, windows = [], []
-    for t in range(n):
-        a = 0.5 - 0.5 * math.cos(math.pi * t / max(1, n - 1))
-        x, y, w = (s + a * (e - s) for s, e in zip(start, end))
-        k = w / W
-        x += rng.normal(0, jitter) * k
-        y += rng.normal(0, jitter) * k
-        M = np.float64([[k, 0, x], [0, k, y]])
-        frames.append(cv2.warpAffine(photo, M, (W, H), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
-                                     borderMode=cv2.BORDER_REFLECT))
-        windows.append((x, y, w))
-    return frames, windows
 
 
 CLIPS = {
