@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-__all__ = ["as_bgr8"]
+__all__ = ["as_bgr8", "check_int", "check_number"]
 
 
 def as_bgr8(frame, *, name: str = "frame") -> np.ndarray:
@@ -46,3 +48,20 @@ def as_bgr8(frame, *, name: str = "frame") -> np.ndarray:
     elif a.shape[2] == 4:
         a = a[..., :3]
     return np.ascontiguousarray(a)
+
+
+def check_number(obj, name: str, lo: float, hi: float, *, lo_open: bool = False) -> None:
+    """Raise ValueError unless ``obj.name`` is a finite number in ``[lo, hi]`` (``(lo, hi]``
+    with ``lo_open``): the configs' field check."""
+    v = getattr(obj, name)
+    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not math.isfinite(v):
+        raise ValueError(f"{name} must be a number, got {v!r}")
+    if v < lo or v > hi or (lo_open and v == lo):
+        raise ValueError(f"{name} must lie in {'(' if lo_open else '['}{lo}, {hi}], got {v}")
+
+
+def check_int(obj, name: str, lo: int) -> None:
+    """Raise ValueError unless ``obj.name`` is an int (not a bool) of at least ``lo``."""
+    v = getattr(obj, name)
+    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
+        raise ValueError(f"{name} must be an int >= {lo}, got {v!r}")

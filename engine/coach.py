@@ -42,6 +42,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from ._validate import check_int, check_number
 from .crop import CropConfig, CropSolver, crop_energies
 from .elements import Elements, LineKind
 from .motion import Framing, Motion, translate_elements
@@ -113,26 +114,19 @@ class CoachConfig:
     unblock_move: float = 0.03
 
     def __post_init__(self) -> None:
-        def number(name, lo, hi):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not lo <= v <= hi:
-                raise ValueError(f"{name} must be a number in [{lo}, {hi}], got {v!r}")
-
-        number("reach", 0.0, 2.0)
-        number("max_zoom", 1.0, 10.0)
-        number("keep_margin", 0.0, 0.2)
-        number("area_doubt", 0.0, 0.5)
-        number("good_enter", 0.0, 100.0)
-        number("good_leave", 0.0, 100.0)
-        number("energy_floor", 0.0, 1.0)
-        number("edge_touch", 0.0, 0.2)
-        number("step_back", 1.0, 1.0 + 2.0 * self.reach)
-        number("block_share", 0.0, 1.0)
-        number("unblock_move", 0.0, 1.0)
-        if isinstance(self.searches, bool) or not isinstance(self.searches, int) or self.searches < 1:
-            raise ValueError(f"searches must be an int >= 1, got {self.searches!r}")
-        if isinstance(self.block_frames, bool) or not isinstance(self.block_frames, int) or self.block_frames < 1:
-            raise ValueError(f"block_frames must be an int >= 1, got {self.block_frames!r}")
+        check_number(self, "reach", 0.0, 2.0)
+        check_number(self, "max_zoom", 1.0, 10.0)
+        check_number(self, "keep_margin", 0.0, 0.2)
+        check_number(self, "area_doubt", 0.0, 0.5)
+        check_number(self, "good_enter", 0.0, 100.0)
+        check_number(self, "good_leave", 0.0, 100.0)
+        check_number(self, "energy_floor", 0.0, 1.0)
+        check_number(self, "edge_touch", 0.0, 0.2)
+        check_number(self, "step_back", 1.0, 1.0 + 2.0 * self.reach)
+        check_number(self, "block_share", 0.0, 1.0)
+        check_number(self, "unblock_move", 0.0, 1.0)
+        check_int(self, "searches", 1)
+        check_int(self, "block_frames", 1)
         if self.good_leave > self.good_enter:
             raise ValueError(f"good_leave ({self.good_leave}) must not exceed good_enter ({self.good_enter})")
 

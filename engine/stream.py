@@ -48,7 +48,7 @@ from dataclasses import dataclass, field, replace
 import cv2
 import numpy as np
 
-from ._validate import as_bgr8
+from ._validate import as_bgr8, check_int, check_number
 from .coach import CameraHint, Coach, CoachConfig, camera_hint
 from .crop import CropConfig, CropSolver
 from .detect import DetectConfig, ElementDetector, resize_long, detect_faces
@@ -216,33 +216,24 @@ class StreamConfig:
         if self.smoothing is not None and not isinstance(self.smoothing, SmoothingConfig):
             raise ValueError(f"smoothing must be a SmoothingConfig or None, got {type(self.smoothing).__name__}")
 
-        def number(name, lo, hi, lo_open=False):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise ValueError(f"{name} must be a number, got {v!r}")
-            if v < lo or v > hi or (lo_open and v == lo):
-                raise ValueError(f"{name} must lie in {'(' if lo_open else '['}{lo}, {hi}], got {v}")
-
-        number("hysteresis", 0.0, 0.99)
-        number("match_iou", 0.0, 1.0, lo_open=True)
-        number("scene_cut", 0.0, 1.0, lo_open=True)
-        number("fov_deg", 0.0, 179.0, lo_open=True)
-        number("saliency_reuse", 0.0, 255.0)
-        number("detect_reuse", 0.0, 255.0)
-        number("warp_reuse", 0.0, 1.0)
-        number("pan_deadzone", 0.0, 1.0)
-        number("zoom_deadzone", 1.0, 1e3)
-        number("tilt_min_deg", 0.0, 90.0)
-        number("horizon_weight", 0.0, 1e3)
+        check_number(self, "hysteresis", 0.0, 0.99)
+        check_number(self, "match_iou", 0.0, 1.0, lo_open=True)
+        check_number(self, "scene_cut", 0.0, 1.0, lo_open=True)
+        check_number(self, "fov_deg", 0.0, 179.0, lo_open=True)
+        check_number(self, "saliency_reuse", 0.0, 255.0)
+        check_number(self, "detect_reuse", 0.0, 255.0)
+        check_number(self, "warp_reuse", 0.0, 1.0)
+        check_number(self, "pan_deadzone", 0.0, 1.0)
+        check_number(self, "zoom_deadzone", 1.0, 1e3)
+        check_number(self, "tilt_min_deg", 0.0, 90.0)
+        check_number(self, "horizon_weight", 0.0, 1e3)
         for name, lo in (("face_every", 0), ("saliency_every", 1), ("detect_every", 1),
                         ("track_confirm", 1), ("track_hold", 0), ("track_memory", 0)):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
-                raise ValueError(f"{name} must be an int >= {lo}, got {v!r}")
+            check_int(self, name, lo)
         if self.width_scale is not None and self.out_size_wh is not None:
             raise ValueError("give width_scale or out_size_wh, not both")
         if self.width_scale is not None:
-            number("width_scale", 0.0, 100.0, lo_open=True)
+            check_number(self, "width_scale", 0.0, 100.0, lo_open=True)
         if self.out_size_wh is not None:
             s = self.out_size_wh
             if len(s) != 2 or not all(isinstance(v, (int, np.integer)) and v >= 1 for v in s):
