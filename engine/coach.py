@@ -325,7 +325,7 @@ class Coach:
         self._asked: dict[str, float] = {}  # last hint's move per direction
         self._follow = {d: [0, 0.0, 0.0] for d in _DIRECTIONS}  # frames asked, amount asked, amount moved
 
-    def move(self, motion: Motion, W: float, H: float | None = None) -> None:
+    def move(self, motion: Motion, W: float, H: float) -> None:
         """Carry the kept target and the limits with the camera, and note how the camera
         followed the last hint.
 
@@ -336,7 +336,6 @@ class Coach:
         until the camera is seen moving that way again.
         """
         self.framing.move(motion, W)
-        H = W * 0.75 if H is None else H
         d = motion.displacement((W / 2.0, H / 2.0))
         moved = {"left": d[0] / W, "right": -d[0] / W, "up": d[1] / H, "down": -d[1] / H,
                  "in": math.log(max(motion.scale, 1e-9)), "out": -math.log(max(motion.scale, 1e-9))}
@@ -389,17 +388,23 @@ class Coach:
         w_lo = min(w_hi, max(W / self.config.max_zoom, lim.get("in", 0.0)))
         return x0, y0, x1, y1, w_lo, max(w_hi, w_lo)
 
-    def _near_frame(self, W: float, H: float, mx: float, my: float) -> np.ndarray:
-        """The frame and the frames a pan dead zone away from it (``±pan_deadzone``), in
-        the virtual frame: pans nobody is asked for. (Not zooms: E_sz jumps where an
-        object's area fraction passes from one size peak to the next, and a frame just on
-        the wrong side of such a jump is worse, however small the zoom that fixes it.)"""
-        c = self.stream
-        out = []
+    def _near_frame(self, elements: Elements) -> np.ndarray:
+        """The frame and the frames a pan dead zone away from it (``±pan_deadzone``) that
+        hold every object, ``(n, 4)`` in frame pixels, the frame first: pans nobody is
+        asked for. (Not zooms: E_sz jumps where an object's area fraction passes from
+        one size peak to the next, and a frame just on the wrong side of such a jump is
+        worse, however small the zoom that fixes it.)"""
+        W, H, dz = elements.width, elements.height, self.stream.pan_deadzone
+        boxes = np.array([o.bbox for o in elements.objects])
+        x0, y0 = boxes[:, :2].min(0)
+        x1, y1 = boxes[:, 2:].max(0)
+        near = [(0.0, 0.0, W, H)]
         for fy in (-1.0, 0.0, 1.0):
             for fx in (-1.0, 0.0, 1.0):
-                out.append((mx + fx * c.pan_deadzone * W, my + fy * c.pan_deadzone * H, W, H))
-        return np.array(out)
+                x, y = fx * dz * W, fy * dz * H
+                if (fx or fy) and x <= x0 and y <= y0 and x + W >= x1 and y + H >= y1:
+                    near.append((x, y, W, H))
+        return np.array(near)
 
     def _search(self, elements: Elements, bounds) -> tuple[CropResult, Elements, CropConfig, tuple[float, float]]:
         """E_cr's optimum over the windows of the frame's aspect within ``bounds``
@@ -427,16 +432,7 @@ class Coach:
         W, H = elements.width, elements.height
         bounds = self._bounds(W, H)
         raw, virtual, crop_cfg, (left, top) = self._search(elements, bounds)
-        # the frame's energy, in the first virtual frame (which holds the frame's pans)
-        near = self._near_frame(W, H, left, top)
-        boxes = np.array([o.bbox for o in virtual.objects])
-        x0, y0 = boxes[:, :2].min(0)
-        x1, y1 = boxes[:, 2:].max(0)
-        Wv, Hv = virtual.width, virtual.height
-        holds = ((near[:, 0] >= 0) & (near[:, 1] >= 0) & (near[:, 0] + W <= Wv) & (near[:, 1] + H <= Hv)
-                 & (near[:, 0] <= x0) & (near[:, 1] <= y0) & (near[:, 0] + W >= x1) & (near[:, 1] + H >= y1))
-        holds[len(near) // 2] = True  # the frame itself
-        near = near[holds] - [left, top, 0.0, 0.0]  # frame pixels
+        near = self._near_frame(elements)
         for _ in range(cfg.searches - 1):
             t = raw.window
             bx0, by0, bx1, by1, w_lo, w_hi = bounds
