@@ -59,6 +59,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from .distortion import Distortion, distortion
 from .elements import Elements, FeatureLine, LineKind, SalientObject
 from .mesh import Mesh, MeshConfig, build_mesh, locate, mesh_edges, triangle_areas
 from .types import CropWindow
@@ -192,6 +193,18 @@ class WarpResult:
     stats: dict = field(default_factory=dict)
     ok: bool = True
     reason: str | None = None
+    #: Why the output is the crop alone (the uniform scaling of I_S), or None when warped.
+    fallback: str | None = None
+
+    @property
+    def distortion(self) -> Distortion:
+        """The warp's distortion, measured from its mesh (see :mod:`engine.distortion`)."""
+        d = self.__dict__.get("_distortion")
+        if d is None:
+            sx, sy = self.size_wh[0] / self.source_size_wh[0], self.size_wh[1] / self.source_size_wh[1]
+            d = distortion(self.source_vertices, self.target_vertices, self.triangles, (sx, sy))
+            object.__setattr__(self, "_distortion", d)
+        return d
 
     def mesh_dict(self) -> dict:
         return {"source_vertices": self.source_vertices.tolist(), "target_vertices": self.target_vertices.tolist(),
@@ -201,6 +214,9 @@ class WarpResult:
         out = {"width": self.size_wh[0], "height": self.size_wh[1], "energy_before": self.energy_before,
                "energy": self.energy, "foldovers": self.foldovers, "repairs": list(self.repairs),
                "beta": self.beta, "vertices": len(self.source_vertices), "triangles": len(self.triangles)}
+        d = self.distortion
+        out.update(max_anisotropy=d.to_dict()["max_anisotropy"], stretched_share=d.stretched_share,
+                   min_scale=d.min_scale, max_scale=d.to_dict()["max_scale"], fallback=self.fallback)
         if not self.ok:
             out["ok"], out["reason"] = False, self.reason
         if with_mesh:
@@ -451,7 +467,7 @@ class WarpSolver:
                           np.array([[0, 1, 2], [0, 2, 3]], dtype=np.int32), math.nan, math.nan, 0, (),
                           math.sqrt(W_U / W_S * H_U / H_S), np.full(2, -1, dtype=np.int64),
                           [np.zeros((0, 2), dtype=np.int64) for _ in el.lines], dict(self.stats), ok=False,
-                          reason=reason)
+                          reason=reason, fallback=reason)
 
     def _update(self, elements_s: Elements, out_wh: tuple[int, int], gray, saliency, mesh, warm) -> WarpResult:
         cfg = self.config
