@@ -1,0 +1,178 @@
+"""The measurements of tools/eval_warp.py on cases whose answers are known exactly."""
+
+import sys
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from engine.distortion import distortion
+from engine.elements import Elements, FeatureLine, SalientObject
+from engine.types import CropWindow
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "tools"))
+import eval_warp as ev  # noqa: E402
+
+
+def _fan_mesh(W, H, centre_to):
+    """Four corners and the centre, four triangles; the centre vertex goes to ``centre_to``."""
+    S = np.array([[0, 0], [W, 0], [W, H], [0, H], [W / 2, H / 2]], float)
+    U = S.copy()
+    U[4] = centre_to
+    T = np.array([[0, 1, 4], [1, 2, 4], [2, 3, 4], [3, 0, 4]])
+    return SimpleNamespace(source_vertices=S, target_vertices=U, triangles=T)
+
+
+@pytest.mark.parametrize("point, expected", [
+    ((100, 50), 0.0),                        # on a power point
+    ((200, 100), 0.0),
+    ((150, 75), np.hypot(1 / 6, 1 / 6)),     # the centre
+    ((0, 0), np.hypot(1 / 3, 1 / 3)),        # a corner
+    ((100, 0), 1 / 3),                       # straight above a power point
+])
+def test_power_distance_in_frame_fractions(point, expected):
+    assert ev.power_distance(point, (300, 150)) == pytest.approx(expected, abs=1e-12)
+
+
+def test_to_source_maps_the_window_onto_i_s():
+    win = CropWindow(100, 50, 200, 100)
+    assert ev.to_source((100, 50), win, (400, 200)).tolist() == [0, 0]
+    assert ev.to_source((300, 150), win, (400, 200)).tolist() == [400, 200]
+    assert ev.to_source((200, 100), win, (400, 200)).tolist() == [200, 100]
+
+
+def test_through_mesh_is_exact_for_an_affine_map():
+    rng = np.random.RandomState(2376609660)
+    xs, ys = np.meshgrid(np.linspace(0, 64, 5), np.linspace(0, 48, 4))
+    S = np.stack([xs.ravel(), ys.ravel()], 1)
+    T = []
+    for r in range(3):
+        for c in range(4):
+            i = r * 5 + c
+            T += [[i, i + 1, i + 6], [i, i + 6, i + 5]]
+    A, b = np.array([[1.5, 0.2], [-0.1, 0.8]]), np.array([3.0, -2.0])
+    pts = rng.uniform([0, 0], [64, 48], (50, 2))
+    got = ev.through_mesh(pts, S, S @ A.T + b, np.array(T))
+    np.testing.assert_allclose(got, pts @ A.T + b, atol=1e-9)
+
+
+def test_most_salient_is_the_largest_saliency_times_area():
+    small_bright = SalientObject.from_bbox((0, 0, 10, 10), 1.0)       # 100
+    large_dim = SalientObject.from_bbox((20, 20, 40, 40), 0.3)        # 120
+    el = Elements(64, 48, objects=(small_bright, large_dim))
+    assert ev.most_salient(el) is large_dim
+    assert ev.most_salient(Elements(64, 48)) is None
+
+
+def test_composition_through_a_mesh_that_moves_the_centre_onto_a_power_point():
+    W, H = 600, 300
+    obj = SalientObject.from_bbox((280, 130, 320, 170))              # centred
+    win = CropWindow(0, 0, W, H)                                      # the crop does nothing
+    warp = _fan_mesh(W, H, (W / 3, H / 3))
+    c = ev.composition(obj, win, (W, H), (W, H), (W, H), warp)
+    assert c["d_in"] == pytest.approx(np.hypot(1 / 6, 1 / 6))
+    assert c["ratio_crop"] == pytest.approx(1.0)
+    assert c["ratio"] == pytest.approx(0.0, abs=1e-12)
+    assert c["centroid_out"] == pytest.approx([W / 3, H / 3])
+    assert c["in_crop"]
+
+
+def test_composition_through_the_crop_window_and_a_retarget():
+    # input 600x300; the window's centre is the object; I_S 600x300; output 300x300 uniform
+    obj = SalientObject.from_bbox((190, 90, 210, 110))               # centroid (200, 100): on a power point
+    win = CropWindow(100, 50, 200, 100)                               # (200, 100) is its centre
+    S = np.array([[0, 0], [600, 0], [600, 300], [0, 300]], float)
+    warp = SimpleNamespace(source_vertices=S, target_vertices=S * [0.5, 1.0],
+                           triangles=np.array([[0, 1, 2], [0, 2, 3]]))
+    c = ev.composition(obj, win, (600, 300), (600, 300), (300, 300), warp)
+    assert c["d_in"] == pytest.approx(0.0)
+    assert c["ratio"] is None and c["ratio_crop"] is None            # already on a power point: skipped
+    assert c["centroid_s"] == pytest.approx([300, 150])
+    assert c["centroid_out"] == pytest.approx([150, 150])
+    assert c["d_crop"] == pytest.approx(np.hypot(1 / 6, 1 / 6))
+    assert c["d_out"] == pytest.approx(np.hypot(1 / 6, 1 / 6))
+
+
+def test_composition_without_a_warp_is_the_crop_alone():
+    obj = SalientObject.from_bbox((20, 20, 40, 40))
+    c = ev.composition(obj, CropWindow(10, 5, 100, 60), (200, 100), (200, 120), (160, 120), None)
+    assert c["ratio"] == c["ratio_crop"] and c["d_out"] == c["d_crop"]
+    assert not ev.composition(SalientObject.from_bbox((0, 0, 8, 4)), CropWindow(10, 5, 100, 60), (200, 100),
+                              (200, 120), (160, 120))["in_crop"]
+
+
+@pytest.mark.parametrize("k, scale, expected", [
+    (2.0, (1.0, 1.0), 2.0),     # stretched 2x along x
+    (2.0, (2.0, 1.0), 1.0),     # ... by the retarget scale only
+    (1.0, (1.0, 1.0), 1.0),
+])
+def test_triangle_anisotropy_agrees_with_engine_distortion(k, scale, expected):
+    S = np.array([[0, 0], [10, 0], [10, 10], [0, 10]], float)
+    T = np.array([[0, 1, 2], [0, 2, 3]])
+    a = ev.triangle_anisotropy(S, S * [k, 1.0], T, scale)
+    np.testing.assert_allclose(a, expected)
+    assert a.max() == pytest.approx(distortion(S, S * [k, 1.0], T, scale).max_anisotropy)
+
+
+def test_change_ratio():
+    rng = np.random.RandomState(2376609660)
+    a = rng.randint(0, 200, (48, 64, 3)).astype(np.uint8)
+    b = np.clip(a.astype(int) + rng.randint(-20, 20, a.shape), 0, 255).astype(np.uint8)
+    assert ev.change_ratio(a, b, a, b) == (pytest.approx(1.0), False)      # output = input
+    assert ev.change_ratio(a, b, a, a) == (0.0, False)                     # frozen output
+    assert ev.change_ratio(a, a, a, b) == (None, False)                    # the input did not move
+    grey = np.full((48, 64), 100, np.uint8)
+    r, resized = ev.change_ratio(a, b, np.full((40, 60), 100, np.uint8), grey)   # size changed, same picture
+    assert resized and r == 0.0
+
+
+def test_percentiles_ignore_missing_values():
+    p = ev.percentiles([None, 1.0, 2.0, 3.0, float("nan")])
+    assert p == {"n": 3, "p50": 2.0, "p95": pytest.approx(2.9), "max": 3.0}
+    assert ev.percentiles([])["p95"] is None
+
+
+def test_scale_elements_scales_every_shape():
+    el = Elements(200, 100, objects=(SalientObject.from_bbox((20, 10, 60, 50), 0.5),
+                                     SalientObject.from_polygon([(100, 10), (180, 10), (100, 90)])),
+                  lines=(FeatureLine.from_points((0, 50), (200, 60)),), min_scale=0.5)
+    half = ev.scale_elements(el, 0.5, (100, 50))
+    assert half.size_wh == (100, 50) and half.min_scale == 0.5
+    assert half.objects[0].bbox == (10, 5, 30, 25) and half.objects[0].saliency == 0.5
+    assert half.objects[1].centroid == pytest.approx(np.multiply(el.objects[1].centroid, 0.5))
+    assert half.lines[0].p1 == (100, 30)
+
+
+def test_downscale_never_enlarges():
+    img, k = ev.downscale(np.zeros((300, 400, 3), np.uint8))
+    assert k == 1.0 and img.shape == (300, 400, 3)
+    img, k = ev.downscale(np.zeros((800, 1280, 3), np.uint8))
+    assert img.shape == (400, 640, 3) and k == 0.5
+
+
+@pytest.mark.parametrize("k", range(6))
+def test_clip_pans_stay_inside_the_photo(k):
+    for PW, PH in ((1280, 800), (751, 563), (512, 512)):
+        for x, y, w in ev.clip_pan((PW, PH), k, 2376609660):
+            assert x >= 0 and y >= 0 and x + w <= PW and y + 0.75 * w <= PH
+
+
+def test_warp_state_reads_a_string_or_a_dict():
+    assert ev._warp_state({"warp": "computed"}) == ("computed", None)
+    assert ev._warp_state({"warp": {"state": "warm", "fallback": "too stretched"}}) == ("warm", "too stretched")
+    assert ev._warp_state({}) == (None, None)
+
+
+def test_acceptance_flags():
+    good = {"recomposed": True, "distortion": {"max_anisotropy": 1.2, "stretched_share": 0.0, "foldovers": 0,
+                                               "min_scale": 0.9, "max_scale": 1.1},
+            "composition": {"ratio": 0.5, "ratio_crop": 0.8}}
+    bad = dict(good, distortion=dict(good["distortion"], max_anisotropy=1.4))
+    clip = {"frames_in": 3, "frames_written": 3, "frames": [{"change": 1.0}, {"change": 1.2}]}
+    assert all(ok for *_, ok in ev.acceptance([good, good], [clip]))
+    verdict = {what: ok for what, _, ok in ev.acceptance([good, bad], [dict(clip, frames_written=2)])}
+    assert not verdict["largest s1/s2 <= 1.3 on every photo"]
+    assert not verdict["every frame written"]
+    assert verdict["no fold-over"]
