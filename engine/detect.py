@@ -551,14 +551,16 @@ class ElementDetector:
                 cx, cy = (box[0] + box[2]) / 2, (box[1] + box[3]) / 2
                 my, mx = min(mh - 1, int(cy * mh / h)), min(mw - 1, int(cx * mw / w))
                 hit = [k for k, m in enumerate(obj_masks) if m[my, mx]]
+                box = np.clip(box, 0, [w, h, w, h]) * inv
+                # the face's own box goes along: the warp protects the head and shoulders
+                face = {"face": True, "face_box": [float(v) for v in box]}
                 if hit:  # the face is part of that object: it matters more
                     k = hit[0]
                     o = objects[k]
                     objects[k] = SalientObject.from_polygon(o.polygon, max(o.saliency, 0.95),
-                                                            extra={**o.extra, "face": True}, check_simple=False)
+                                                            extra={**o.extra, **face}, check_simple=False)
                 else:
-                    box = np.clip(box, 0, [w, h, w, h]) * inv
-                    objects.insert(0, SalientObject.from_bbox(box, 1.0, extra={"face": True}))
+                    objects.insert(0, SalientObject.from_bbox(box, 1.0, extra=face))
                     obj_masks.insert(0, np.zeros((mh, mw), bool))
             timings["faces"] = (time.perf_counter() - t0) * 1e3
 

@@ -111,8 +111,41 @@ def test_feature_lines_stay_straight(warps):
     assert max(m["line_dev"] for *_, m in warps) <= 1.0
 
 
-def test_object_triangles_keep_their_shape(warps):
-    assert max(m["aniso"] for *_, m in warps) <= 0.05
+def test_rigid_object_triangles_are_similarities(warps):
+    """Inside an object (not spanning the frame) every triangle's map is β·I: the same
+    scale along both axes, no shear, whatever the output's aspect (eq. 13)."""
+    from engine.distortion import triangle_jacobians
+
+    checked = 0
+    for _, _, _, r, _ in warps:
+        if r.fallback is not None or r.rigid is None or not r.rigid.any():
+            continue
+        J = triangle_jacobians(r.source_vertices, r.target_vertices, r.triangles[r.rigid])
+        assert np.abs(J - r.beta * np.eye(2)).max() < 1e-6 * max(1.0, r.beta)
+        checked += 1
+    assert checked >= 10
+
+
+def test_every_warp_stays_within_the_distortion_limits(warps):
+    """The bounds hold by construction: every deformable triangle within the limits, no
+    fold-over; keeping I_S's aspect, nothing at all is stretched beyond 1.2x."""
+    from engine.distortion import distortion
+    from engine.warp_system import limits
+
+    cfg = WarpConfig()
+    for _, el_s, size, r, _ in warps:
+        sx, sy = size[0] / el_s.width, size[1] / el_s.height
+        r_max, (lo, hi), _ = limits(cfg, (sx, sy))
+        free = ~r.rigid if r.rigid is not None else np.ones(len(r.triangles), bool)
+        d = distortion(r.source_vertices, r.target_vertices, r.triangles[free], (sx, sy))
+        assert d.foldovers == 0
+        # exact when the uniform scaling is feasible (the ratio test); retargeting, within
+        # the check's tolerance of OSQP's iterate
+        tol = 1e-6 if sx == sy else 0.02
+        assert d.max_anisotropy <= r_max + tol and lo - tol <= d.min_scale and d.max_scale <= hi + tol
+        if size == (el_s.width, el_s.height):
+            assert r.distortion.max_anisotropy <= cfg.max_anisotropy + 1e-6
+            assert r.distortion.stretched_share == 0.0
 
 
 def test_retargeting_gives_the_exact_size(warps):
@@ -120,21 +153,45 @@ def test_retargeting_gives_the_exact_size(warps):
         assert r.size_wh == size
 
 
-def test_objects_move_toward_their_power_points(warps):
-    """Measured through the mesh (the centroid's barycentric position in M_S carried to
-    M_U): in the median case the distance to the nearest power point is at most 40 % in
-    the output of what it was in the input frame."""
-    ratios = np.concatenate([m["ratios_in"] for *_, m in warps if m["ratios_in"]])
-    assert len(ratios) > 20
-    assert np.median(ratios) <= 0.4, np.median(ratios)
+def test_a_shown_warp_brings_the_elements_closer(warps):
+    """A warp is shown only if it removes at least ``min_gain`` of the composition energy
+    the crop leaves; else the result is the crop alone (the uniform scaling) and says why.
+    Measured independently through the mesh: the objects come closer to their power
+    points in the median case."""
+    shown = [(el_s, r, m) for _, el_s, _, r, m in warps if r.fallback is None]
+    kept = [r for _, _, _, r, _ in warps if r.fallback is not None]
+    assert len(shown) >= 10
+    for r in kept:
+        assert "crop is shown alone" in r.fallback and len(r.triangles) == 2
+        assert r.distortion.max_anisotropy == pytest.approx(1.0)
+    ratios = np.concatenate([m["ratios"] for *_, m in shown if m["ratios"]])
+    assert np.median(ratios) < 0.95, np.median(ratios)
 
 
 def test_the_solve_lowers_its_energy(warps):
-    """An unrepaired result is the minimiser: its energy is at most the unwarped one's."""
-    solved = [r for *_, r, _ in warps if not any("step" in x or "stiffer" in x for x in r.repairs)]
-    assert len(solved) > 10
+    """Keeping I_S's aspect the uniform scaling is feasible, so the bounded optimum's
+    energy (eq. 11) is at most the unwarped one's."""
+    solved = [r for _, el_s, size, r, _ in warps if r.fallback is None and size == (el_s.width, el_s.height)]
+    assert len(solved) >= 5
     for r in solved:
         assert r.energy <= r.energy_before * (1 + 1e-9)
+
+
+def test_the_bounded_optimum_is_near_a_tight_solve():
+    """OSQP stops at ``eps``: the composition it reaches is most of what a solve to 1e-7
+    reaches, with the same mesh, and the tight solve is within the limits too."""
+    from adapters.files import read_elements
+
+    el = read_elements(SAMPLES / "coffee.json")
+    win = CropSolver().update(el).window
+    el_s = elements_in_window(el, win, (int(el.width), int(round(el.width * win.h / win.w))))
+    size = (int(el_s.width), int(el_s.height))
+    loose = WarpSolver().update(el_s, size)
+    tight = WarpSolver(WarpConfig(eps=1e-7)).update(el_s, size)
+    assert loose.fallback is None and tight.fallback is None
+    e0 = loose.energy_before
+    assert (e0 - loose.energy) >= 0.8 * (e0 - tight.energy)
+    assert tight.distortion.max_anisotropy <= WarpConfig().max_anisotropy + 1e-6
 
 
 # ----------------------------------------------------------------------------------
@@ -142,16 +199,34 @@ def test_the_solve_lowers_its_energy(warps):
 # ----------------------------------------------------------------------------------
 def test_a_lone_object_settles_between_its_power_point_and_the_centre():
     """With one small object the composition term (8) has a closed-form optimum:
-    (ω_ob·P + ω_vb·C) / (ω_ob + ω_vb) per axis; a stiff enough push gets there."""
+    (ω_ob·P + ω_vb·C) / (ω_ob + ω_vb) per axis; with wide limits and a stiff enough push
+    the warp gets there."""
     W, H = 640, 480
     el = Elements(W, H, objects=(SalientObject.from_bbox((236, 196, 276, 236), 0.9),))
-    cfg = WarpConfig(gain=3000)
+    cfg = WarpConfig(gain=3000, max_anisotropy=2.0, scale_range=(0.5, 4.0), max_rotation=0.45, eps=1e-7,
+                     protect_margin=0.0, min_gain=0.0)
     r = WarpSolver(cfg).update(el, (W, H))
     tri, b = locate(r.source_vertices, r.triangles, np.array([[256.0, 216.0]]))
     cu = (b[0][:, None] * r.target_vertices[r.triangles[tri[0]]]).sum(0)
     w_ob, _, w_vb = cfg.weights
     expect = (w_ob * np.array([W / 3, H / 3]) + w_vb * np.array([W / 2, H / 2])) / (w_ob + w_vb)
     assert np.hypot(*(cu - expect)) < 2.0, (cu, expect)
+
+
+def test_a_lone_object_travels_as_far_as_the_bounds_let_it():
+    """The default limits bound each triangle's stretch along x by ``1 + 2·k_e``
+    (J' = diag(1 + ε, 1) has e = ε/2): an object can travel at most 2·k_e of the
+    background beside it, and a push toward a far power point uses a fair share of it."""
+    W, H = 640, 480
+    el = Elements(W, H, objects=(SalientObject.from_bbox((290, 210, 330, 250), 0.9),))
+    r = WarpSolver().update(el, (W, H))
+    c = np.array([310.0, 230.0])
+    tri, b = locate(r.source_vertices, r.triangles, c[None])
+    cu = (b[0][:, None] * r.target_vertices[r.triangles[tri[0]]]).sum(0)
+    reach = 2 * WarpConfig().bounds.k_e * c  # the background left of and above the object
+    moved = c - cu  # toward (W/3, H/3)
+    assert (moved <= reach + 1.0).all(), (moved, reach)
+    assert (moved >= 0.25 * reach).all(), (moved, reach)
 
 
 def test_rigid_object_moves_as_a_similarity():
@@ -183,6 +258,8 @@ def test_hard_cases_give_valid_meshes(name, elements, scale):
     r = WarpSolver().update(elements, (int(640 * scale), 480))
     assert r.foldovers == 0 and (triangle_areas(r.target_vertices, r.triangles) > 0).all()
     assert r.size_wh == (int(640 * scale), 480)
+    if scale != 1.0:  # beyond max_retarget: the crop alone, and why
+        assert r.fallback is not None and "aspect" in r.fallback
 
 
 def test_a_frame_with_room_for_one_triangle():
@@ -242,9 +319,11 @@ def test_image_command_no_warp_size_and_errors(tmp_path, capsys):
     assert e.value.code == 2
 
 
-def test_stream_keeps_the_mesh_and_factor_and_agrees_with_a_fresh_solve():
-    """A frame whose elements barely moved is solved on the kept mesh by CG
-    preconditioned with the kept factor; the result equals a direct solve on that mesh."""
+def test_stream_keeps_the_mesh_and_qp_and_agrees_with_a_fresh_solve():
+    """A frame whose elements barely moved is solved on the kept mesh by the kept OSQP
+    (only its targets change, so its KKT factorisation stays), warm-started; the result
+    is, within OSQP's tolerance, that of a solve from scratch on that mesh."""
+    from engine.mesh import Mesh
     from engine.synthetic import jitter_elements
 
     rng = np.random.RandomState(12)
@@ -252,39 +331,37 @@ def test_stream_keeps_the_mesh_and_factor_and_agrees_with_a_fresh_solve():
                   lines=(FeatureLine.from_points((0, 330), (640, 322), 0.7),))
     ws = WarpSolver()
     first = ws.update(el, (640, 480), warm=True)
-    assert not first.stats["warm"]
+    assert not first.stats["warm"] and first.fallback is None
+    qp = ws.warm.qp
     moved = jitter_elements(el, rng, pixels=2.0)
     warm = ws.update(moved, (640, 480), warm=True)
-    assert warm.stats["warm"] and warm.stats["pcg_iterations"] < 30
+    assert warm.stats["warm"] and ws.warm.qp is qp and warm.stats["setup_ms"] == 0.0
+    assert warm.stats["iterations"] < first.stats["iterations"]
     assert (warm.source_vertices == first.source_vertices).all()  # the same mesh M_S
-    from engine.mesh import Mesh
-
     mesh = Mesh(640.0, 480.0, first.source_vertices, first.triangles,
                 ((first.source_vertices[:, 0] == 0) * 1 + (first.source_vertices[:, 0] == 640) * 2
                  + (first.source_vertices[:, 1] == 0) * 4 + (first.source_vertices[:, 1] == 480) * 8).astype(np.int8),
                 first.line_edges, first.object_of)
-    direct = WarpSolver().update(moved, (640, 480), mesh=mesh)
-    assert direct.repairs == () and warm.foldovers == 0
-    assert np.abs(warm.target_vertices - direct.target_vertices).max() < 0.01  # px
+    direct = WarpSolver(WarpConfig(eps=1e-7)).update(moved, (640, 480), mesh=mesh)
+    assert np.abs(warm.target_vertices - direct.target_vertices).max() < 0.01 * 640  # 1 % of the frame
     far = ws.update(jitter_elements(moved, rng, pixels=60.0), (640, 480), warm=True)
     assert not far.stats["warm"]  # moved too far: a new mesh
 
 
-def test_a_stream_reuses_repaired_warps_without_folding():
-    """On a hand-held clip the warp is kept, re-solved warm (even when the last frame
-    needed a shorter step) or solved anew, and no frame ever folds."""
+def test_a_stream_keeps_its_warps_within_the_limits():
+    """On a hand-held clip the warp is reused, re-solved warm or solved anew, and every
+    frame's mesh is within the distortion limits, never folded."""
     sys.path.insert(0, str(REPO / "benchmarks"))
     from bench_stream import _clip
 
     from engine.stream import StreamConfig, StreamEngine
 
     eng = StreamEngine(StreamConfig(mode="recompose"), saliency="onnx")
-    kinds, warm_steps = set(), 0
+    kinds = set()
     for f in _clip(n=60):
         r = eng.update(f)
         w = eng._warp[0]
         assert w.foldovers == 0 and (triangle_areas(w.target_vertices, w.triangles) > 0).all()
+        assert w.distortion.max_anisotropy <= WarpConfig().max_anisotropy + 1e-6
         kinds.add(r.stats["warp"])
-        warm_steps += r.stats["warp"] == "warm" and any("step" in x for x in w.repairs)
     assert {"reused", "warm", "computed"} <= kinds
-    assert warm_steps >= 1

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from types import SimpleNamespace
 
 import cv2
 import numpy as np
@@ -322,32 +323,55 @@ def _raise(exc):
     return fail
 
 
-def _nan_solve(self, prob):
-    N = prob.mesh.n_vertices
-    self._last_z = np.full(prob.n_vars, np.nan)
-    return np.full((N, 2), np.nan), {"unknowns": 0}
+_SOLVE, _OSQP = warp_module.solve, warp_module.osqp.OSQP
 
 
-def _failing_splu(*args, **kwargs):
-    raise RuntimeError("Factor is exactly singular")
+def _nan_solve(system, qp, warm=None, setup_ms=0.0):
+    sol = _SOLVE(system, qp, warm, setup_ms)
+    return warp_module.WarpSolution(np.full_like(sol.z, np.nan), sol.x, sol.y, sol.status, sol.iterations, 0.0, 0.0)
+
+
+class _FailingOSQP:
+    """An OSQP whose solve reports a failure, as it does on a non-convex or broken problem."""
+
+    def __init__(self, status):
+        self.status = status
+
+    def __call__(self):
+        real = _OSQP()
+        status = self.status
+
+        class Wrapped:
+            def setup(self, *a, **k):
+                return real.setup(*a, **k)
+
+            def update(self, **k):
+                return real.update(**k)
+
+            def warm_start(self, **k):
+                return real.warm_start(**k)
+
+            def solve(self, raise_error=False):
+                res = real.solve(raise_error=False)
+                info = SimpleNamespace(status=status, iter=res.info.iter)
+                return SimpleNamespace(x=np.full_like(res.x, np.nan), y=res.y, info=info)
+
+        return Wrapped()
 
 
 @pytest.mark.parametrize("patch, why", [
-    (("_solve", _raise(np.linalg.LinAlgError("Singular matrix"))), "LinAlgError: Singular matrix"),
-    (("_solve", _nan_solve), "non-finite"),
-    (("splu", _failing_splu), "factorisation failed"),
-    (("_tri_inverse_edges", lambda V, T: np.linalg.inv(np.zeros((len(T), 2, 2)))), "Singular matrix"),
-    (("_solve", _raise(FloatingPointError("overflow encountered"))), "FloatingPointError"),
+    (("solve", _raise(np.linalg.LinAlgError("Singular matrix"))), "LinAlgError: Singular matrix"),
+    (("solve", _nan_solve), "non-finite"),
+    (("OSQP", _FailingOSQP("maximum iterations reached")), "OSQP"),
+    (("build_system", _raise(FloatingPointError("overflow encountered"))), "FloatingPointError"),
 ])
 def test_a_failed_solve_gives_the_crop_alone_with_the_reason(monkeypatch, patch, why):
     img, el = _scene_frame_and_elements()
     name, fn = patch
-    if name == "splu":
-        monkeypatch.setattr(warp_module.spla, "splu", fn)
-    elif name == "_tri_inverse_edges":
-        monkeypatch.setattr(warp_module, "_tri_inverse_edges", fn)
+    if name == "OSQP":
+        monkeypatch.setattr(warp_module.osqp, "OSQP", fn)
     else:
-        monkeypatch.setattr(WarpSolver, name, fn)
+        monkeypatch.setattr(warp_module, name, fn)
     rec = Recomposer()
     res = rec.run(img, elements=el)
     assert res.warp is None and res.warp_failed is not None and why in res.warp_failed
@@ -362,18 +386,20 @@ def test_a_failed_solve_gives_the_crop_alone_with_the_reason(monkeypatch, patch,
 
 def test_the_warp_solver_itself_returns_a_failed_result(monkeypatch):
     img, el = _scene_frame_and_elements()
-    monkeypatch.setattr(WarpSolver, "_solve", _raise(np.linalg.LinAlgError("Singular matrix")))
+    monkeypatch.setattr(warp_module, "solve", _raise(np.linalg.LinAlgError("Singular matrix")))
     solver = WarpSolver()
-    res = solver.update(el, (300, 240))
-    assert not res.ok and "Singular matrix" in res.reason and solver._state is None
+    res = solver.update(el, (300, 240), warm=True)
+    assert not res.ok and "Singular matrix" in res.reason and solver.warm is None
+    assert res.fallback == res.reason
     assert res.target_vertices.max(0).tolist() == [300, 240] and res.foldovers == 0
-    assert res.to_dict(with_mesh=False)["ok"] is False
+    d = res.to_dict(with_mesh=False)
+    assert d["ok"] is False and d["fallback"] == res.reason and d["max_anisotropy"] == pytest.approx(1.0)
 
 
 @pytest.mark.parametrize("exc", [KeyboardInterrupt(), TypeError("a bug, not a bad frame")])
 def test_other_errors_are_not_swallowed(monkeypatch, exc):
     img, el = _scene_frame_and_elements()
-    monkeypatch.setattr(WarpSolver, "_solve", _raise(exc))
+    monkeypatch.setattr(warp_module, "solve", _raise(exc))
     with pytest.raises(type(exc)):
         Recomposer().run(img, elements=el)
     engine = StreamEngine(StreamConfig(mode="recompose"))
@@ -383,16 +409,16 @@ def test_other_errors_are_not_swallowed(monkeypatch, exc):
 
 def test_a_failed_frame_does_not_end_the_stream(monkeypatch):
     frames = list(pan_frames(cv2.imread(str(SAMPLES / "synthetic_seascape.png")), 8, size_wh=(320, 240)))
-    real = WarpSolver._assemble
+    real = warp_module.solve
     calls = {"n": 0}
 
-    def assemble_failing_on_frame_3(self, *args, **kwargs):  # cold and warm frames both assemble
+    def solve_failing_on_frame_3(*args, **kwargs):  # cold and warm frames both solve
         if engine._index == 3:
             calls["n"] += 1
             raise np.linalg.LinAlgError("Singular matrix")
-        return real(self, *args, **kwargs)
+        return real(*args, **kwargs)
 
-    monkeypatch.setattr(WarpSolver, "_assemble", assemble_failing_on_frame_3)
+    monkeypatch.setattr(warp_module, "solve", solve_failing_on_frame_3)
     engine = StreamEngine(StreamConfig(mode="recompose", warp_reuse=0.0))
     results = [engine.update(f) for f in frames]
     assert calls["n"] >= 1
@@ -407,44 +433,22 @@ def test_a_failed_frame_does_not_end_the_stream(monkeypatch):
     assert results[4].stats["warp"] == "computed"  # the state was reset: solved afresh, not warm
 
 
-def test_a_non_finite_warm_solve_rebuilds_instead_of_failing(monkeypatch):
-    """Conjugate gradients giving NaN on a warm frame: that frame solves cold."""
+def test_a_warm_frame_that_fails_is_solved_cold_next(monkeypatch):
+    """A kept QP that goes bad costs that frame's warp (the crop alone, said) and the
+    state; the next frame is solved cold, not warm from the bad state."""
     frames = list(pan_frames(cv2.imread(str(SAMPLES / "synthetic_seascape.png")), 4, size_wh=(320, 240)))
     engine = StreamEngine(StreamConfig(mode="recompose", warp_reuse=0.0))
-    engine.update(frames[0])
-    monkeypatch.setattr(warp_module.spla, "cg", lambda K, b, **kw: (np.full(len(b), np.nan), 0))
-    results = [engine.update(f) for f in frames[1:]]
-    for r in results:
-        assert r.reason is None and r.stats["warp"] == "computed"
-        assert math.isfinite(float(r.image.mean()))
-
-
-
-def test_a_warm_frame_that_fails_is_solved_cold(monkeypatch):
-    """A kept mesh or factor that goes bad costs a cold solve, not the frame's warp."""
-    frames = list(pan_frames(cv2.imread(str(SAMPLES / "synthetic_seascape.png")), 3, size_wh=(320, 240)))
-    engine = StreamEngine(StreamConfig(mode="recompose", warp_reuse=0.0))
     assert engine.update(frames[0]).stats["warp"] == "computed"
-    monkeypatch.setattr(WarpSolver, "_warm_update", _raise(np.linalg.LinAlgError("Singular matrix")))
+    real = warp_module.solve
+
+    def fail_when_warm(system, qp, warm=None, setup_ms=0.0):
+        if warm is not None:
+            raise np.linalg.LinAlgError("Singular matrix")
+        return real(system, qp, warm, setup_ms)
+
+    monkeypatch.setattr(warp_module, "solve", fail_when_warm)
+    states = [engine.update(f).stats["warp"] for f in frames[1:]]
+    assert "warm" not in states and set(states) <= {"computed", "failed"}
     for f in frames[1:]:
         r = engine.update(f)
-        assert r.reason is None and r.stats["warp"] == "computed"
-
-
-@pytest.mark.parametrize("seed", [12, 15, 32, 33, 35, 0])
-def test_simplification_never_folds_or_holes_m_s(seed):
-    """§6.4's edge collapses, replayed on M_S, used to flip the triangles they folded and
-    drop the flat ones (an overlap or a hole in the picture: these seeds covered 1.00004
-    to 1.0004 of the frame); now such collapses are not made."""
-    from engine.mesh import MeshConfig, build_mesh, triangle_areas
-    from engine.synthetic import random_elements
-
-    el = random_elements(np.random.RandomState(seed), size_wh=(320, 240))
-    mesh = build_mesh(el, config=MeshConfig(edge_length=15))
-    rng = np.random.RandomState(seed)
-    V_U = mesh.vertices * [0.3, 1.0] + rng.normal(0, 1.0, mesh.vertices.shape)  # squeezed: many short edges
-    m2 = WarpSolver()._simplify(mesh, V_U, 9.0)
-    assert m2 is not None and m2.n_vertices < mesh.n_vertices
-    area = triangle_areas(m2.vertices, m2.triangles)
-    assert (area > 0).all()
-    assert area.sum() == pytest.approx(320 * 240, rel=1e-12)
+        assert math.isfinite(float(r.image.mean())) and r.image.shape == (240, 320, 3)
