@@ -1,103 +1,142 @@
-"""The warp (§6): the sparse solve cold and reusing its factor, the ordering, and the
-whole crop + warp + render.
+"""The bounded warp (§6 + issue 10): its QP cold and warm, and the whole crop + warp + render.
 
 Run with::
 
     python -m pytest benchmarks/bench_warp.py --benchmark-enable -q
 
-Meshes of 300–600 vertices on 640×480 and 1024×768 frames (edge lengths chosen to
-land there). "cold" factorises the system and solves; "reuse" only back-substitutes
-with the kept factor (the streaming case when only targets change). CHOLMOD
-(scikit-sparse) is not compared: it needs SuiteSparse's headers, which no package
-registry install provides on a fresh machine; SciPy's SuperLU is compared under its
-orderings instead.
+- ``warp-qp``: the warp of one frame from its elements in I_S. "cold" builds the mesh,
+  assembles the system, sets OSQP up (its KKT factorisation) and solves; "warm" is a
+  stream's next frame on the kept mesh: the targets move (``update(q=…)``), OSQP keeps
+  its factorisation and starts from the last iterate.
+- ``crop-warp-render``: given elements (the detection stage is benchmarked on its own),
+  the crop, the warp and the render of one frame, cold (a still: nothing is kept), on
+  generated scenes and on the photographs of ``../shared/photos`` at 640 px.
+
+``extra_info`` holds each case's p50 and p95 (ms) of the same rounds, the mesh size, OSQP's
+iterations and how many frames fell back to the crop alone.
 """
 
 from __future__ import annotations
 
+from pathlib import Path
+
+import cv2
 import numpy as np
 import pytest
-import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
-from engine.mesh import MeshConfig, build_mesh
 from engine.pipeline import Recomposer
-from engine.synthetic import make_scene, random_elements
+from engine.synthetic import jitter_elements, make_scene, random_elements
 from engine.warp import WarpSolver
 
-CASES = [((640, 480), 36.0), ((640, 480), 28.0), ((640, 480), 25.0), ((1024, 768), 45.0), ((1024, 768), 40.0)]
-IDS = [f"{w}x{h}-edge{int(e)}" for (w, h), e in CASES]
+PHOTOS = Path(__file__).resolve().parents[2] / "shared" / "photos"
+CASES = [(640, 480), (1024, 768)]
+IDS = [f"{w}x{h}" for w, h in CASES]
 
 
-def _system(size_wh, edge):
-    el = random_elements(np.random.RandomState(2376609660), size_wh=size_wh, n_objects=2, n_lines=2)
-    solver = WarpSolver()
-    mesh = build_mesh(el, config=MeshConfig(edge_length=edge))
-    prob, _ = solver._assemble(mesh, el, size_wh, None, 1.0, 0.5, 60.0)
-    Aw = sp.diags(prob.w) @ prob.A
-    Au = (Aw @ prob.map_T).tocsc()
-    K = (Au.T @ Au).tocsc()
-    K = K + sp.identity(K.shape[0], format="csc") * (1e-12 * K.diagonal().mean())
-    b = Au.T @ (prob.w * prob.c - Aw @ prob.map_z0)
-    return mesh, K, b
+def _percentiles(benchmark) -> None:
+    t = np.asarray(benchmark.stats.stats.data) * 1e3
+    benchmark.extra_info["p50_ms"] = float(np.percentile(t, 50))
+    benchmark.extra_info["p95_ms"] = float(np.percentile(t, 95))
 
 
-@pytest.mark.benchmark(group="warp-solve")
-@pytest.mark.parametrize("case", CASES, ids=IDS)
-def test_bench_solve_cold(benchmark, case):
-    mesh, K, b = _system(*case)
-    benchmark.extra_info["vertices"] = mesh.n_vertices
-    benchmark.extra_info["unknowns"] = K.shape[0]
+def _elements(size_wh, n=6):
+    rng = np.random.RandomState(2376609660)
+    return [random_elements(rng, size_wh=size_wh, n_objects=2, n_lines=2) for _ in range(n)]
+
+
+@pytest.mark.benchmark(group="warp-qp")
+@pytest.mark.parametrize("size_wh", CASES, ids=IDS)
+def test_bench_warp_cold(benchmark, size_wh):
+    els = _elements(size_wh)
+    it = iter(els * 1000)
+    runs = []
 
     def run():
-        return spla.splu(K, permc_spec="COLAMD", options=dict(SymmetricMode=True, DiagPivotThresh=0.0)).solve(b)
+        r = WarpSolver().update(next(it), size_wh)
+        runs.append(r)
+        return r
 
-    x = benchmark.pedantic(run, rounds=30, iterations=1, warmup_rounds=2)
-    assert np.abs(K @ x - b).max() < 1e-6 * np.abs(b).max()
-    assert 280 <= mesh.n_vertices <= 650
-
-
-@pytest.mark.benchmark(group="warp-solve")
-@pytest.mark.parametrize("case", CASES, ids=IDS)
-def test_bench_solve_reusing_the_factor(benchmark, case):
-    mesh, K, b = _system(*case)
-    lu = spla.splu(K, permc_spec="COLAMD", options=dict(SymmetricMode=True, DiagPivotThresh=0.0))
-    rng = np.random.RandomState(1)
-    rhs = [b * (1 + 0.01 * rng.standard_normal(len(b))) for _ in range(8)]
-    it = iter(rhs * 1000)
-    x = benchmark.pedantic(lambda: lu.solve(next(it)), rounds=200, iterations=1, warmup_rounds=5)
-    assert np.isfinite(x).all()
+    benchmark.pedantic(run, rounds=30, iterations=1, warmup_rounds=2)
+    _percentiles(benchmark)
+    benchmark.extra_info["vertices"] = int(np.median([len(r.source_vertices) for r in runs]))
+    benchmark.extra_info["iterations"] = int(np.median([r.stats.get("iterations", 0) for r in runs]))
+    benchmark.extra_info["fallbacks"] = sum(r.fallback is not None for r in runs)
+    assert all(r.foldovers == 0 for r in runs)
 
 
-@pytest.mark.benchmark(group="warp-ordering")
-@pytest.mark.parametrize("ordering", ["COLAMD", "MMD_AT_PLUS_A", "MMD_ATA"])
-def test_bench_factor_orderings(benchmark, ordering):
-    mesh, K, b = _system((640, 480), 25.0)
-    lu = benchmark.pedantic(lambda: spla.splu(K, permc_spec=ordering, options=dict(SymmetricMode=True)),
-                            rounds=15, iterations=1, warmup_rounds=1)
-    benchmark.extra_info["fill"] = int(lu.L.nnz + lu.U.nnz)
+@pytest.mark.benchmark(group="warp-qp")
+@pytest.mark.parametrize("size_wh", CASES, ids=IDS)
+def test_bench_warp_warm(benchmark, size_wh):
+    """A stream's frames on one mesh: the elements jitter by a pixel."""
+    el = _elements(size_wh, 1)[0]
+    solver = WarpSolver()
+    solver.update(el, size_wh, warm=True)
+    rng = np.random.RandomState(3)
+    frames = [jitter_elements(el, rng, pixels=1.0) for _ in range(16)]
+    it = iter(frames * 1000)
+    runs = []
+
+    def run():
+        r = solver.update(next(it), size_wh, warm=True)
+        runs.append(r)
+        return r
+
+    benchmark.pedantic(run, rounds=100, iterations=1, warmup_rounds=2)
+    _percentiles(benchmark)
+    benchmark.extra_info["warm_share"] = float(np.mean([r.stats["warm"] for r in runs]))
+    benchmark.extra_info["iterations"] = int(np.median([r.stats.get("iterations", 0) for r in runs]))
+    assert np.mean([r.stats["warm"] for r in runs]) > 0.9
 
 
-@pytest.mark.benchmark(group="crop-warp-render")
-@pytest.mark.parametrize("size_wh", [(640, 480), (1024, 768)], ids=["640x480", "1024x768"])
-def test_bench_crop_warp_render(benchmark, size_wh):
-    """Given elements (the detection stage is benchmarked on its own): crop, mesh,
-    warp with its repairs, and render, per frame."""
-    frames = []
+def _scenes(size_wh):
+    from engine.detect import ElementDetector
+
     rng = np.random.RandomState(5)
+    det = ElementDetector()
+    out = []
     for _ in range(6):
         frame, _ = make_scene(rng, size_wh=size_wh)
-        frames.append(frame)
+        out.append((frame, det.detect(frame).elements))
+    return out
+
+
+def _photos():
     from engine.detect import ElementDetector
 
     det = ElementDetector()
-    els = [det.detect(f).elements for f in frames]
-    rec = Recomposer()
-    it = iter(list(zip(frames, els)) * 100)
+    out = []
+    for p in sorted(PHOTOS.glob("*.jpg"))[:12]:
+        img = cv2.imread(str(p))
+        h, w = img.shape[:2]
+        k = 640 / max(h, w)
+        img = cv2.resize(img, (round(w * k), round(h * k)), interpolation=cv2.INTER_AREA)
+        out.append((img, det.detect(img).elements))
+    return out
+
+
+def _crop_warp_render(benchmark, cases):
+    it = iter(cases * 100)
+    runs = []
 
     def run():
         f, e = next(it)
-        return rec.run(f, elements=e)
+        r = Recomposer().run(f, elements=e)  # a still: nothing kept from the last one
+        runs.append(r)
+        return r
 
-    res = benchmark.pedantic(run, rounds=30, iterations=1, warmup_rounds=2)
-    assert res.image.shape[:2] == (size_wh[1], size_wh[0]) and res.warp.foldovers == 0
+    benchmark.pedantic(run, rounds=len(cases) * 4, iterations=1, warmup_rounds=1)
+    _percentiles(benchmark)
+    benchmark.extra_info["fallbacks"] = sum(r.warp is None or r.warp.fallback is not None for r in runs)
+    assert all(r.warp is None or r.warp.foldovers == 0 for r in runs)
+
+
+@pytest.mark.benchmark(group="crop-warp-render")
+@pytest.mark.parametrize("size_wh", CASES, ids=IDS)
+def test_bench_crop_warp_render_scenes(benchmark, size_wh):
+    _crop_warp_render(benchmark, _scenes(size_wh))
+
+
+@pytest.mark.benchmark(group="crop-warp-render")
+@pytest.mark.skipif(not PHOTOS.is_dir(), reason="../shared/photos is not here")
+def test_bench_crop_warp_render_photos(benchmark):
+    _crop_warp_render(benchmark, _photos())

@@ -57,7 +57,7 @@ from .distortion import Distortion, distortion
 from .elements import Elements
 from .mesh import Mesh, MeshConfig, build_mesh
 from .warp_inputs import elements_in_window, protected_elements, straight_edges
-from .warp_system import Bounds, Frame, WarpSystem, build_system, frame_of, limits, targets_for
+from .warp_system import Frame, WarpSystem, build_system, frame_of, limits, structure_of, targets_for
 
 __all__ = ["NUMERICAL_ERRORS", "WarpConfig", "WarpError", "WarpResult", "WarpSolver", "elements_in_window",
            "warp_elements"]
@@ -143,7 +143,7 @@ class WarpConfig:
     """
 
     edge_length: float | None = None
-    target_vertices: int = 450
+    target_vertices: int = 350
     weights: tuple[float, float, float] = (0.1, 0.1, 0.01)
     lam: float = 1.0
     mu: float = 5.0
@@ -191,8 +191,11 @@ class WarpConfig:
         self.bounds  # noqa: B018 - the limits must leave room around the identity
 
     @property
-    def bounds(self) -> Bounds:
-        """The linear bounds on each triangle's Jacobian that these limits imply."""
+    def bounds(self):
+        """The linear bounds (:class:`engine.warp_system.Bounds`) on each triangle's
+        Jacobian that these limits imply, keeping I_S's aspect."""
+        from .warp_system import Bounds
+
         return Bounds.of(self.max_anisotropy, self.scale_range, self.max_rotation)
 
     def edge_for(self, width: float, height: float) -> float:
@@ -509,8 +512,7 @@ class WarpSolver:
                 or sig.shape != k.signature.shape or k.stage.n_feature != len(el.lines)
                 or (sig.size and np.abs(sig - k.signature).max() > self.config.mesh_reuse * el.width)):
             return None
-        fr = frame_of(m, el, k.stage.elements, k.stage.n_feature, None, self.config.background_saliency)
-        return k if fr.structure == k.frame.structure else None
+        return k if structure_of(el, k.stage.n_feature) == k.frame.structure else None
 
     def _result(self, stage: MeshStage, system: WarpSystem, sol: WarpSolution) -> WarpResult:
         mesh, (W_U, H_U) = stage.mesh, system.size_u

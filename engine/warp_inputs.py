@@ -121,7 +121,8 @@ def protected_elements(elements: Elements, margin: float, *, faces: bool = True)
     """
     W, H = int(round(elements.width)), int(round(elements.height))
     r = max(0, int(round(margin)))
-    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)) if r else None
+    # a square margin: separable, so cheap at any size (an ellipse costs ~10x)
+    kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * r + 1, 2 * r + 1)) if r else None
     out = []
     for o in elements.objects:
         x0, y0, x1, y1 = o.bbox
@@ -209,10 +210,13 @@ def straight_edges(gray: np.ndarray, lines=(), *, min_length: float = 0.1, min_c
     L = max(8, int(round(min_length * max(W, H))))
     if min(W, H) < max(16, L):  # nothing that long fits (and FLD fails on tiny pictures)
         return []
-    segs = _fld(L).detect(np.ascontiguousarray(g, dtype=np.uint8))
+    # long edges only: found on the picture at most 320 px wide (4x faster at 640 px)
+    k = min(1.0, 320.0 / max(W, H))
+    small = g if k == 1.0 else cv2.resize(g, (max(1, round(W * k)), max(1, round(H * k))), interpolation=cv2.INTER_AREA)
+    segs = _fld(max(8, int(round(L * k)))).detect(np.ascontiguousarray(small, dtype=np.uint8))
     if segs is None:
         return []
-    segs = segs.reshape(-1, 4).astype(np.float64)
+    segs = segs.reshape(-1, 4).astype(np.float64) / k
     segs = segs[np.argsort(-np.hypot(segs[:, 2] - segs[:, 0], segs[:, 3] - segs[:, 1]))]
     kept = [(np.asarray(ln.p0, float), np.asarray(ln.p1, float)) for ln in lines]
     n_given = len(kept)

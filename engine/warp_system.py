@@ -39,7 +39,7 @@ import scipy.sparse as sp
 from .elements import Elements, LineKind
 from .mesh import Mesh, locate, triangle_areas
 
-__all__ = ["Bounds", "Frame", "WarpSystem", "bounds_for", "build_system", "frame_of", "limits", "targets_for"]
+__all__ = ["Bounds", "Frame", "WarpSystem", "bounds_for", "build_system", "frame_of", "limits", "structure_of", "targets_for"]
 
 _PEAKS = (0.1, 0.56, 0.82)
 
@@ -211,20 +211,27 @@ def _triangle_weights(mesh: Mesh, el_mesh: Elements, saliency, background: float
     return sal * share
 
 
+def structure_of(el: Elements, n_feature: int) -> tuple:
+    """The targets, line kinds and conflicting pairs: what must not change for a later
+    frame to reuse a system."""
+    obj_t, line_t = _targets(el, n_feature)
+    return obj_t, line_t, _conflicts(el, n_feature, obj_t, line_t)
+
+
 def frame_of(mesh: Mesh, el: Elements, el_mesh: Elements, n_feature: int, saliency, background: float) -> Frame:
     """The frozen parts of the system for this mesh, from this frame's elements."""
-    obj_t, line_t = _targets(el, n_feature)
+    structure = structure_of(el, n_feature)
     sig = np.array([o.weight for o in el.objects])
     areas = np.array([o.area for o in el.objects])
     lsig = np.array([ln.weight for ln in el.lines[:n_feature]])
-    return Frame((obj_t, line_t, _conflicts(el, n_feature, obj_t, line_t)),
+    return Frame(structure,
                  _anchor(mesh, [o.centroid for o in el.objects]),
                  sig / sig.sum() if sig.size and sig.sum() > 0 else np.ones(len(sig)),
                  areas / areas.sum() if areas.size else areas,
                  _anchor(mesh, [ln.midpoint for ln in el.lines[:n_feature]]),
                  lsig / lsig.sum() if lsig.size and lsig.sum() > 0 else np.ones(len(lsig)),
                  _triangle_weights(mesh, el_mesh, saliency, background),
-                 _conflicts(el, n_feature, obj_t, line_t))
+                 structure[2])
 
 
 # ----------------------------------------------------------------------------------
@@ -625,6 +632,7 @@ class WarpSystem:
     u_uniform: np.ndarray
     rigid_tri: np.ndarray
     beta_row: int | None
+    Au: sp.csc_matrix  # the weighted energy rows over the reduced unknowns, W·A·T
 
     @property
     def n_u(self) -> int:
@@ -681,9 +689,8 @@ class WarpSystem:
         self.q = self._q()
 
     def _q(self) -> np.ndarray:
-        Aw = self.A.multiply(self.w[:, None]).tocsr()
         rhs = self.w * (self.c - self.A @ self.z0)
-        return -(Aw @ self.T).T @ rhs / self.scale
+        return -(self.Au.T @ rhs) / self.scale
 
 
 def _energy_rows(mesh, el, fr: Frame, L: _Layout, size_u, rigid_tri, cfg) -> _Rows:
@@ -778,7 +785,7 @@ def build_system(mesh: Mesh, el: Elements, el_mesh: Elements, fr: Frame, size_u,
     hi[:n_ineq] = np.where(np.isfinite(true_hi), mid + (true_hi - mid) * (1 - cfg.bound_margin), true_hi)
     sys_ = WarpSystem(mesh, tuple(size_u), L, T, z0, A, c, w, rows.groups, P, np.zeros(T.shape[1]), Cu.tocsc(), lo,
                       hi, n_ineq, true_lo, true_hi, scale, u_unif, rigid_tri,
-                      rows.groups["beta"].start if el.objects else None)
+                      rows.groups["beta"].start if el.objects else None, Au)
     sys_.q = sys_._q()
     return sys_
 
