@@ -58,10 +58,39 @@ def _engine(args, err):
 
 
 def frame_record(res) -> dict:
-    """The JSON line of one streamed frame (the ``recompose video`` contract)."""
+    """The JSON line of one streamed frame (the ``recompose video`` contract).
+
+    ``warp`` (``'recompose'`` mode; null in ``'hints'`` mode): ``fallback``, why the
+    frame's warp is the crop alone (null when warped); ``state``, ``computed``,
+    ``warm`` (solved on the kept mesh), ``reused`` (the last warp, still valid for the
+    frame's content), ``blend`` (a new warp being blended in from the last picture) or
+    ``failed`` (the crop alone, ``warp_failed`` says why); ``max_anisotropy`` and
+    ``stretched_share`` of the mesh rendered (see ``engine.distortion``); ``blend``,
+    the blend's α in (0, 1] (null when not blending).
+    """
     return {"frame": res.index, "crop": res.crop.to_dict(), "region": res.region, "hint": res.hint.to_dict(),
             "reset": res.reset, "objects": len(res.elements.objects), "lines": len(res.elements.lines),
-            "timings_ms": res.timings_ms, "reason": res.reason, "warp_failed": res.stats.get("warp_failed")}
+            "timings_ms": res.timings_ms, "reason": res.reason, "warp_failed": res.stats.get("warp_failed"),
+            "warp": _warp_record(res.stats)}
+
+
+def _warp_record(stats: dict) -> dict | None:
+    state = stats.get("warp")
+    if state is None:  # 'hints' mode
+        return None
+    alpha = stats.get("warp_blend")
+    d = stats.get("warp_distortion") or {}
+    if alpha is not None and state != "failed":
+        state = "blend"
+    return {"fallback": stats.get("warp_fallback"), "state": state, "max_anisotropy": d.get("max_anisotropy"),
+            "stretched_share": d.get("stretched_share"), "blend": None if alpha is None else float(alpha)}
+
+
+def _fallback_text(mode: str, n: int) -> str:
+    """The end-of-run count of frames whose warp fell back to the crop alone."""
+    if mode != "recompose":
+        return ""
+    return f"{n} frame{'s' if n != 1 else ''} fell back to the crop alone"
 
 
 def _picture(res, frame, mode: str) -> np.ndarray:
@@ -150,6 +179,7 @@ class _Outputs:
     def __init__(self, video: VideoSink | None, jsonl: JsonlSink | None) -> None:
         self.video, self.jsonl = video, jsonl
         self.frames = 0
+        self.fallbacks = 0  # frames written whose warp fell back to the crop alone
 
     def open(self) -> None:
         try:
@@ -166,6 +196,7 @@ class _Outputs:
         if self.jsonl is not None:
             self.jsonl.write(record)
         self.frames += 1
+        self.fallbacks += bool((record.get("warp") or {}).get("fallback"))
 
     @property
     def stdout_gone(self) -> bool:
@@ -341,10 +372,12 @@ def _video(args, err) -> int:
                f"skipped {reader.skipped_text}" if reader.skipped else "",
                f"skipped {bad.text()}" if bad.frames else "")
     pipe = "the JSON lines stopped there, the video went on" if out.stdout_gone else ""
+    fallbacks = _fallback_text(args.mode, out.fallbacks)
     if stop.requested:
-        err(f"interrupted by {stop.name} after {out.frames} frames: kept {out.kept()}" + _notes(pipe, *corrupt))
+        err(f"interrupted by {stop.name} after {out.frames} frames: kept {out.kept()}"
+            + _notes(fallbacks, pipe, *corrupt))
         return stop.exit_code
-    err(f"wrote {out.kept()}" + _notes(pipe, *corrupt))
+    err(f"wrote {out.kept()}" + _notes(fallbacks, pipe, *corrupt))
     return EXIT_BAD_INPUT if any(corrupt) else EXIT_OK
 
 
@@ -448,7 +481,8 @@ def _live(args, err) -> int:
     lost = getattr(source, "lost", False)
     reader = getattr(source, "reader", None)
     truncated = reader is not None and ended and reader.truncated
-    notes = _notes(source_error, f"the camera went away ({source.reason})" if lost else "",
+    notes = _notes(_fallback_text(args.mode, out.fallbacks) if out.frames else "",
+                   source_error, f"the camera went away ({source.reason})" if lost else "",
                    f"{args.source}: {reader.reason}" if truncated else "",
                    f"skipped {reader.skipped_text}" if reader is not None and reader.skipped else "",
                    f"skipped {bad.text()}" if bad.frames else "",
@@ -528,11 +562,13 @@ def cmd_bench(args, err) -> int:
         return 2
     warmup = min(5, len(frames) // 4)
     times: dict[str, list[float]] = {}
+    fallbacks = 0
     progress = Progress(len(frames), desc="bench")
     for k, frame in enumerate(frames):
         t0 = time.perf_counter()
         res = engine.update(frame)
         wall = (time.perf_counter() - t0) * 1e3
+        fallbacks += res.stats.get("warp_fallback") is not None
         if k >= warmup:
             for stage, ms in res.timings_ms.items():
                 times.setdefault(stage, []).append(float(ms))
@@ -555,12 +591,16 @@ def cmd_bench(args, err) -> int:
                      "size": [w, h], "source": args.source or "generated pan"},
         "stages_ms": stages,
         "fps": fps,
+        # frames (all, warm-up included) whose warp fell back to the crop alone; null in hints mode
+        "warp_fallbacks": fallbacks if args.mode == "recompose" else None,
     }
     print(f"recompose bench: {len(frames) - warmup} frames of {w}x{h}, mode {args.mode}, saliency {args.saliency}")
     print(f"  {'stage':<10} {'p50 ms':>8} {'p95 ms':>8} {'p99 ms':>8}")
     for stage, s in stages.items():
         print(f"  {stage:<10} {s['p50']:8.2f} {s['p95']:8.2f} {s['p99']:8.2f}")
     print(f"  {fps:.1f} fps at the median frame")
+    if args.mode == "recompose":
+        print(f"  {_fallback_text(args.mode, fallbacks)} (of {len(frames)})")
     if args.json:
         try:
             _write_atomic(Path(args.json), json.dumps(report, indent=1) + "\n")

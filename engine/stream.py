@@ -32,8 +32,11 @@ What is kept from frame to frame (DESIGN.md, "What persists from frame to frame"
   is lower by the relative margin ``hysteresis``;
 - in ``'recompose'`` mode the :class:`~engine.warp.WarpSolver` and the
   :class:`~engine.render.WarpRenderer`; the last warp is reused (only re-rendered
-  through the new window) while the elements, seen in the cropped picture I_S, have
-  moved less than ``warp_reuse`` pixels since it was solved.
+  through the new window) while it is valid for the frame's content: the elements,
+  seen in the cropped picture I_S, have moved less than ``warp_reuse`` of its width
+  since it was solved and each object's box still overlaps its old one (IoU >= 0.9);
+- the picture shown on the last frame: a newly solved warp is blended in from it over
+  ``warp_blend_s`` seconds (the picture never jumps from one warp to the next).
 
 A colour-histogram distance above ``scene_cut`` or a change of frame size resets all of
 it (``FrameResult.reset`` says why).
@@ -47,6 +50,7 @@ from dataclasses import dataclass, field, replace
 
 import cv2
 import numpy as np
+from scipy.spatial import cKDTree
 
 from ._validate import as_bgr8, check_int, check_number
 from .coach import CameraHint, Coach, CoachConfig, camera_hint
@@ -54,9 +58,11 @@ from .crop import CropConfig, CropSolver
 from .detect import DetectConfig, ElementDetector, resize_long, detect_faces
 from .elements import Elements, SalientObject
 from .motion import Framing, Motion, estimate_similarity, shift_elements, shift_line, shift_object
-from .pipeline import output_size, render_or_crop, source_size
+from .distortion import distortion
+from .mesh import locate
+from .pipeline import crop_alone, output_size, render_or_crop, source_size
 from .types import CropResult, CropWindow
-from .warp import WarpConfig, WarpSolver, elements_in_window
+from .warp import NUMERICAL_ERRORS, WarpConfig, WarpResult, WarpSolver, elements_in_window
 
 __all__ = ["CameraHint", "FrameResult", "SmoothingConfig", "StreamConfig", "StreamEngine", "camera_hint"]
 
@@ -155,7 +161,13 @@ class StreamConfig:
     warp_reuse : float
         ``'recompose'``: the last warp is reused (re-rendered through the new window)
         while no element of I_S has moved by more than this fraction of I_S's width
-        since it was solved (0.01: 6 px at 640 px); 0 solves every frame.
+        since it was solved (0.01: 6 px at 640 px), every object's box still overlaps
+        the one it was solved for by IoU >= 0.9, and I_S and the output have the same
+        size; else a new warp is solved. 0 solves every frame.
+    warp_blend_s : float
+        ``'recompose'``: a newly solved warp is not shown at once but blended in from
+        the picture shown before over this many seconds (at the smoothing's ``fps``,
+        30 by default); 0 switches at once.
     width_scale, out_size_wh : optional
         Output size in ``'recompose'`` mode (see :func:`engine.pipeline.output_size`);
         by default the input's.
@@ -193,6 +205,7 @@ class StreamConfig:
     detect_reuse: float = 4.0
     detect_every: int = 3
     warp_reuse: float = 0.01
+    warp_blend_s: float = 0.4
     width_scale: float | None = None
     out_size_wh: tuple[int, int] | None = None
     track_confirm: int = 2
@@ -223,6 +236,7 @@ class StreamConfig:
         check_number(self, "saliency_reuse", 0.0, 255.0)
         check_number(self, "detect_reuse", 0.0, 255.0)
         check_number(self, "warp_reuse", 0.0, 1.0)
+        check_number(self, "warp_blend_s", 0.0, 60.0)
         check_number(self, "pan_deadzone", 0.0, 1.0)
         check_number(self, "zoom_deadzone", 1.0, 1e3)
         check_number(self, "tilt_min_deg", 0.0, 90.0)
@@ -270,13 +284,23 @@ class FrameResult:
         render and total (0 for a stage skipped or reused).
     stats : dict
         What was reused (``saliency``, ``elements``, ``faces``, ``warp``: ``'computed'``
-        or ``'reused'``; ``warp`` is ``'failed'`` when the warp's numbers failed, with
-        ``warp_failed`` saying why), the camera motion ``motion_px`` and the picture
-        ``change``.
+        or ``'reused'``; ``warp`` is ``'warm'`` for a solve on the kept mesh, ``'failed'``
+        when the warp or its render failed, with ``warp_failed`` saying why), the camera
+        motion ``motion_px`` and the picture ``change``. In ``'recompose'`` mode also
+        ``warp_blend`` (the α of the blend shown, or None), ``warp_fallback`` (why the
+        warp shown is the crop alone, or None), ``warp_fallbacks`` (how many frames
+        fell back since the reset), ``warp_distortion`` (``max_anisotropy`` and
+        ``stretched_share`` of what was rendered) and, on a frame whose blend distorted
+        more than both of its ends (so the new warp was shown), ``warp_blend_refused``.
     reason : str or None
         Why this frame's result is special: a frame too small to measure motion on
         (every such frame is analysed afresh), or a warp that failed (``'recompose'``
         mode: ``image`` is then the crop alone and the next frame solves anew).
+    warp : WarpResult or None
+        ``'recompose'``: the warp rendered into ``image`` (while a new warp is blended
+        in, the blend: the new M_U with source positions between the old picture's and
+        the new M_S); None when ``image`` is the crop alone for a failure, and in
+        ``'hints'`` mode.
     """
 
     index: int
@@ -290,6 +314,7 @@ class FrameResult:
     timings_ms: dict = field(default_factory=dict)
     stats: dict = field(default_factory=dict)
     reason: str | None = None
+    warp: WarpResult | None = None
 
 
 # ----------------------------------------------------------------------------------
@@ -511,12 +536,14 @@ class StreamEngine:
         self.coach = Coach(c.coach, c)
         self._hann = None
         self._index = 0
+        self._fallbacks = 0  # frames ('recompose') whose warp fell back to the crop alone, since the reset
         self._clear()
 
     # -- state -----------------------------------------------------------------------
     def reset(self) -> None:
         """Forget everything about the stream (the next frame is a first frame)."""
         self._index = 0
+        self._fallbacks = 0
         self._framing.region = -1
         self._clear()
 
@@ -539,7 +566,9 @@ class StreamEngine:
         self._el_age = 0
         self._faces = np.zeros((0, 4))
         self._face_age = None  # frames since the face detector ran
-        self._warp = None  # (WarpResult, signature of I_S elements, out size)
+        self._warp = None  # (WarpResult, signature of I_S elements it was solved for, (I_S size, out size))
+        self._shown = None  # _Shown: the last frame's picture ('recompose'), None since the reset
+        self._blend = None  # the blend running from it to the last solved warp, or None
         self._pending_reset = "first frame"
 
     # -- helpers -----------------------------------------------------------------------
@@ -728,31 +757,74 @@ class StreamEngine:
         hint = self.coach.update(elements)
         timings["hint"] = (time.perf_counter() - t0) * 1e3
 
-        image = None
+        image, warp = None, None
         if cfg.mode == "recompose":
-            image, failed = self._recompose(img, elements, crop, timings, stats)
+            image, failed, warp = self._recompose(img, elements, crop, timings, stats)
             if failed:
                 reason = f"{reason}; {failed}" if reason else failed
         index = self._index
         self._index += 1
         timings["total"] = (time.perf_counter() - t_all) * 1e3
-        return FrameResult(index, elements, crop, raw, self._framing.region, hint, image, reset, timings, stats, reason)
+        return FrameResult(index, elements, crop, raw, self._framing.region, hint, image, reset, timings, stats, reason,
+                           warp)
 
     # -- 'recompose' mode --------------------------------------------------------------
     @staticmethod
     def _signature(el_s: Elements) -> dict:
+        """What a warp was solved for: each object's box and centroid, each line's ends (I_S px)."""
         sig = {}
         for o in el_s.objects:
-            sig[("o", o.extra.get("id"))] = np.asarray(o.bbox, float)
+            sig[("o", o.extra.get("id"))] = np.array([*o.bbox, *o.centroid], float)
         for ln in el_s.lines:
             sig[("l", ln.extra.get("id"))] = np.concatenate([ln.p0, ln.p1]).astype(float)
         return sig
 
-    def _recompose(self, img, elements, win: CropWindow, timings, stats) -> tuple[np.ndarray, str | None]:
-        """I_U of this frame, and why it is the crop alone (None when it is warped).
+    def _reusable(self, sig: dict, sizes) -> bool:
+        """Whether the kept warp is valid for this frame's content: the same I_S and output
+        sizes, the same elements, and each still where the warp was solved for it (no
+        coordinate moved by more than ``warp_reuse``·W_S, every object's box overlapping
+        its old one by IoU >= 0.9 and its centroid within ``warp_reuse``·W_S). A warp
+        solved for other content is never rendered."""
+        cfg = self.config
+        if self._warp is None or cfg.warp_reuse <= 0:
+            return False
+        _, last_sig, last_sizes = self._warp
+        if last_sizes != sizes or last_sig.keys() != sig.keys():
+            return False
+        tol = cfg.warp_reuse * sizes[0][0]
+        for k, v in sig.items():
+            u = last_sig[k]
+            if not np.abs(v - u).max() <= tol:
+                return False
+            if k[0] == "o" and (_box_iou(v[:4], u[:4]) < _REUSE_IOU or math.hypot(*(v[4:6] - u[4:6])) > tol):
+                return False
+        return True
 
-        A warp or render whose numbers fail gives the crop alone for this frame and
-        forgets the kept warp, so that the next frame solves afresh.
+    def _solve(self, img, el_s, win: CropWindow, size_s, size_u):
+        H, W = img.shape[:2]
+        x0, y0 = int(np.floor(win.x)), int(np.floor(win.y))
+        x1, y1 = int(np.ceil(win.x + win.w)), int(np.ceil(win.y + win.h))
+        s_img = cv2.resize(img[y0:y1, x0:x1], size_s, interpolation=cv2.INTER_AREA)
+        sal_s = None
+        if self._sal is not None:
+            self._sal = sal = self._moved(self._sal, self._sal_pending)
+            self._sal_pending = np.zeros(2)
+            sh, sw = sal.shape
+            kx, ky = sw / W, sh / H
+            sal_s = sal[int(y0 * ky):max(int(y0 * ky) + 1, int(np.ceil(y1 * ky))),
+                        int(x0 * kx):max(int(x0 * kx) + 1, int(np.ceil(x1 * kx)))]
+        # warm: the last mesh and factorisation kept (a preconditioned CG solve)
+        return self.warp_solver.update(el_s, size_u, gray=cv2.cvtColor(s_img, cv2.COLOR_BGR2GRAY),
+                                       saliency=sal_s, warm=True)
+
+    def _recompose(self, img, elements, win: CropWindow, timings, stats):
+        """I_U of this frame, why it is the crop alone (None when it is warped), and the
+        warp rendered (None for the crop alone).
+
+        A warp or render that fails on this frame, by its numbers or by raising, gives
+        the crop alone for this frame and forgets the kept warp, so that the next frame
+        solves afresh (and blends in from the crop). A newly solved warp is blended in
+        from the picture shown before (:meth:`_blended`).
         """
         cfg = self.config
         H, W = img.shape[:2]
@@ -761,40 +833,223 @@ class StreamEngine:
         t0 = time.perf_counter()
         el_s = elements_in_window(elements, win, size_s)
         sig = self._signature(el_s)
-        reuse = False
-        if self._warp is not None and cfg.warp_reuse > 0:
-            last, last_sig, last_size = self._warp
-            reuse = (last_size == (size_s, size_u) and last_sig.keys() == sig.keys()
-                     and all(np.abs(sig[k] - last_sig[k]).max() <= cfg.warp_reuse * size_s[0] for k in sig))
-        if reuse:
+        result, failed = None, None
+        if self._reusable(sig, (size_s, size_u)):
             result = self._warp[0]
             stats["warp"] = "reused"
         else:
-            x0, y0 = int(np.floor(win.x)), int(np.floor(win.y))
-            x1, y1 = int(np.ceil(win.x + win.w)), int(np.ceil(win.y + win.h))
-            s_img = cv2.resize(img[y0:y1, x0:x1], size_s, interpolation=cv2.INTER_AREA)
-            sal_s = None
-            if self._sal is not None:
-                self._sal = sal = self._moved(self._sal, self._sal_pending)
-                self._sal_pending = np.zeros(2)
-                sh, sw = sal.shape
-                kx, ky = sw / W, sh / H
-                sal_s = sal[int(y0 * ky):max(int(y0 * ky) + 1, int(np.ceil(y1 * ky))),
-                            int(x0 * kx):max(int(x0 * kx) + 1, int(np.ceil(x1 * kx)))]
-            result = self.warp_solver.update(el_s, size_u, gray=cv2.cvtColor(s_img, cv2.COLOR_BGR2GRAY),
-                                             saliency=sal_s, warm=True)
-            # warm: the last mesh and factorisation kept (a preconditioned CG solve)
-            stats["warp"] = "warm" if result.stats.get("warm") else "computed"
-            self._warp = (result, sig, (size_s, size_u)) if result.ok else None
+            try:
+                result = self._solve(img, el_s, win, size_s, size_u)
+            except _FRAME_ERRORS as e:  # the solver's own guard missed it: still one frame only
+                failed = _failure("warp", e)
+            else:
+                stats["warp"] = "warm" if result.stats.get("warm") else "computed"
+                if not result.ok:
+                    failed = result.reason or "the warp failed on this frame; the crop is shown alone"
+            self._warp = (result, sig, (size_s, size_u)) if failed is None else None
         timings["warp"] = (time.perf_counter() - t0) * 1e3
+
         t0 = time.perf_counter()
-        out, failed = render_or_crop(self.renderer, img, result, win, size_u, size_s)
+        shown, alpha = None, None
+        if failed is None:
+            shown, alpha = self._blended(result, stats["warp"] != "reused", stats)
+            try:
+                out, failed = render_or_crop(self.renderer, img, shown, win, size_u, size_s)
+            except _FRAME_ERRORS as e:
+                failed = _failure("render", e)
         if failed is not None:
-            self._warp = None
+            out = crop_alone(img, win, size_u)
+            self._warp, self._blend, shown, alpha = None, None, None, None
             self.warp_solver.reset()
             self.renderer.reset()
             stats["warp"] = "failed"
             stats["warp_failed"] = failed
+        # what the next new warp blends in from: this frame's picture
+        self._shown = _Shown.of(shown) if shown is not None else _Shown.crop()
+        fallback = failed or (result.fallback if result is not None else None)
+        self._fallbacks += fallback is not None
+        d = shown.distortion if shown is not None else _NO_DISTORTION
+        stats["warp_blend"] = alpha
+        stats["warp_fallback"] = fallback
+        stats["warp_fallbacks"] = self._fallbacks
+        stats["warp_distortion"] = {"max_anisotropy": d.to_dict()["max_anisotropy"],
+                                    "stretched_share": float(d.stretched_share)}
         timings["render"] = (time.perf_counter() - t0) * 1e3
-        return out, failed
+        return out, failed, shown
 
+    @property
+    def _blend_frames(self) -> int:
+        fps = (self.config.smoothing or SmoothingConfig()).fps
+        return max(1, int(round(self.config.warp_blend_s * fps)))
+
+    def _blended(self, result, solved: bool, stats: dict):
+        """The warp to render on this frame, and the blend's α (None when not blending).
+
+        A newly solved warp is blended in from the picture shown on the last frame (the
+        blend's origin): the origin's backward map, sampled at the new mesh's output
+        vertices, gives each vertex's source position at α = 0 (``src0``), the new M_S
+        is that at α = 1; the output mesh is the new M_U throughout (the renderer keeps
+        its rasterisation). α = smoothstep(k / N) on the k-th frame of the blend, N =
+        ``warp_blend_s``·fps; α = 1 on the N-th frame.
+
+        A warp solved while a blend runs, close to the blend's target, becomes its
+        target (same origin, same clock): the blend still ends within N frames, however
+        often the warp is solved again. One far from it starts a new blend from the
+        picture shown. A blend more anisotropic than both of its ends (by more than
+        0.02), or one that folds, is not rendered: the new warp is, and the blend ends.
+        """
+        n = self._blend_frames
+        if solved:
+            self._blend = self._retarget(result, n) if n > 1 else None
+        b = self._blend
+        if b is None or b["target"] is not result:
+            self._blend = None
+            return result, None
+        b["k"] += 1
+        if b["k"] >= n:
+            self._blend = None
+            return result, 1.0
+        a = _smoothstep(b["k"] / n)
+        src = (1.0 - a) * b["src0"] + a * result.source_vertices
+        blended = replace(result, source_vertices=src, stats={**result.stats, "blend": a})
+        d = blended.distortion
+        limit = max(b["anisotropy0"], result.distortion.max_anisotropy) + _BLEND_SLACK
+        if d.foldovers or _flipped(src, result.target_vertices, result.triangles) or not d.max_anisotropy <= limit:
+            stats["warp_blend_refused"] = (f"the blend at alpha {a:.2f} distorts more than both its ends "
+                                           f"(max anisotropy {d.max_anisotropy:.3f} > {limit:.3f}, "
+                                           f"{d.foldovers} fold-overs): the new warp is shown")
+            self._blend = None
+            return result, None
+        return blended, a
+
+    def _retarget(self, result, n: int) -> dict | None:
+        """The blend that brings in the newly solved ``result``: the running one with
+        ``result`` as its target when that moves no sample of the running blend's next
+        frame by more than one of its own steps, else a new one from the picture shown;
+        None when there is nothing to blend from (nothing shown since the reset) or no
+        sample would move by half a pixel."""
+        b = self._blend
+        if b is not None and (b["target"].source_size_wh, b["target"].size_wh) == (result.source_size_wh,
+                                                                                     result.size_wh):
+            try:
+                old = self._blend_from(_Shown.of(b["target"]), result)
+                # retargeted, the blend's next frame moves each sample by up to α·(new − old target) more
+                if old is not None and _smoothstep((b["k"] + 1) / n) * old[1] <= max(1.0, 1.5 * b["span"] / n):
+                    got = self._blend_from(b["origin"], result)
+                    if got is not None:
+                        return {**b, "target": result, "src0": got[0], "span": got[1],
+                                "anisotropy0": self._anisotropy(got[0], result)}
+            except _FRAME_ERRORS:
+                pass
+        if self._shown is None:
+            return None
+        try:
+            got = self._blend_from(self._shown, result)
+        except _FRAME_ERRORS:
+            return None
+        if got is None or got[1] <= _BLEND_MIN_PX:
+            return None
+        return {"origin": self._shown, "target": result, "src0": got[0], "span": got[1], "k": 0,
+                "anisotropy0": self._anisotropy(got[0], result)}
+
+    @staticmethod
+    def _blend_from(picture: "_Shown", result):
+        """Where ``picture`` samples I_S at ``result``'s output vertices (I_S px), and the
+        largest distance from there to ``result``'s own M_S; None if not finite."""
+        W_S, H_S = result.source_size_wh
+        W_U, H_U = result.size_wh
+        src0 = picture.sample(np.asarray(result.target_vertices, np.float64) / [W_U, H_U]) * [W_S, H_S]
+        if not np.isfinite(src0).all():
+            return None
+        return src0, float(np.abs(src0 - result.source_vertices).max())
+
+    @staticmethod
+    def _anisotropy(src0, result) -> float:
+        W_S, H_S = result.source_size_wh
+        W_U, H_U = result.size_wh
+        return distortion(src0, result.target_vertices, result.triangles, (W_U / W_S, H_U / H_S)).max_anisotropy
+
+
+# ----------------------------------------------------------------------------------
+# 'recompose' mode: the picture shown, and blends between warps
+# ----------------------------------------------------------------------------------
+_REUSE_IOU = 0.9  # a reused warp's objects overlap the current ones by at least this
+_BLEND_MIN_PX = 0.5  # a new warp that moves no sample by more than this (I_S px) is shown at once
+_BLEND_SLACK = 0.02  # a blend may be this much more anisotropic than the worse of its ends
+_NO_DISTORTION = distortion(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 3), int))  # the crop alone
+# a failure of one frame's warp or render, whatever raised it, costs that frame's warp only
+_FRAME_ERRORS = (*NUMERICAL_ERRORS, ValueError, IndexError, RuntimeError, cv2.error)
+
+
+def _failure(stage: str, e: BaseException) -> str:
+    why = (str(e).strip().splitlines() or [""])[0][:200]
+    return f"the {stage} failed on this frame ({type(e).__name__}: {why}); the crop is shown alone"
+
+
+def _smoothstep(t: float) -> float:
+    t = min(max(float(t), 0.0), 1.0)
+    return t * t * (3.0 - 2.0 * t)
+
+
+def _area2(V: np.ndarray, T: np.ndarray) -> np.ndarray:
+    a, b, c = V[T[:, 0]], V[T[:, 1]], V[T[:, 2]]
+    return (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
+
+
+def _flipped(src: np.ndarray, dst: np.ndarray, triangles: np.ndarray) -> bool:
+    """Whether any triangle is flattened or turned over between the two meshes."""
+    T = np.asarray(triangles, np.int64)
+    return bool(np.any(_area2(np.asarray(src, np.float64), T) * _area2(np.asarray(dst, np.float64), T) <= 0))
+
+
+def _locate(V: np.ndarray, T: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`engine.mesh.locate`, testing only the triangles of the 8 nearest centroids
+    (the exact search, over all triangles, for the few points that none holds)."""
+    pts = np.asarray(points, np.float64).reshape(-1, 2)
+    a, b, c = V[T[:, 0]], V[T[:, 1]], V[T[:, 2]]
+    k = min(8, len(T))
+    _, cand = cKDTree((a + b + c) / 3.0).query(pts, k=k)
+    cand = np.asarray(cand).reshape(len(pts), k)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        v0, v1, d = b[cand] - a[cand], c[cand] - a[cand], pts[:, None, :] - a[cand]
+        det = v0[..., 0] * v1[..., 1] - v0[..., 1] * v1[..., 0]
+        l1 = (d[..., 0] * v1[..., 1] - d[..., 1] * v1[..., 0]) / det
+        l2 = (v0[..., 0] * d[..., 1] - v0[..., 1] * d[..., 0]) / det
+        l0 = 1.0 - l1 - l2
+        worst = np.nan_to_num(np.minimum(np.minimum(l0, l1), l2), nan=-np.inf)
+    j = np.argmax(worst, axis=1)
+    idx = np.arange(len(pts))
+    tri = cand[idx, j]
+    bary = np.stack([l0[idx, j], l1[idx, j], l2[idx, j]], 1)
+    miss = worst[idx, j] < -1e-9
+    if miss.any():
+        with np.errstate(divide="ignore", invalid="ignore"):
+            tri[miss], bary[miss] = locate(V, T, pts[miss])
+    return tri, bary
+
+
+@dataclass(frozen=True, eq=False)
+class _Shown:
+    """A picture as rendered, as its backward map: a mesh whose vertices are given in
+    the output (``dst``) and in I_S (``src``), both normalised to [0, 1]²."""
+
+    src: np.ndarray
+    dst: np.ndarray
+    triangles: np.ndarray
+
+    @classmethod
+    def of(cls, warp) -> "_Shown":
+        return cls(np.asarray(warp.source_vertices, np.float64) / np.asarray(warp.source_size_wh, np.float64),
+                   np.asarray(warp.target_vertices, np.float64) / np.asarray(warp.size_wh, np.float64),
+                   np.asarray(warp.triangles, np.int64))
+
+    @classmethod
+    def crop(cls) -> "_Shown":
+        """The crop alone: every output point samples I_S at the same place."""
+        unit = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+        return cls(unit, unit, np.array([[0, 1, 2], [0, 2, 3]]))
+
+    def sample(self, points: np.ndarray) -> np.ndarray:
+        """Where the picture samples I_S at the output ``points`` (normalised, (P, 2))."""
+        tri, bary = _locate(self.dst, self.triangles, points)
+        return np.einsum("pk,pkd->pd", bary, self.src[self.triangles[tri]])

@@ -356,7 +356,7 @@ def test_recompose_mode_renders_frames(kwargs, size):
     results = [engine.update(f) for f in frames]
     for r in results:
         assert r.image is not None and r.image.shape == (size[1], size[0], 3) and r.image.dtype == np.uint8
-        assert r.stats["warp"] in ("computed", "reused")
+        assert r.stats["warp"] in ("computed", "warm", "reused")
     assert results[0].stats["warp"] == "computed"
     hints_only = StreamEngine().update(frames[0])
     assert hints_only.image is None and hints_only.timings_ms["warp"] == 0.0
