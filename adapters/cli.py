@@ -279,6 +279,17 @@ def _width_scale(text: str) -> float:
     return v
 
 
+def _warp_record(rec) -> dict | None:
+    """The ``"warp"`` object: the mesh and its distortion; when the warp failed on this
+    picture, the crop alone (no distortion) and why, in ``fallback``; None without --warp."""
+    if rec.warp is not None:
+        return rec.warp.to_dict()
+    if rec.warp_failed is None:
+        return None
+    return {"fallback": rec.warp_failed, "max_anisotropy": 1.0, "stretched_share": 0.0, "foldovers": 0,
+            "ok": False, "reason": rec.warp_failed}
+
+
 def image_record(source: str, out_path: str | None, rec) -> dict:
     """The ``recompose image`` object of one input (the contract of the warp issue)."""
     el = rec.elements
@@ -294,7 +305,7 @@ def image_record(source: str, out_path: str | None, rec) -> dict:
                       for ln in el.lines],
         },
         "crop": rec.crop.to_dict(),
-        "warp": None if rec.warp is None else rec.warp.to_dict(),
+        "warp": _warp_record(rec),
         "timings_ms": rec.timings_ms,
         "reason": rec.reason,
         # set when the warp (or its render) failed numerically: the output is the crop alone

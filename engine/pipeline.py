@@ -24,7 +24,8 @@ class RecomposeResult:
 
     ``warp`` is None when the warp was not asked for, or when its numbers failed on
     this frame: then ``image`` is the crop alone and ``warp_failed`` (also in
-    ``reason``) says why.
+    ``reason``) says why. A warp that would gain too little is the crop alone too: its
+    ``fallback`` (also in ``reason``) says so.
     """
 
     elements: Elements
@@ -183,4 +184,6 @@ class Recomposer:
         if failed is not None:  # one bad frame: the crop alone, and say why
             return RecomposeResult(elements, crop, size_s, None, out, _join(reason or crop.reason, failed), timings,
                                    warp_failed=failed)
-        return RecomposeResult(elements, crop, size_s, result, out, reason or crop.reason, timings)
+        # a warp not worth showing is the crop alone (its mesh is the uniform scaling): say why
+        return RecomposeResult(elements, crop, size_s, result, out, _join(reason or crop.reason, result.fallback),
+                               timings)
