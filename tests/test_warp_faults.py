@@ -312,7 +312,7 @@ def test_tiny_frames_are_handled_alike_on_every_frame(shape, mode):
 # ----------------------------------------------------------------------------------
 def _scene_frame_and_elements():
     img = make_scene(np.random.RandomState(7), size_wh=(320, 240))[0]
-    el = Elements(320, 240, objects=(SalientObject.from_bbox((60, 50, 130, 150), 0.9),),
+    el = Elements(320, 240, objects=(SalientObject.from_bbox((70, 60, 110, 110), 0.9),),
                   lines=(FeatureLine.from_points((0, 160), (320, 170), 0.6),))
     return img, el
 
