@@ -1,0 +1,174 @@
+"""The bounded warp (issue 10): the distortion measure, the bounds that imply its limits,
+protected regions, straight edges, and the crop alone when the warp is not worth it."""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from engine.distortion import distortion, singular_values, triangle_jacobians
+from engine.elements import Elements, FeatureLine, SalientObject
+from engine.mesh import locate
+from engine.types import CropWindow
+from engine.warp import WarpConfig, WarpSolver
+from engine.warp_inputs import elements_in_window, head_and_shoulders, protected_elements, straight_edges
+from engine.warp_system import Bounds, limits
+
+
+# ----------------------------------------------------------------------------------
+# the measure
+# ----------------------------------------------------------------------------------
+@given(st.floats(-3, 3), st.floats(-3, 3), st.floats(-3, 3), st.floats(-3, 3))
+def test_singular_values_agree_with_numpy(a, b, c, d):
+    J = np.array([[[a, b], [c, d]]])
+    s1, s2 = singular_values(J)
+    ref = np.linalg.svd(J[0], compute_uv=False)
+    assert s1[0] == pytest.approx(ref[0], abs=1e-9) and s2[0] == pytest.approx(ref[1], abs=1e-9)
+
+
+def test_distortion_of_known_maps():
+    S = np.array([[0, 0], [10, 0], [10, 10], [0, 10]], float)
+    T = np.array([[0, 1, 2], [0, 2, 3]])
+    R = np.array([[math.cos(0.3), -math.sin(0.3)], [math.sin(0.3), math.cos(0.3)]])
+    d = distortion(S, S @ R.T * 1.1, T)  # a similarity: no anisotropy, scale 1.1
+    assert d.max_anisotropy == pytest.approx(1.0) and d.min_scale == pytest.approx(1.1)
+    assert d.stretched_share == 0.0 and d.foldovers == 0
+    d = distortion(S, S * [1.0, -1.0], T)  # a mirror: every triangle flips
+    assert d.foldovers == 2
+    # one triangle stretched 1.5x along x, the other left alone: half the area stretched
+    U = S.copy()
+    U[1, 0] = 15.0
+    d = distortion(np.array([[0, 0], [10, 0], [0, 10], [10, 10]], float),
+                   np.array([[0, 0], [15, 0], [0, 10], [10, 10]], float), np.array([[0, 1, 2], [3, 2, 1]]))
+    J = triangle_jacobians(np.array([[0, 0], [10, 0], [0, 10]], float), np.array([[0, 0], [15, 0], [0, 10]], float),
+                           np.array([[0, 1, 2]]))
+    assert J[0] == pytest.approx(np.diag([1.5, 1.0]))
+    assert d.max_anisotropy >= 1.5 - 1e-9 and 0.49 < d.stretched_share <= 1.0
+
+
+# ----------------------------------------------------------------------------------
+# the bounds imply the limits
+# ----------------------------------------------------------------------------------
+@settings(max_examples=300, deadline=None)
+@given(st.floats(1.05, 1.6), st.floats(0.6, 0.95), st.floats(1.1, 1.6), st.floats(0.0, 0.2),
+       st.floats(0, 1), st.floats(-1, 1), st.floats(-1, 1), st.floats(-1, 1))
+def test_any_jacobian_within_the_bounds_is_within_the_limits(r, lo, hi, rot, tp, tq, te, tf):
+    """Every corner and inside point of the box of (p, q, e, f) bounds has s1/s2 <= r,
+    s2 >= lo and s1 <= hi (the bounds are sufficient, as :class:`Bounds` derives)."""
+    try:
+        b = Bounds.of(r, (lo, hi), rot)
+    except ValueError:
+        return  # limits that leave no room around the identity are refused
+    p = b.p_lo + tp * (b.p_hi - b.p_lo)
+    q, e, f = tq * b.q_max, te * b.k_e, tf * b.k_f
+    J = np.array([[[p + e, f - q], [f + q, p - e]]])
+    s1, s2 = np.linalg.svd(J[0], compute_uv=False)
+    assert s1 / s2 <= r + 1e-9 and s2 >= lo - 1e-9 and s1 <= hi + 1e-9
+    assert np.linalg.det(J[0]) > 0  # no fold-over
+
+
+def test_the_identity_is_well_inside_the_default_bounds():
+    b = WarpConfig().bounds
+    assert b.p_lo < 0.9 and b.p_hi > 1.1 and b.k_e > 0.05 and b.q_max > 0
+
+
+def test_retargeting_widens_the_limits_by_the_aspect_change():
+    cfg = WarpConfig()
+    assert limits(cfg, (1.0, 1.0)) == (cfg.max_anisotropy, cfg.scale_range, cfg.max_rotation)
+    r, (lo, hi), rot = limits(cfg, (0.8, 1.0))
+    assert r == pytest.approx(cfg.max_anisotropy * 1.25) and lo < cfg.scale_range[0] and hi > cfg.scale_range[1]
+
+
+# ----------------------------------------------------------------------------------
+# what the warp is given
+# ----------------------------------------------------------------------------------
+def test_elements_in_window_carry_masks_and_face_boxes():
+    m = np.zeros((40, 60), bool)
+    m[10:30, 20:50] = True
+    el = Elements(200, 100, objects=(SalientObject.from_mask(m, 0.8, origin_xy=(40, 20),
+                                                             extra={"face": True, "face_box": [60, 30, 90, 50]}),))
+    win = CropWindow(20.0, 10.0, 100.0, 50.0)  # resampled 2x
+    got = elements_in_window(el, win, (200, 100)).objects[0]
+    assert got.mask is not None
+    assert got.bbox == pytest.approx(((60 - 20) * 2, (30 - 10) * 2, (90 - 20) * 2, (50 - 10) * 2), abs=1.0)
+    assert got.extra["face_box"] == pytest.approx([80, 40, 140, 80])
+    assert got.area == pytest.approx(30 * 20 * 4, rel=0.05)
+
+
+def test_a_face_protects_its_head_and_shoulders():
+    face = (100, 60, 140, 110)  # 40 x 50
+    poly = head_and_shoulders(face, (400, 300))
+    x0, y0, x1, y1 = poly[:, 0].min(), poly[:, 1].min(), poly[:, 0].max(), poly[:, 1].max()
+    assert x0 <= 120 - 1.5 * 40 and x1 >= 120 + 1.5 * 40  # shoulders: three face widths
+    assert y0 < 60 and y1 >= 110 + 1.5 * 50  # hair above, chest below
+    el = Elements(400, 300, objects=(SalientObject.from_bbox(face, 1.0, extra={"face": True, "face_box": list(face)}),))
+    prot = protected_elements(el, 4.0).objects[0]
+    assert prot.bbox[2] - prot.bbox[0] >= 3 * 40 and prot.bbox[3] >= 110 + 1.5 * 50
+    # the warp moves the whole region as a similarity: the shoulders are not stretched
+    r = WarpSolver().update(el, (400, 300))
+    shoulders = np.array([[120 - 50.0, 160.0], [120 + 50.0, 160.0], [120.0, 180.0]])
+    tri, _ = locate(r.source_vertices, r.triangles, shoulders)
+    assert r.rigid[tri].all()
+    J = triangle_jacobians(r.source_vertices, r.target_vertices, r.triangles[tri])
+    assert np.abs(J - r.beta * np.eye(2)).max() < 1e-6
+
+
+def test_an_object_is_protected_beyond_its_outline():
+    el = Elements(320, 240, objects=(SalientObject.from_bbox((100, 80, 160, 150), 0.9),))
+    prot = protected_elements(el, 6.0).objects[0]
+    assert prot.bbox == pytest.approx((94, 74, 166, 156), abs=1.0)
+
+
+def _plank_picture(w=320, h=240):
+    img = np.full((h, w), 90, np.uint8)
+    img[:, :] += (np.arange(w) % 7).astype(np.uint8)[None]  # texture, no long edges
+    cv2.line(img, (0, 170), (w - 1, 150), 230, 3)  # a strong plank edge across the frame
+    return img
+
+
+def test_strong_straight_edges_are_found_and_stay_straight():
+    gray = _plank_picture()
+    got = straight_edges(gray)
+    assert got, "the plank edge is found"
+    ln = got[0]
+    assert abs(ln.midpoint[1] - 160) < 6 and ln.length > 200
+    # an object above the plank, pushed to a power point: the plank bends only along its line
+    el = Elements(320, 240, objects=(SalientObject.from_bbox((150, 60, 190, 100), 0.9),))
+    r = WarpSolver().update(el, (320, 240), gray=gray)
+    assert r.fallback is None and r.stats["straight_edges"] >= 1
+    on = np.abs((r.source_vertices[:, 1] - (170 - 20 * r.source_vertices[:, 0] / 319))) < 3.5
+    P = r.target_vertices[on]
+    assert len(P) >= 5
+    c = P.mean(0)
+    _, _, vt = np.linalg.svd(P - c)
+    assert np.abs((P - c) @ vt[1]).max() < 1.0  # px off one straight line
+
+
+def test_a_feature_line_is_not_taken_twice_as_a_straight_edge():
+    gray = _plank_picture()
+    line = FeatureLine.from_points((0, 170), (319, 150))
+    assert straight_edges(gray, (line,)) == []
+
+
+# ----------------------------------------------------------------------------------
+# the crop alone when the warp is not worth it
+# ----------------------------------------------------------------------------------
+def test_elements_on_their_targets_give_the_crop_alone_and_say_why():
+    W, H = 640, 480
+    el = Elements(W, H, objects=(SalientObject.from_bbox((W / 3 - 20, H / 3 - 20, W / 3 + 20, H / 3 + 20), 0.9),))
+    r = WarpSolver(WarpConfig(weights=(0.1, 0.1, 0.0))).update(el, (W, H))
+    assert r.fallback is not None and "composition energy" in r.fallback
+    assert len(r.triangles) == 2 and r.ok
+    assert r.target_vertices.max(0).tolist() == [W, H]
+    assert r.to_dict(with_mesh=False)["fallback"] == r.fallback
+
+
+def test_an_aspect_change_beyond_the_limit_gives_the_crop_alone():
+    el = Elements(640, 480, objects=(SalientObject.from_bbox((100, 100, 160, 160)),))
+    r = WarpSolver().update(el, (300, 480))
+    assert r.fallback is not None and "aspect" in r.fallback and r.size_wh == (300, 480)
