@@ -82,6 +82,7 @@ if str(REPO) not in sys.path:  # run as a script from anywhere
     sys.path.insert(0, str(REPO))
 
 from engine.mesh import locate, triangle_areas  # noqa: E402
+from engine.pipeline import crop_alone  # noqa: E402
 
 SAMPLES = REPO / "sample_frames"
 PHOTOS = REPO.parent / "shared" / "photos"
@@ -572,7 +573,7 @@ def _warp_state(stats: dict):
     w = stats.get("warp")
     if isinstance(w, dict):
         return str(w.get("state", w.get("status", "dict"))), w.get("fallback")
-    return (str(w) if w is not None else None), None
+    return (str(w) if w is not None else None), stats.get("warp_fallback")
 
 
 def run_clip(k: int, photo: str, n_frames: int, seed: int, jitter: float = 1.5) -> dict:
@@ -606,9 +607,12 @@ def run_clip(k: int, photo: str, n_frames: int, seed: int, jitter: float = 1.5) 
                    reset=res.reset)
         if out is not None:
             rec["size"] = [int(out.shape[1]), int(out.shape[0])]
+            # the same frame's crop alone (the same window): what the crop's own motion does
+            alone = crop_alone(f, res.crop, (out.shape[1], out.shape[0]))
             if prev is not None:
                 rec["change"], rec["resized"] = change_ratio(prev[0], f, prev[1], out)
-            prev = (f, out)
+                rec["change_crop"], _ = change_ratio(prev[0], f, prev[2], alone)
+            prev = (f, out, alone)
         else:
             prev = None
         per.append(rec)
@@ -621,6 +625,7 @@ def run_clip(k: int, photo: str, n_frames: int, seed: int, jitter: float = 1.5) 
                warp_states={s: sum(r.get("warp") == s for r in per) for s in sorted({str(r.get("warp")) for r in per
                                                                                     if "warp" in r})},
                change=percentiles(ratios),
+               change_crop=percentiles([r.get("change_crop") for r in per]),
                ms=percentiles([r.get("ms") for r in per]),
                frames=per)
     return row
@@ -706,14 +711,19 @@ def print_photos(rows: list[dict]) -> None:
 def print_clips(rows: list[dict]) -> None:
     print(f"\nB. Clips ({len(rows)} hand-held 640x480 pans; change = MAD(out_k - out_k-1) / MAD(in_k - in_k-1), "
           "grey; a changed output size resizes the previous output first)")
+    print("  (crop p95/max: the same frames' crop alone, through the same windows: the part that is the crop's)")
     print(f"  {'clip':<16} {'in':>4} {'out':>4} {'fail':>4} {'fb':>3} {'rsz':>4} {'p50':>6} {'p95':>6} {'max':>6} "
-          f"{'ms p50':>6}  warp states")
+          f"{'crop p95':>8} {'max':>6} {'ms p50':>6}  warp states")
     for r in rows:
-        c, ms = r.get("change", {}), r.get("ms", {})
+        c, cc, ms = r.get("change", {}), r.get("change_crop", {}), r.get("ms", {})
         states = " ".join(f"{k}:{v}" for k, v in r.get("warp_states", {}).items())
         print(f"  {r['name'][:16]:<16} {r['frames_in']:>4} {r['frames_written']:>4} {r['warp_failed']:>4} "
               f"{r['fallbacks']:>3} {r['resized_pairs']:>4} {_fmt(c.get('p50')):>6} {_fmt(c.get('p95')):>6} "
-              f"{_fmt(c.get('max')):>6} {_fmt(ms.get('p50'), '.0f'):>6}  {states}")
+              f"{_fmt(c.get('max')):>6} {_fmt(cc.get('p95')):>8} {_fmt(cc.get('max')):>6} "
+              f"{_fmt(ms.get('p50'), '.0f'):>6}  {states}")
+    allc = percentiles([f.get("change_crop") for r in rows for f in r.get("frames", [])])
+    print(f"  {'crop alone, all':<16} {'':>4} {'':>4} {'':>4} {'':>3} {'':>4} {_fmt(allc['p50']):>6} "
+          f"{_fmt(allc['p95']):>6} {_fmt(allc['max']):>6}")
     allp = percentiles([f.get("change") for r in rows for f in r.get("frames", [])])
     print(f"  {'all pairs':<16} {'':>4} {'':>4} {'':>4} {'':>3} {'':>4} {_fmt(allp['p50']):>6} {_fmt(allp['p95']):>6} "
           f"{_fmt(allp['max']):>6}   ({allp['n']} pairs)")
