@@ -14,7 +14,7 @@ elements moved with the camera while the picture changes little, faces every
 camera delivers, so it is measured, not switched off; ``extra_info`` records how often
 each stage really ran, and mean and max show the frames that run everything.
 Targets (p50): hints ≤ 20 ms with GBVS (p95 ≤ 30 ms), ≤ 10 ms with the ONNX model,
-recompose ≤ 33 ms. ``extra_info`` also has each round's p50 and p95 of the whole frame
+recompose ≤ 33 ms, and its frames with a warm warp ≤ 10 ms (``warm_p50_ms``, issue 10). ``extra_info`` also has each round's p50 and p95 of the whole frame
 (``total_*``) and of the coach alone (``hint_*``, engine/coach.py), from the engine's
 own timings of the same rounds.
 """
@@ -50,6 +50,7 @@ def _run(benchmark, engine, rounds=120):
         engine.update(next(it))
     seen = collections.Counter()
     stages = collections.defaultdict(list)
+    by_warp = collections.defaultdict(list)  # whole-frame time by what the warp did
 
     def step():
         res = engine.update(next(it))
@@ -58,6 +59,10 @@ def _run(benchmark, engine, rounds=120):
                 seen[f"{k}:{v}"] += 1
         for k, v in res.timings_ms.items():
             stages[k].append(v)
+        if isinstance(res.stats.get("warp"), str):
+            by_warp[res.stats["warp"]].append(res.timings_ms["total"])
+            by_warp["warp-stage:" + res.stats["warp"]].append(res.timings_ms.get("warp", 0.0)
+                                                              + res.timings_ms.get("render", 0.0))
         return res
 
     res = benchmark.pedantic(step, rounds=rounds, iterations=1, warmup_rounds=0)
@@ -67,6 +72,10 @@ def _run(benchmark, engine, rounds=120):
     benchmark.extra_info["total_p95_ms"] = float(np.percentile(stages["total"], 95))
     benchmark.extra_info["hint_p50_ms"] = float(np.percentile(stages["hint"], 50))
     benchmark.extra_info["hint_p95_ms"] = float(np.percentile(stages["hint"], 95))
+    for state, t in by_warp.items():  # recompose: frames whose warp was kept, warm or solved anew
+        benchmark.extra_info[f"{state}_frames"] = len(t)
+        benchmark.extra_info[f"{state}_p50_ms"] = float(np.percentile(t, 50))
+        benchmark.extra_info[f"{state}_p95_ms"] = float(np.percentile(t, 95))
     return res
 
 
@@ -89,6 +98,10 @@ def test_bench_stream_hints_detect_every_frame(benchmark, backend):
 
 
 @pytest.mark.benchmark(group="stream-640x480")
-def test_bench_stream_recompose(benchmark):
-    res = _run(benchmark, StreamEngine(StreamConfig(mode="recompose"), saliency=GBVS(n_threads=1)))
+@pytest.mark.parametrize("backend", ["gbvs", "onnx"])
+def test_bench_stream_recompose(benchmark, backend):
+    """``warm_p50_ms``: the frames whose warp is re-solved on the kept mesh and QP (issue 10:
+    ≤ 10 ms); ``warp-stage:*``: the warp and render alone, by what the warp did."""
+    saliency = GBVS(n_threads=1) if backend == "gbvs" else make_saliency("onnx")
+    res = _run(benchmark, StreamEngine(StreamConfig(mode="recompose"), saliency=saliency))
     assert res.image.shape == (480, 640, 3)

@@ -53,6 +53,8 @@ def render_or_crop(renderer: WarpRenderer, img: np.ndarray, warp: WarpResult, wi
     """I_U rendered through ``warp``; or, when the warp or its render failed on this
     frame, the crop alone and why (one bad frame never ends a stream or a batch)."""
     failed = None if warp.ok else warp.reason
+    if failed is None and warp.fallback is not None:  # the crop alone: no need to remap
+        return crop_alone(img, window, size_u), None
     if failed is None:
         try:
             return renderer.render(img, warp.source_vertices, warp.target_vertices, warp.triangles, size_u,

@@ -365,6 +365,17 @@ def solve(system: WarpSystem, qp: osqp.OSQP, warm: tuple[np.ndarray, np.ndarray]
     return WarpSolution(system.z(inside), x, y, status, int(res.info.iter), setup_ms, ms, t)
 
 
+def sol_distortion(system: WarpSystem, sol: WarpSolution) -> Distortion:
+    """The distortion of a solution's whole mesh (measured once, kept on the solution)."""
+    d = sol.__dict__.get("_distortion")
+    if d is None:
+        m = system.mesh
+        sx, sy = system.size_u[0] / m.width, system.size_u[1] / m.height
+        d = distortion(m.vertices, system.vertices(sol.z), m.triangles, (sx, sy))
+        object.__setattr__(sol, "_distortion", d)
+    return d
+
+
 def check(system: WarpSystem, sol: WarpSolution, cfg: WarpConfig) -> str | None:
     """Why this solution is not shown (None when it is): off its bounds, or not worth it."""
     V = system.vertices(sol.z)
@@ -373,7 +384,10 @@ def check(system: WarpSystem, sol: WarpSolution, cfg: WarpConfig) -> str | None:
     m = system.mesh
     free = ~system.rigid_tri
     sx, sy = system.size_u[0] / m.width, system.size_u[1] / m.height
-    d = distortion(m.vertices, V, m.triangles[free], (sx, sy)) if free.any() else None
+    if free.all() or abs(sx - sy) <= 1e-12 * sx:  # rigid triangles are β·I, inside the limits (β is bounded)
+        d = sol_distortion(system, sol)
+    else:
+        d = distortion(m.vertices, V, m.triangles[free], (sx, sy)) if free.any() else None
     r, (lo, hi), _ = limits(cfg, (sx, sy))
     tol = 0.02
     if d is not None and (d.foldovers or d.max_anisotropy > r + tol or d.min_scale < lo - tol
@@ -524,6 +538,7 @@ class WarpSolver:
                          mesh.triangles.copy(), system.energy(system.uniform()), system.energy(sol.z), 0, (),
                          float(sol.z[system.layout.B]), mesh.object_of.copy(), mesh.line_edges[:stage.n_feature],
                          dict(self.stats), rigid=system.rigid_tri.copy())
+        object.__setattr__(res, "_distortion", sol_distortion(system, sol))  # the boundary snap moves < 1e-9 px
         folds = res.distortion.foldovers
         if folds:  # bounded triangles cannot fold, rigid ones are similarities: numbers went wrong
             raise WarpError(f"{folds} output triangles fold over")

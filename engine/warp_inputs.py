@@ -75,8 +75,8 @@ def elements_in_window(elements: Elements, window: CropWindow, size_wh: tuple[in
         else:
             x0, y0, x1, y1 = o.bbox
             poly = np.clip(_to_window(np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]]), window, kx, ky), 0, [W, H])
-        try:
-            objects.append(SalientObject.from_polygon(poly, o.saliency, extra=extra))
+        try:  # clipped to the window, a simple polygon may touch itself along the border
+            objects.append(SalientObject.from_polygon(poly, o.saliency, extra=extra, check_simple=False))
         except ValueError:
             continue
     lines = []

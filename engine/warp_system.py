@@ -200,7 +200,7 @@ def _triangle_weights(mesh: Mesh, el_mesh: Elements, saliency, background: float
     W_S, H_S = mesh.width, mesh.height
     share = np.abs(triangle_areas(V, T)) / (W_S * H_S)
     sal = np.full(len(T), background)
-    if saliency is not None:
+    if saliency is not None and np.size(saliency):  # a window at the frame's edge may leave no map
         import cv2
 
         smap = cv2.resize(np.asarray(saliency, np.float32), (int(round(W_S)), int(round(H_S))))
@@ -658,8 +658,15 @@ class WarpSystem:
         return _uniform_z(self.mesh, self.layout, self.size_u)
 
     def energy(self, z: np.ndarray, group: str | None = None) -> float:
-        sl = self.groups[group] if group else slice(None)
-        r = self.w[sl] * (self.A[sl] @ z - self.c[sl])
+        """E_wp (eq. 11, normalised) of the layout ``z``, or of one group of its rows."""
+        if group is None:
+            r = self.w * (self.A @ z - self.c)
+        else:
+            sl = self.groups[group]
+            parts = self.__dict__.setdefault("_group_rows", {})
+            if group not in parts:  # slicing a CSR matrix costs more than the product
+                parts[group] = self.A[sl]
+            r = self.w[sl] * (parts[group] @ z - self.c[sl])
         return float(r @ r)
 
     def toward(self, u: np.ndarray) -> tuple[np.ndarray, float]:
@@ -798,8 +805,8 @@ def targets_for(system: WarpSystem, el: Elements, fr: Frame, cfg) -> np.ndarray:
     _composition_rows(rows, el, fr, L, system.size_u, (sx, sy), cfg.gain, cfg.weights)
     c = system.c.copy()
     g = system.groups["composition"]
-    _, rhs, _ = rows.matrix()
-    c[g] = rhs
+    if rows.count:
+        c[g] = np.concatenate(rows.rhs)
     if system.beta_row is not None:
         c[system.beta_row] = _beta_target(el, system.size_u, cfg)
     return c

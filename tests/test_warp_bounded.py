@@ -172,3 +172,12 @@ def test_an_aspect_change_beyond_the_limit_gives_the_crop_alone():
     el = Elements(640, 480, objects=(SalientObject.from_bbox((100, 100, 160, 160)),))
     r = WarpSolver().update(el, (300, 480))
     assert r.fallback is not None and "aspect" in r.fallback and r.size_wh == (300, 480)
+
+
+def test_an_empty_saliency_crop_is_no_saliency():
+    """A window at the frame's edge can leave an empty slice of the saliency map: the
+    triangles then weigh as background, and the frame is still warped."""
+    el = Elements(320, 240, objects=(SalientObject.from_bbox((140, 100, 180, 140)),))
+    a = WarpSolver().update(el, (320, 240), saliency=np.zeros((0, 5), np.float32))
+    b = WarpSolver().update(el, (320, 240))
+    assert a.ok and a.fallback is None and np.allclose(a.target_vertices, b.target_vertices)
