@@ -104,7 +104,8 @@ class WarpConfig:
         Weight of the scaling term (9) inside objects that are not rigid.
     mesh_reuse : float
         In a stream (``update(..., warm=True)``): the mesh and the QP are kept while no
-        element moved more than this fraction of I_S's width.
+        element moved more than this fraction of I_S's width, nor more than half the
+        protection margin (so that each object still lies in its protected region).
     rigid_objects : bool
         Objects move as similarities v = β·p + τ (their triangles' J_t = G_t = β·I).
     canny : bool
@@ -522,9 +523,13 @@ class WarpSolver:
             return None
         m = k.stage.mesh
         sig = _signature(el)
+        # valid for this frame's content: every element within mesh_reuse of where the mesh
+        # was built for it, and so every object still inside its protected region
+        cfg = self.config
+        reach = min(cfg.mesh_reuse * el.width, 0.5 * cfg.protect_margin * max(el.width, el.height))
         if (tuple(size_u) != k.system.size_u or (m.width, m.height) != (el.width, el.height)
                 or sig.shape != k.signature.shape or k.stage.n_feature != len(el.lines)
-                or (sig.size and np.abs(sig - k.signature).max() > self.config.mesh_reuse * el.width)):
+                or (sig.size and np.abs(sig - k.signature).max() > reach)):
             return None
         return k if structure_of(el, k.stage.n_feature) == k.frame.structure else None
 
