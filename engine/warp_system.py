@@ -498,55 +498,28 @@ def _reduction(mesh: Mesh, L: _Layout, size_u, rigid: bool):
     I_S's aspect; else a least-squares stand-in) and which triangles are rigid (their
     J is β·I by construction).
     """
-    N, M = L.N, L.M
     W_U, H_U = size_u
-    sx, sy = W_U / mesh.width, H_U / mesh.height
-    V, Tr, bnd = mesh.vertices, mesh.triangles, mesh.boundary
+    Tr, bnd = mesh.triangles, mesh.boundary
     fixed = np.zeros(L.n_vars, bool)
     z0 = np.zeros(L.n_vars)
     for bit, var, val in ((1, L.X, 0.0), (2, L.X, W_U), (4, L.Y, 0.0), (8, L.Y, H_U)):
         idx = np.flatnonzero((bnd & bit) > 0)
         fixed[var + idx], z0[var + idx] = True, val
-    r, c, v = [], [], []  # triplets of T
-    r.append([L.B]), c.append([0]), v.append([1.0])
+    r, c, v = [[L.B]], [[0]], [[1.0]]  # triplets of T; β is column 0
     fixed[L.B] = True
-    owner = _owners(mesh) if rigid else np.full(N, -1)
-    n_u = 1
-    rigid_axes = {}
-    for o in np.unique(owner[owner >= 0]):
-        vids = np.flatnonzero(owner == o)
-        for axis, ext_u in ((0, W_U), (1, H_U)):
-            var = (L.X if axis == 0 else L.Y) + vids
-            p = V[vids, axis]
-            pinned = fixed[var]
-            sides = np.unique(np.round(p[pinned], 9))
-            if len(sides) > 1:
-                continue  # touches both sides along this axis: stays deformable
-            rigid_axes[(o, axis)] = True
-            if len(sides):
-                p_pin = float(sides[0])  # 0 (left, top) or the side's extent (right, bottom)
-                z0[var] = 0.0 if p_pin == 0.0 else ext_u
-                r.append(var), c.append(np.zeros(len(var), np.int64)), v.append(p - p_pin)
-            else:
-                r += [var, var]
-                c += [np.zeros(len(var), np.int64), np.full(len(var), n_u)]
-                v += [p, np.ones(len(var))]
-                n_u += 1
-            fixed[var] = True
+    owner = _owners(mesh) if rigid else np.full(L.N, -1)
+    n_u, rigid_axes = _similarity_columns(mesh, L, size_u, owner, fixed, z0, (r, c, v))
     free = np.flatnonzero(~fixed)
     r.append(free), c.append(n_u + np.arange(len(free))), v.append(np.ones(len(free)))
     n_u += len(free)
     T = sp.csc_matrix((np.concatenate(v).astype(np.float64),
                        (np.concatenate(r).astype(np.int64), np.concatenate(c).astype(np.int64))),
                       shape=(L.n_vars, n_u))
-    both = np.array([rigid_axes.get((o, 0), False) and rigid_axes.get((o, 1), False) for o in range(
-        int(mesh.object_of.max()) + 1 if mesh.object_of.size and mesh.object_of.max() >= 0 else 0)], bool)
+    n_obj = int(mesh.object_of.max()) + 1 if mesh.object_of.size and mesh.object_of.max() >= 0 else 0
+    both = np.array([(o, 0) in rigid_axes and (o, 1) in rigid_axes for o in range(n_obj)], bool)
     ow = owner[Tr]
     rigid_tri = (ow[:, 0] >= 0) & (ow[:, 0] == ow[:, 1]) & (ow[:, 1] == ow[:, 2])
-    if len(both):
-        rigid_tri &= both[np.maximum(ow[:, 0], 0)]
-    else:
-        rigid_tri[:] = False
+    rigid_tri &= both[np.maximum(ow[:, 0], 0)] if len(both) else False
     return T, z0, _uniform_u(T, z0, mesh, L, size_u), rigid_tri
 
 
@@ -571,6 +544,37 @@ def _uniform_z(mesh: Mesh, L: _Layout, size_u) -> np.ndarray:
     z = np.empty(L.n_vars)
     z[L.X:L.Y], z[L.Y:L.B], z[L.B] = mesh.vertices[:, 0] * sx, mesh.vertices[:, 1] * sy, math.sqrt(sx * sy)
     return z
+
+
+def _similarity_columns(mesh: Mesh, L: _Layout, size_u, owner, fixed, z0, triplets) -> tuple[int, set]:
+    """The columns of the objects' similarities ``v = β·p + τ_o``, axis by axis: one τ
+    column each, or none where a frame side pins the object (then ``v = side + β·(p −
+    p_side)``); an object touching both sides of an axis stays deformable along it.
+    Marks the variables ``fixed`` (they follow their columns) and returns the columns used
+    (with β's) and the rigid (object, axis) pairs."""
+    r, c, v = triplets
+    V = mesh.vertices
+    n_u, rigid_axes = 1, set()
+    for o in np.unique(owner[owner >= 0]):
+        vids = np.flatnonzero(owner == o)
+        for axis, ext_u in ((0, size_u[0]), (1, size_u[1])):
+            var = (L.X if axis == 0 else L.Y) + vids
+            p = V[vids, axis]
+            sides = np.unique(np.round(p[fixed[var]], 9))
+            if len(sides) > 1:
+                continue  # touches both sides along this axis: stays deformable
+            rigid_axes.add((int(o), axis))
+            if len(sides):
+                p_pin = float(sides[0])  # 0 (left, top) or the side's extent (right, bottom)
+                z0[var] = 0.0 if p_pin == 0.0 else ext_u
+                r.append(var), c.append(np.zeros(len(var), np.int64)), v.append(p - p_pin)
+            else:
+                r += [var, var]
+                c += [np.zeros(len(var), np.int64), np.full(len(var), n_u)]
+                v += [p, np.ones(len(var))]
+                n_u += 1
+            fixed[var] = True
+    return n_u, rigid_axes
 
 
 def _owners(mesh: Mesh) -> np.ndarray:
