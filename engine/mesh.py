@@ -16,7 +16,21 @@ import numpy as np
 
 from .elements import Elements
 
-__all__ = ["clip_segment", "MeshConfig", "Mesh", "MeshError", "build_mesh", "locate", "triangle_areas", "mesh_edges"]
+__all__ = ["clip_segment", "MeshConfig", "Mesh", "MeshError", "MIN_QUALITY", "build_mesh", "locate", "triangle_areas",
+           "triangle_quality", "mesh_edges"]
+
+#: The least shape quality (:func:`triangle_quality`) of a triangle of M_S.
+#:
+#: The warp inverts every triangle's edge matrix E = [p1 − p0, p2 − p0]. With q the
+#: quality and ℓ the longest edge, σ1·σ2 = |det E| = q·ℓ² and σ1² ≤ |E|_F² ≤ 2ℓ², so
+#: cond(E) = σ1²/(σ1·σ2) ≤ 2/q: at q ≥ 1e-6 the inverse keeps about 10 of the 16 digits
+#: of a double. :func:`build_mesh` raises MeshError below it, but the construction
+#: stays far above it (constrained points at least ``Mesh.tolerance``, 0.5 % of an
+#: edge, from each other and from the segments they are not on; edges at most four
+#: times the frame's short side): measured for issue 10 over 192 hand-held clips of the
+#: shared photos and sample frames the worst triangle was 3.6e-3, over ~10,000
+#: generated hostile scenes (strips 5 px high, edges up to 500 px) 1.3e-4.
+MIN_QUALITY = 1e-6
 
 
 class MeshError(ArithmeticError):
@@ -64,7 +78,8 @@ class Mesh:
     tolerance : float
         Constrained points closer than this were merged (see :func:`build_mesh`).
     min_area : float
-        Every triangle's area is larger than this.
+        Every triangle's area is larger than this (and its :func:`triangle_quality` is
+        at least :data:`MIN_QUALITY`).
     """
 
     width: float
@@ -92,6 +107,29 @@ def triangle_areas(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     """
     a, b, c = (vertices[triangles[:, k]] for k in range(3))
     return 0.5 * ((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
+
+
+def triangle_quality(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """Shape quality: twice the signed area over the squared longest edge.
+
+    √3/2 (the most) for an equilateral triangle, 1/2 for a right isosceles one, 0 for a
+    degenerate one (and one of zero size), negative when clockwise; scale-free, unlike
+    the area.
+
+    Examples
+    --------
+    >>> V = np.array([[0, 0], [1, 0], [0, 1], [2, 1e-6]])
+    >>> triangle_quality(V, np.array([[0, 1, 2], [0, 1, 3]]))
+    array([5.0e-01, 2.5e-07])
+    """
+    V = np.asarray(vertices, dtype=np.float64)
+    T = np.asarray(triangles)
+    if len(T) == 0:
+        return np.zeros(0)
+    a, b, c = (V[T[:, k]] for k in range(3))
+    longest = np.maximum(np.maximum(((b - a) ** 2).sum(1), ((c - b) ** 2).sum(1)), ((a - c) ** 2).sum(1))
+    twice = 2.0 * triangle_areas(V, T)
+    return np.where(longest > 0, twice / np.where(longest > 0, longest, 1.0), 0.0)
 
 
 def mesh_edges(triangles: np.ndarray) -> np.ndarray:
@@ -293,10 +331,18 @@ def _pslg(lines, W: float, H: float, L: float, tol: float):
     P[4:] = _snap_to_frame(P[4:], W, H, tol)
     on_frame = (P[:, 0] == 0) | (P[:, 0] == W) | (P[:, 1] == 0) | (P[:, 1] == H)
     pr = np.where(on_frame & (pr >= 5), pr - 4, pr)  # 5, 6, 7 -> 1, 2, 3 on the frame
-    # evenly spaced ring points that a line's point on the frame makes redundant
+    # evenly spaced ring points that a line's point on the same side makes redundant (a
+    # point on the opposite side of a thin frame is no substitute: without its own ring
+    # points that side has no vertex for a long way and the triangles across are slivers)
     if on_frame[4:].any() and len(sides):
-        d, _ = cKDTree(P[4:][on_frame[4:]]).query(sides, k=1)
-        sides = sides[d >= 0.3 * L]
+        fp = P[4:][on_frame[4:]]
+        keep = np.ones(len(sides), bool)
+        for axis, value in ((1, 0.0), (1, H), (0, 0.0), (0, W)):
+            here, there = sides[:, axis] == value, fp[:, axis] == value
+            if here.any() and there.any():
+                d, _ = cKDTree(fp[there]).query(sides[here], k=1)
+                keep[np.flatnonzero(here)[d < 0.3 * L]] = False
+        sides = sides[keep]
     P = np.concatenate([P, sides])
     pr = np.concatenate([pr, np.full(len(sides), 4)])
 
@@ -381,16 +427,18 @@ def build_mesh(elements: Elements, *, gray: np.ndarray | None = None, config: Me
     Raises
     ------
     MeshError
-        When the triangulation still has a degenerate triangle or does not tile the
-        frame (it should not happen: the graph is built so that it cannot).
+        When the triangulation still has a triangle under :data:`MIN_QUALITY` or does
+        not tile the frame (it should not happen: the graph is built so that it cannot).
 
     Notes
     -----
-    Constrained points closer than ``Mesh.tolerance`` (0.5 % of the edge length, or 2 %
-    of the frame's short side when that is smaller) are merged, and line points that
-    close to a frame side are moved onto it, so a line's edges lie within twice that
-    distance of the line (exactly on it unless another line or the frame passes that
-    close); every triangle's area is larger than ``Mesh.min_area``.
+    The edge length is at most half the frame's long side and four times its short side
+    (a strip a few pixels high with 100-px edges along it holds only slivers). Constrained
+    points closer than ``Mesh.tolerance`` (0.5 % of the edge length) are merged, and line
+    points that close to a frame side are moved onto it, so a line's edges lie within
+    twice that distance of the line (exactly on it unless another line or the frame
+    passes that close). Every triangle's area is larger than ``Mesh.min_area`` and its
+    :func:`triangle_quality` is at least :data:`MIN_QUALITY`.
 
     Examples
     --------
@@ -405,7 +453,7 @@ def build_mesh(elements: Elements, *, gray: np.ndarray | None = None, config: Me
     W, H = float(elements.width), float(elements.height)
     if not (math.isfinite(W) and math.isfinite(H) and W > 0 and H > 0):
         raise ValueError(f"the frame must have a positive finite size, got {W:g}x{H:g}")
-    L = float(min(cfg.edge_length, max(W, H) / 2.0))
+    L = float(min(cfg.edge_length, max(W, H) / 2.0, 4.0 * min(W, H)))
     tol = _tolerance(W, H, L)
     rng = rng if rng is not None else np.random.RandomState(2376609660)
 
@@ -453,9 +501,12 @@ def build_mesh(elements: Elements, *, gray: np.ndarray | None = None, config: Me
     tris[flip] = tris[flip][:, [0, 2, 1]]
     area = np.abs(area)
     min_area = _min_area(tol)
-    if len(tris) == 0 or area.min() <= min_area or abs(area.sum() - W * H) > 1e-9 * W * H:
-        worst = area.min() if len(tris) else 0.0
-        raise MeshError(f"the mesh of a {W:g}x{H:g} frame has a degenerate triangle (area {worst:.3g} px^2) or "
+    quality = triangle_quality(verts, tris)
+    if (len(tris) == 0 or area.min() <= min_area or quality.min() < MIN_QUALITY
+            or abs(area.sum() - W * H) > 1e-9 * W * H):
+        k = int(np.argmin(quality)) if len(tris) else -1
+        worst = f"area {area[k]:.3g} px^2, quality {quality[k]:.3g}" if len(tris) else "no triangle"
+        raise MeshError(f"the mesh of a {W:g}x{H:g} frame has a degenerate triangle ({worst}) or "
                         f"does not tile the frame ({area.sum():.6g} of {W * H:.6g} px^2)")
     boundary = ((verts[:, 0] == 0) * 1 + (verts[:, 0] == W) * 2 + (verts[:, 1] == 0) * 4
                 + (verts[:, 1] == H) * 8).astype(np.int8)

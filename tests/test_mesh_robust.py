@@ -1,4 +1,5 @@
-"""M_S on hostile feature lines (issue 8): no crash, no degenerate triangle, no hole.
+"""M_S on hostile feature lines (issue 8): no crash, no degenerate triangle, no hole;
+every triangle's shape above ``MIN_QUALITY`` (issue 10, item 4).
 
 Triangle (``triangle.triangulate``) runs in-process and used to crash the interpreter
 (a segmentation fault) on duplicate vertices and degenerate segments, so every risky
@@ -8,16 +9,21 @@ example, instead of ending pytest.
 
 from __future__ import annotations
 
+import json
 import multiprocessing
 import traceback
+from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from engine.elements import Elements, FeatureLine, SalientObject
-from engine.mesh import MeshConfig, build_mesh, clip_segment, mesh_edges, triangle_areas
+from engine.mesh import MIN_QUALITY, MeshConfig, build_mesh, clip_segment, mesh_edges, triangle_areas, triangle_quality
+
+DATA = Path(__file__).resolve().parent / "data" / "mesh"
 
 
 # ----------------------------------------------------------------------------------
@@ -94,15 +100,25 @@ def child():
 # ----------------------------------------------------------------------------------
 # Work done in the child
 # ----------------------------------------------------------------------------------
-def _mesh_arrays(size_wh, lines, edge_length, boxes=()):
+def _mesh_arrays(size_wh, lines, edge_length, boxes=(), gray=None):
     """Build M_S and return its arrays (runs in the child)."""
     W, H = size_wh
     el = Elements(W, H, objects=tuple(SalientObject.from_bbox(b) for b in boxes),
                   lines=tuple(FeatureLine.from_points(p0, p1) for p0, p1 in lines))
-    m = build_mesh(el, config=MeshConfig(edge_length=edge_length))
+    m = build_mesh(el, gray=gray, config=MeshConfig(edge_length=edge_length))
     return {"vertices": m.vertices, "triangles": m.triangles, "boundary": m.boundary,
             "line_edges": [np.asarray(e) for e in m.line_edges], "object_of": m.object_of,
             "tolerance": m.tolerance, "min_area": m.min_area, "edge": min(edge_length, max(W, H) / 2)}
+
+
+def _mesh_of_elements(elements_dict, gray, edge_length, canny):
+    """M_S of saved elements and grey I_S, as the warp builds it (runs in the child)."""
+    el = Elements.from_dict(elements_dict)
+    m = build_mesh(el, gray=gray, config=MeshConfig(edge_length=edge_length, canny=canny))
+    return {"vertices": m.vertices, "triangles": m.triangles, "boundary": m.boundary,
+            "line_edges": [np.asarray(e) for e in m.line_edges], "object_of": m.object_of,
+            "tolerance": m.tolerance, "min_area": m.min_area,
+            "edge": min(edge_length, max(el.width, el.height) / 2)}
 
 
 def _mesh_batch(jobs):
@@ -125,6 +141,10 @@ def check_mesh(m: dict, size_wh, lines) -> None:
     area = triangle_areas(V, T)
     assert area.min() > m["min_area"] > 0
     assert area.min() > 1e-9 * m["edge"] ** 2
+    # and no sliver: twice the area at least MIN_QUALITY of the longest edge squared
+    quality = triangle_quality(V, T)
+    k = int(np.argmin(quality))
+    assert quality[k] >= MIN_QUALITY, (quality[k], V[T[k]].tolist())
     # the triangles tile the frame: no hole, no overlap
     assert area.sum() == pytest.approx(W * H, rel=1e-9)
     N = len(V)
@@ -345,3 +365,108 @@ def test_mesh_edges_are_unchanged_for_plain_lines():
         n = np.array([-d[1], d[0]]) / np.linalg.norm(d)
         assert np.abs((m["vertices"][np.unique(le)] - p0) @ n).max() < 1e-9
     assert len(mesh_edges(m["triangles"])) > 0
+
+
+def test_triangle_quality_is_scale_free_and_zero_for_a_flat_triangle():
+    V = np.array([[0, 0], [1, 0], [0.5, np.sqrt(3) / 2], [2, 0]])
+    T = np.array([[0, 1, 2], [0, 1, 3]])
+    assert triangle_quality(V, T) == pytest.approx([np.sqrt(3) / 2, 0.0])
+    assert triangle_quality(V * 1e4, T) == pytest.approx(triangle_quality(V, T))
+    assert triangle_quality(np.zeros((3, 2)), np.array([[0, 1, 2]])).tolist() == [0.0]
+
+
+# ----------------------------------------------------------------------------------
+# Issue 10, item 4: a hand-held clip's frame, and the slivers still left after issue 8
+# ----------------------------------------------------------------------------------
+def _saved_frame(name: str):
+    meta = json.loads((DATA / f"{name}.json").read_text())
+    gray = cv2.imread(str(DATA / f"{name}_gray.png"), cv2.IMREAD_GRAYSCALE)
+    assert gray is not None and gray.shape == (meta["elements"]["height"], meta["elements"]["width"])
+    return meta, gray
+
+
+def test_mesh_of_the_seascape_pan_frame_is_valid(child):
+    """The clip of the report (a pan over a seascape: sea, sun, a sailboat), frame 21:
+    the horizon ends 1.1e-4 px from the left side. The builder before 2aa07f5 moved that
+    end onto the side after triangulating and flattened a triangle there (area 0, the
+    warp's LinAlgError); its elements and grey I_S are saved, so the mesh is rebuilt
+    exactly as the warp built it."""
+    meta, gray = _saved_frame("seascape_pan_frame21")
+    el = meta["elements"]
+    m = child.call(_mesh_of_elements, el, gray, meta["edge_length"], meta["canny"])
+    lines = [(ln["p0"], ln["p1"]) for ln in el["lines"]]
+    check_mesh(m, (el["width"], el["height"]), lines)
+    # the horizon alone, without Canny points: the smallest input that was flat
+    horizon = [(el["lines"][0]["p0"], el["lines"][0]["p1"])]
+    assert horizon[0][0][0] == pytest.approx(1.1e-4, rel=0.02)
+    m = child.call(_mesh_arrays, (el["width"], el["height"]), horizon, meta["edge_length"])
+    check_mesh(m, (el["width"], el["height"]), horizon)
+
+
+@pytest.mark.parametrize("size, lines, edge", [
+    # two overlapping lines along the left side of a 5-px strip: their points, 0.1 px
+    # apart, took the ring points off the RIGHT side too (within 0.3 edge of a line's
+    # point on the frame), and the triangles from the left side to the far vertices
+    # had quality 5e-7 (7e-5 in the 6-px strips)
+    ((5, 2562), [((0.0, 366.02), (0.0, 2095.46)), ((0.0, 0.0), (0.0, 1435.99))], 45.6),
+    ((6, 640), [((0.0, 66.02), (0.0, 595.46)), ((0.0, 0.0), (0.0, 435.99))], 28.0),
+    ((640, 6), [((66.02, 6.0), (595.46, 6.0)), ((0.0, 6.0), (435.99, 6.0))], 28.0),
+    # edges of 430 px along a 5-px strip (the tolerance, 2 % of the short side, is then
+    # far under 0.5 % of an edge): quality 2.4e-6 before edges were capped at four times
+    # the short side, just above the floor
+    ((1513.1804346480717, 5.0), [((1299.2215530009166, 0.0), (1296.356507506128, 0.0)),
+                                 ((1513.1804346380718, 5.0), (0.0, 0.0)), ((1296.656507506128, 0.0), (0.0, 5.0)),
+                                 ((264.70905433710874, 0.0), (0.0, 0.7306119344334073)),
+                                 ((1297.4776452752235, 0.0), (1e-08, 4.99999999))], 432.49734791062906),
+])
+def test_mesh_of_a_thin_strip_has_no_sliver(child, size, lines, edge):
+    m = child.call(_mesh_arrays, size, lines, edge)
+    check_mesh(m, size, lines)
+
+
+@st.composite
+def pictures(draw, W: int, H: int, lines):
+    """A grey picture with edges for Canny: flat, noise or boxes, with the lines drawn."""
+    rng = np.random.RandomState(draw(st.integers(0, 2**31 - 1)))
+    kind = draw(st.sampled_from(["flat", "noise", "boxes"]))
+    g = np.full((H, W), 128, np.uint8)
+    if kind == "noise":
+        g = rng.randint(0, 256, (H, W)).astype(np.uint8)
+    elif kind == "boxes":
+        for _ in range(rng.randint(1, 20)):
+            x0, y0 = int(rng.randint(0, W)), int(rng.randint(0, H))
+            cv2.rectangle(g, (x0, y0), (x0 + int(rng.randint(1, W + 1)), y0 + int(rng.randint(1, H + 1))),
+                          int(rng.randint(0, 256)), -1)
+    for p0, p1 in lines[:20]:  # Canny fires along (and near) the feature lines too
+        cv2.line(g, (int(p0[0]), int(p0[1])), (int(p1[0]), int(p1[1])), int(rng.randint(0, 256)),
+                 int(rng.randint(1, 4)))
+    return g
+
+
+@st.composite
+def scenes_with_pictures(draw):
+    """Any frame from 5 px to 2000 px a side (strips too), any edge length MeshConfig
+    takes, hostile lines, maybe a box, and a picture for the Canny points."""
+    W = draw(st.integers(5, 2000))
+    H = draw(st.integers(5, 2000)) if draw(st.booleans()) else draw(st.integers(5, 40))
+    if draw(st.booleans()):
+        W, H = H, W
+    edge = draw(st.sampled_from([4.0, 6.0, 15.0, 28.0, 35.0, 60.0, 120.0, 500.0]))
+    L = min(edge, max(W, H) / 2)
+    lines = draw(hostile_lines(W, H, L))
+    boxes = ()
+    if draw(st.booleans()):
+        x0, y0 = draw(st.floats(0, 0.8)) * W, draw(st.floats(0, 0.8)) * H
+        boxes = ((x0, y0, x0 + 0.2 * W, y0 + 0.2 * H),)
+    return (W, H), lines, edge, boxes, draw(pictures(W, H, lines))
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+@given(scene=scenes_with_pictures())
+def test_every_triangle_is_above_the_quality_floor(child, scene):
+    """Property: whatever the frame, lines, edge length and picture, every triangle of
+    M_S has twice its area at least MIN_QUALITY of its longest edge squared (and the
+    rest of the mesh contract holds)."""
+    size, lines, edge, boxes, gray = scene
+    m = child.call(_mesh_arrays, size, lines, edge, boxes, gray)
+    check_mesh(m, size, lines)
