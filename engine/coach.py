@@ -43,7 +43,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ._validate import check_int, check_number
-from .crop import CropConfig, CropSolver, crop_energies
+from .crop import MAX_ASPECT, CropConfig, CropSolver, crop_energies
 from .elements import Elements, LineKind
 from .motion import Framing, Motion, translate_elements
 from .types import CropResult, CropWindow
@@ -469,7 +469,9 @@ class Coach:
         cfg, scfg = self.config, self.stream
         W, H = elements.width, elements.height
         tilt = _horizon_tilt(elements, scfg.horizon_weight)
-        if not elements.objects:
+        # a frame more elongated than any window the crop takes (a 12 x 240 strip) has no
+        # framing to search: it is treated as having no subject
+        if not elements.objects or not 1.0 / MAX_ASPECT <= W / H <= MAX_ASPECT:
             self.framing.clear()
             self.raw, self.good, self._asked = None, False, {}
             return CameraHint((0.0, 0.0), (0.0, 0.0), 1.0, None if tilt is None else float(tilt), "",

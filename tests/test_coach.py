@@ -252,3 +252,13 @@ def test_a_move_inside_the_dead_zones_is_made_just_large_enough_to_be_asked():
 def test_config_refuses_bad_values(bad):
     with pytest.raises(ValueError):
         CoachConfig(**bad)
+
+
+def test_a_frame_more_elongated_than_any_window_has_no_subject_to_frame():
+    """A 12 x 300 strip (over the crop's 1:20) asks for nothing instead of failing."""
+    from engine.coach import Coach
+    from engine.elements import Elements, SalientObject
+
+    el = Elements(12, 300, objects=(SalientObject.from_bbox((2, 100, 10, 140)),))
+    hint = Coach().update(el)
+    assert hint.state == "no subject" and hint.pan == (0.0, 0.0) and hint.zoom == 1.0
