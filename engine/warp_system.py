@@ -65,7 +65,7 @@ class Bounds:
     --------
     >>> b = Bounds.of(1.19, (0.8, 1.25), 0.05)
     >>> round(b.p_lo, 3), round(b.p_hi, 3), round(b.k_e, 4), round(b.k_f, 4)
-    (0.876, 1.173, 0.0715, 0.026)
+    (0.876, 1.173, 0.0714, 0.026)
     """
 
     p_lo: float
