@@ -9,7 +9,9 @@
 - :class:`Framing`: a shown framing kept across frames, locked to the scene: the
   window that won, the hysteresis that keeps it against near-equal rivals, and the
   One-Euro filter that glides it; all three move with the camera's similarity, so a
-  zoom of the camera does not drag the framing (issue 9).
+  zoom of the camera does not drag the framing (issue 9). :meth:`Framing.follow` (the
+  recomposed video's window) also limits the window's motion to the camera's own
+  (issue 10).
 
 Pure computation: arrays in, arrays and dataclasses out.
 """
@@ -29,6 +31,7 @@ __all__ = ["Framing", "Motion", "OneEuro", "estimate_similarity", "shift_element
 
 _MIN_TRACKS = 8  # tracked corners a similarity fit needs, else phase correlation
 _MAX_STEP = 0.25  # a motion over this fraction of the frame (or a zoom beyond 1 ± this) is not believed
+_HALF_W = np.array([1.0, 1.0, 0.5])  # (cx, cy, w) -> (cx, cy, w/2): a window's motion as its edges see it
 
 
 class Motion:
@@ -230,8 +233,9 @@ class OneEuro:
         self.x = np.asarray(x, dtype=np.float64).copy()
         self.dx = np.zeros_like(self.x)
 
-    def __call__(self, x: np.ndarray) -> np.ndarray:
+    def __call__(self, x: np.ndarray, *, max_speed: float | None = None) -> np.ndarray:
         x = np.asarray(x, dtype=np.float64)
+        max_speed = self.cfg.max_speed if max_speed is None else max_speed
         if self.x is None:
             self.set(x)
             return self.x.copy()
@@ -240,8 +244,8 @@ class OneEuro:
         self.dx = self.dx + self._alpha(np.full_like(x, self.cfg.d_cutoff), te) * (d - self.dx)
         cutoff = self.cfg.min_cutoff + self.cfg.beta * np.abs(self.dx)
         step = self._alpha(cutoff, te) * (x - self.x)
-        if self.cfg.max_speed > 0:
-            step = np.clip(step, -self.cfg.max_speed * te, self.cfg.max_speed * te)
+        if max_speed > 0:
+            step = np.clip(step, -max_speed * te, max_speed * te)
         self.x = self.x + step
         return self.x.copy()
 
@@ -268,6 +272,9 @@ class Framing:
     def clear(self) -> None:
         self.shown: CropWindow | None = None  # the winning window, moved with the camera
         self.filter = OneEuro(self.smoothing)
+        self.camera = np.zeros(3)  # the camera's motion at the window on the last frame (see follow)
+        self.camera_steady = np.zeros(3)  # ... low-passed at the smoothing's d_cutoff
+        self._held = None  # follow's last window, (cx, cy, w) / W, where it was in its frame
 
     def move(self, motion: Motion, W: float) -> None:
         """Carry the state with the camera's similarity (frame pixels)."""
@@ -276,7 +283,12 @@ class Framing:
         f = self.filter
         if f.x is not None:
             c = motion.apply(f.x[:2] * W)[0] / W
-            f.x = np.array([c[0], c[1], f.x[2] * motion.scale])
+            x = np.array([c[0], c[1], f.x[2] * motion.scale])
+            # the camera's motion at the window: how far the scene carried it (Δcx, Δcy, Δw/2), frame px
+            self.camera = (x - f.x) * W * _HALF_W
+            a = float(OneEuro._alpha(np.float64(self.smoothing.d_cutoff), 1.0 / self.smoothing.fps))
+            self.camera_steady = self.camera_steady + a * (self.camera - self.camera_steady)
+            f.x = x
 
     def choose(self, raw: CropResult) -> CropWindow:
         """The framing to show: the last one, unless another wins by the hysteresis."""
@@ -297,7 +309,101 @@ class Framing:
         self.shown = win
         return win
 
-    def smooth(self, win: CropWindow, W: float) -> np.ndarray:
-        """The filtered ``(cx, cy, w)``, in frame widths."""
+    def smooth(self, win: CropWindow, W: float, *, max_speed: float | None = None) -> np.ndarray:
+        """The filtered ``(cx, cy, w)``, in frame widths (``max_speed`` overrides the
+        smoothing's)."""
         cx, cy = win.center
-        return self.filter(np.array([cx, cy, win.w]) / W)
+        return self.filter(np.array([cx, cy, win.w]) / W, max_speed=max_speed)
+
+    def follow(self, win: CropWindow, W: float, H: float, R: float, w_min: float) -> CropWindow:
+        """The window to show in ``'recompose'`` mode: a steady virtual camera that never
+        moves more than the real one did.
+
+        The window is kept locked to the scene (:meth:`move`) and glides toward ``win``
+        through the One-Euro filter (:meth:`smooth`, without its ``max_speed``: the
+        camera's motion is the speed limit here); its step is then limited, and it is
+        kept inside the ``W × H`` frame (aspect ``R = h / w``, width at least ``w_min``).
+
+        The rule. A window's motion relative to the scene is ``|(Δcx, Δcy, Δw/2)|`` in
+        frame pixels (its centre and its edges). Let ``m`` be the camera's motion at the
+        window on this frame (how far the scene carried it, the same measure), and ``p``
+        the motion the frame's edges force on it (a window pushed by an edge moves back
+        toward where it was in the frame, at most as far as the camera moved). On each
+        frame the window moves by at most (the push itself always happens)
+
+            min(|p| + follow·min(m, m̄), m) + rest_speed·W / fps
+
+        where ``m̄`` is ``m`` low-passed at ``d_cutoff`` (taken as a vector, so that the
+        hand-shake averages out and a pan remains). So: while the camera pans, the
+        window may reframe by ``follow`` (½) of the pan's speed and never by more than
+        the camera moved; when the camera stops, ``m`` drops and the window stops with
+        it on the same frame (no glide on a lagging filter); at rest, hand-shake alone
+        (``m̄`` ≈ 0) buys no motion, so the picture is stabilised; a target that jumps
+        is reached by a glide bounded by the camera's own motion. ``rest_speed``
+        (default 0) lets a window on a still camera (a tripod) creep toward its target.
+
+        Returns the window; the filter holds it (scene-locked) for the next frame.
+        """
+        cfg = self.smoothing
+        first = self.filter.x is None
+        carried = None if first else self.filter.x * W  # the last window, carried with the scene
+        want = _inside(self.smooth(win, W, max_speed=0.0) * W, W, H, R, w_min)
+        if first:
+            out = want
+        else:
+            m = min(float(np.linalg.norm(self.camera)), float(np.linalg.norm(self.camera_steady)))
+            pinned = _pushed(carried, self._held, W, H, R, w_min)  # where the frame's edges push it
+            p = (pinned - carried) * _HALF_W
+            budget = min(float(np.linalg.norm(p)) + cfg.follow * m, m) + cfg.rest_speed * W / cfg.fps
+            # the segment pinned -> want lies inside the frame (both ends do, the set is convex)
+            out = pinned + _reach(p, (want - pinned) * _HALF_W, budget) * (want - pinned)
+        self.filter.x = out / W
+        self._held = out / W  # where it was shown in the frame (the frame-locked window)
+        cx, cy, w = (float(v) for v in out)
+        return CropWindow(cx - w / 2.0, cy - R * w / 2.0, w, R * w)
+
+
+def _margins(v: np.ndarray, W: float, H: float, R: float) -> np.ndarray:
+    """How far the window ``(cx, cy, w)`` is inside each edge of the frame (>= 0: inside)."""
+    cx, cy, w = v
+    return np.array([cx - w / 2.0, W - cx - w / 2.0, cy - R * w / 2.0, H - cy - R * w / 2.0])
+
+
+def _pushed(carried: np.ndarray, held, W: float, H: float, R: float, w_min: float) -> np.ndarray:
+    """Where the frame pushes a window carried with the scene: its width into the limits
+    (about its centre), then, if it crosses an edge, back along the way to where it was
+    held in the frame (``held · W``: the window moving with the frame) just far enough
+    to be inside; so an edge never moves it more than the camera did. Without a held
+    window inside the frame: :func:`_inside`."""
+    w_max = min(W, H / R)
+    v = np.array([carried[0], carried[1], float(np.clip(carried[2], min(w_min, w_max), w_max))])
+    m0 = _margins(v, W, H, R)
+    if (m0 >= 0).all():
+        return v
+    if held is not None:
+        fl = np.asarray(held, dtype=np.float64) * W
+        m1 = _margins(fl, W, H, R)
+        if (m1 >= -1e-9).all() and min(w_min, w_max) - 1e-9 <= fl[2] <= w_max + 1e-9:  # it was shown inside
+            out = m0 < 0
+            t = float(np.max(m0[out] / (m0[out] - np.maximum(m1[out], 0.0))))  # each crossed edge met again at t
+            return _inside(v + min(1.0, t) * (fl - v), W, H, R, w_min)  # _inside: rounding only
+    return _inside(v, W, H, R, w_min)
+
+
+def _inside(v: np.ndarray, W: float, H: float, R: float, w_min: float) -> np.ndarray:
+    """``(cx, cy, w)`` (frame px) moved into the frame: the width into ``[w_min, min(W, H/R)]``,
+    then the centre so that the window fits."""
+    w_max = min(W, H / R)
+    w = float(np.clip(v[2], min(w_min, w_max), w_max))
+    return np.array([float(np.clip(v[0], w / 2.0, W - w / 2.0)), float(np.clip(v[1], R * w / 2.0, H - R * w / 2.0)),
+                     w])
+
+
+def _reach(a: np.ndarray, b: np.ndarray, r: float) -> float:
+    """The largest ``t`` in [0, 1] with ``|a + t·b| <= r`` (0 when ``|a| >= r``)."""
+    aa, ab, bb = float(a @ a), float(a @ b), float(b @ b)
+    if aa >= r * r:
+        return 0.0
+    if bb <= 1e-18:
+        return 1.0
+    return float(min(1.0, (-ab + math.sqrt(max(0.0, ab * ab - bb * (aa - r * r)))) / bb))

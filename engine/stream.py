@@ -29,7 +29,10 @@ What is kept from frame to frame (DESIGN.md, "What persists from frame to frame"
 - the shown framing and a One-Euro filter on its window ``(cx, cy, w)``, in
   content-locked coordinates (the filter's state moves with the camera), with
   hysteresis: a framing of another region replaces the shown one only when its energy
-  is lower by the relative margin ``hysteresis``;
+  is lower by the relative margin ``hysteresis``; in ``'recompose'`` mode the window
+  also moves relative to the scene no more than the camera did (at most ``follow`` of
+  the camera's motion for its own reframing: :meth:`~engine.motion.Framing.follow`),
+  so the video is a steady virtual camera that stops when the camera stops;
 - in ``'recompose'`` mode the :class:`~engine.warp.WarpSolver` and the
   :class:`~engine.render.WarpRenderer`; the last warp is reused (only re-rendered
   through the new window) while it is valid for the frame's content: the elements,
@@ -100,6 +103,16 @@ class SmoothingConfig:
         The filtered window moves (relative to the scene) by at most this many frame
         widths per second, in each of cx, cy and w: a change of framing is a glide,
         never a jump. 0 leaves the speed free.
+    follow : float
+        ``'recompose'`` mode (:meth:`engine.motion.Framing.follow`): the window's own
+        motion relative to the scene is at most this share of the camera's motion on
+        the frame (the smaller of this frame's and its low-pass at ``d_cutoff``), and
+        never more than the camera's motion, unless the frame's edges push it; there
+        ``max_speed`` does not apply. A steady virtual camera that never moves more
+        than the real one did, and stops when it stops. In [0, 1].
+    rest_speed : float
+        ``'recompose'`` mode: frame widths per second the window may still move toward
+        its target on top of that, e.g. on a locked-off camera (0: it holds still).
     """
 
     fps: float = 30.0
@@ -107,16 +120,20 @@ class SmoothingConfig:
     beta: float = 1.0
     d_cutoff: float = 1.0
     max_speed: float = 0.2
+    follow: float = 0.5
+    rest_speed: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("fps", "min_cutoff", "d_cutoff"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be a positive number, got {v!r}")
-        for name in ("beta", "max_speed"):
+        for name in ("beta", "max_speed", "follow", "rest_speed"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"{name} must be a non-negative number, got {v!r}")
+        if self.follow > 1:
+            raise ValueError(f"follow must be in [0, 1], got {self.follow!r}")
 
 
 @dataclass(frozen=True)
@@ -750,7 +767,10 @@ class StreamEngine:
         target = self._framing.choose(raw)
         R = raw.window.h / raw.window.w
         w_min = min(raw.window.w, *(c.window.w for c in raw.alternatives)) if raw.alternatives else raw.window.w
-        crop = _clamp_window(self._framing.smooth(target, W), W, H, R, min(w_min, 0.5 * W))
+        if cfg.mode == "recompose":  # a video: the window moves no more than the camera did
+            crop = self._framing.follow(target, W, H, R, min(w_min, 0.5 * W))
+        else:  # the viewfinder's proposal: locked to the scene, glided
+            crop = _clamp_window(self._framing.smooth(target, W), W, H, R, min(w_min, 0.5 * W))
         timings["filter"] = (time.perf_counter() - t0) * 1e3
 
         t0 = time.perf_counter()
