@@ -53,7 +53,7 @@ def render_or_crop(renderer: WarpRenderer, img: np.ndarray, warp: WarpResult, wi
     """I_U rendered through ``warp``; or, when the warp or its render failed on this
     frame, the crop alone and why (one bad frame never ends a stream or a batch)."""
     failed = None if warp.ok else warp.reason
-    if failed is None and warp.fallback is not None:  # the crop alone: no need to remap
+    if failed is None and warp.fallback is not None and _uniform(warp):  # the crop alone: no need to remap
         return crop_alone(img, window, size_u), None
     if failed is None:
         try:
@@ -63,6 +63,12 @@ def render_or_crop(renderer: WarpRenderer, img: np.ndarray, warp: WarpResult, wi
             failed = f"the render failed on this frame ({type(e).__name__}: {e}); the crop is shown alone"
             renderer.reset()
     return crop_alone(img, window, size_u), failed
+
+
+def _uniform(warp: WarpResult) -> bool:
+    """Whether the mesh is the uniform scaling of I_S (the crop alone), not a blend."""
+    k = np.asarray(warp.size_wh, np.float64) / np.asarray(warp.source_size_wh, np.float64)
+    return bool(np.allclose(warp.source_vertices * k, warp.target_vertices, atol=1e-6))
 
 
 def _join(*reasons: str | None) -> str | None:

@@ -866,6 +866,10 @@ class StreamEngine:
                 stats["warp"] = "warm" if result.stats.get("warm") else "computed"
                 if not result.ok:
                     failed = result.reason or "the warp failed on this frame; the crop is shown alone"
+                elif result.fallback is not None and self._shown is not None and len(self._shown.triangles) > 2:
+                    # the crop alone after a warp: as the uniform map on the shown mesh, so
+                    # that the warp blends out instead of jumping
+                    result = _crop_alone_on(self._shown, result)
             self._warp = (result, sig, (size_s, size_u)) if failed is None else None
         timings["warp"] = (time.perf_counter() - t0) * 1e3
 
@@ -1046,6 +1050,17 @@ def _locate(V: np.ndarray, T: np.ndarray, points: np.ndarray) -> tuple[np.ndarra
         with np.errstate(divide="ignore", invalid="ignore"):
             tri[miss], bary[miss] = locate(V, T, pts[miss])
     return tri, bary
+
+
+def _crop_alone_on(shown: "_Shown", result):
+    """``result`` (the crop alone) on the mesh of the picture shown: every output vertex
+    samples I_S where the crop alone does, so rendered it is the crop alone, and a blend
+    from the shown picture to it is a blend from that warp to the crop."""
+    W_S, H_S = result.source_size_wh
+    W_U, H_U = result.size_wh
+    return replace(result, source_vertices=shown.dst * [W_S, H_S], target_vertices=shown.dst * [W_U, H_U],
+                   triangles=shown.triangles.astype(np.int32), object_of=np.full(len(shown.triangles), -1),
+                   rigid=None)
 
 
 @dataclass(frozen=True, eq=False)

@@ -281,3 +281,23 @@ def test_video_summary_counts_the_fallbacks(tmp_path, capsys, monkeypatch):
     n = sum(r["warp"]["fallback"] is not None for r in recs)
     assert n >= 2 and sum(r["warp"]["state"] == "failed" for r in recs) == 2
     assert f"{n} frames fell back to the crop alone" in err.splitlines()[-1], err
+
+
+def test_a_warp_that_gives_way_to_the_crop_alone_blends_out():
+    """When the next warp is not worth showing (its elements sit on their targets) the
+    picture does not jump back to the crop alone: the shown warp blends out into it.
+    (``min_gain`` 0.2: A's warp gains about 37 %, the object near its power point 9 %.)"""
+    from engine.warp import WarpConfig
+
+    on_target = (W / 3 - 12, H / 3 - 12, W / 3 + 12, H / 3 + 12)
+    sets = [_objects(A)] * JUMP + [_objects(on_target)] * (JUMP + 16)
+    res = _run(sets, warp=WarpConfig(min_gain=0.2))
+    assert res[JUMP - 1].warp is not None and res[JUMP - 1].stats["warp_fallback"] is None  # warped before
+    assert all(r.stats["warp_fallback"] is not None for r in res[-12:])  # the element tracks settle first
+    D = np.abs(_samples(res[JUMP - 1].warp) - _GRID * [1.0, 1.0]).max()  # how far the warp was from the crop
+    assert D > 5.0, D
+    steps = _steps(res)
+    assert steps.max() <= 1.5 * D / 12 + 0.5, (steps.round(2), D)
+    # it ends on the crop alone: every output point samples I_S where the crop alone does
+    assert np.abs(_samples(res[-1].warp) - _GRID).max() < 1e-6
+    assert np.array_equal(res[-1].image, crop_alone(_frame(), res[-1].crop, res[-1].image.shape[1::-1]))
