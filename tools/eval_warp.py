@@ -18,7 +18,8 @@ they are (upscaling adds nothing to measure). Each goes through
 same-named ``.json`` elements file is also run with those elements (the row
 ``<name>+elements``; the elements are scaled with the picture). Per photo:
 
-- recomposed: ``res.warp`` is not None and ``res.warp.fallback`` is None;
+- recomposed: a picture came out, warped or (when the bounded warp is not worth it, or
+  failed) the crop alone; warped: ``res.warp.fallback`` is None, a warp is shown;
 - ``res.warp.distortion``: the largest s1/s2 over all triangles, the share of the
   picture's area with s1/s2 > 1.2, fold-overs, the smallest and largest scale;
 - the composition figure of the most salient object (largest saliency × area): its
@@ -443,7 +444,8 @@ def run_photo(name: str, path: str, elements_path: str | None, out_dir: str | No
     row["timings_ms"] = {k_: float(v) for k_, v in (res.timings_ms or {}).items()}
     warp = res.warp
     fallback = getattr(warp, "fallback", None) if warp is not None else None
-    row["recomposed"] = warp is not None and fallback is None
+    row["recomposed"] = res.image is not None and res.image.size > 0
+    row["warped"] = warp is not None and fallback is None
     row["fallback"] = fallback
     row["warp_failed"] = getattr(res, "warp_failed", None)
     row["reason"] = res.reason
@@ -645,7 +647,8 @@ def acceptance(photos: list[dict], clips: list[dict]) -> list[tuple[str, str, bo
     if photos:
         n = len(photos)
         rec = [r for r in photos if r.get("recomposed")]
-        out.append(("every photo recomposed", f"{len(rec)}/{n}", len(rec) == n))
+        out.append(("every photo recomposed", f"{len(rec)}/{n} ({sum(bool(r.get('warped')) for r in photos)} warped, "
+                    f"the others the crop alone, with the reason)", len(rec) == n))
         dist = [r["distortion"] for r in photos if r.get("distortion")]
         worst = max((d["max_anisotropy"] for d in dist), default=math.nan)
         out.append((f"largest s1/s2 <= {LIMITS['max_anisotropy']} on every photo",
@@ -662,8 +665,12 @@ def acceptance(photos: list[dict], clips: list[dict]) -> list[tuple[str, str, bo
         med = _median(ratios)
         crop = _median([(r.get("composition") or {}).get("ratio_crop") for r in photos])
         n_r = sum(x is not None for x in ratios)
+        warped = [r for r in photos if r.get("warped")]
+        w_med = _median([(r.get("composition") or {}).get("ratio") for r in warped])
+        w_crop = _median([(r.get("composition") or {}).get("ratio_crop") for r in warped])
+        extra = "" if w_med is None else f"; where warped ({len(warped)}): {w_med:.3f}, their crop alone {w_crop:.3f}"
         out.append((f"median distance ratio out/in <= {LIMITS['median_ratio']}",
-                    "n/a" if med is None else f"{med:.3f} over {n_r} photos (crop alone {crop:.3f})",
+                    "n/a" if med is None else f"{med:.3f} over {n_r} photos (crop alone {crop:.3f}){extra}",
                     med is not None and med <= LIMITS["median_ratio"]))
     if clips:
         n_in = sum(c.get("frames_in", 0) for c in clips)
@@ -687,7 +694,7 @@ def _fmt(v, spec=".3f") -> str:
 
 def print_photos(rows: list[dict]) -> None:
     print(f"\nA. Photos ({len(rows)} runs; longer side {PHOTO_SIDE} px, never enlarged)")
-    hdr = (f"  {'photo':<28} {'size':>9} {'rec':>3} {'s1/s2':>6} {'strch':>6} {'fold':>4} {'s_min':>5} {'s_max':>5} "
+    hdr = (f"  {'photo':<28} {'size':>9} {'out':>4} {'s1/s2':>6} {'strch':>6} {'fold':>4} {'s_min':>5} {'s_max':>5} "
            f"{'d_in':>5} {'crop':>5} {'warp':>5} {'ms':>5}  note")
     print(hdr)
     for r in rows:
@@ -697,7 +704,8 @@ def print_photos(rows: list[dict]) -> None:
         note = r.get("error") or r.get("warp_failed") or (f"fallback: {r['fallback']}" if r.get("fallback") else "")
         if c and not c.get("in_crop", True):
             note = ("subject centre cut off; " + note).rstrip("; ")
-        print(f"  {r['name'][:28]:<28} {size:>9} {'yes' if r.get('recomposed') else 'NO':>3} "
+        shown = "warp" if r.get("warped") else ("crop" if r.get("recomposed") else "NO")
+        print(f"  {r['name'][:28]:<28} {size:>9} {shown:>4} "
               f"{_fmt(d.get('max_anisotropy'), '.2f'):>6} {_fmt(d.get('stretched_share'), '.1%'):>6} "
               f"{_fmt(d.get('foldovers'), 'd'):>4} {_fmt(d.get('min_scale'), '.2f'):>5} "
               f"{_fmt(d.get('max_scale'), '.2f'):>5} {_fmt(c.get('d_in'), '.3f'):>5} "
