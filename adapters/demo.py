@@ -12,7 +12,8 @@ from engine import CropConfig, CropSolver
 
 from .cli import EXIT_BAD_INPUT, EXIT_OK, crop_record, timed_crop
 from .draw import blank_canvas, draw_crop_overlay, draw_mesh
-from .files import IMAGE_SUFFIXES, InputError, Inputs, json_line, read_elements, read_image, write_image
+from .files import (IMAGE_SUFFIXES, InputError, Inputs, elements_files, json_line, read_elements, read_image,
+                    write_image)
 
 
 def _picture_for(elements_path: Path, width: int, height: int) -> tuple[np.ndarray, str]:
@@ -138,7 +139,7 @@ def run_demo(frames: Path, out: Path, *, config: CropConfig | None = None, salie
     from engine.detect import ElementDetector
     from engine.saliency.registry import make_saliency
 
-    files = sorted(frames.glob("*.json"))
+    files = elements_files(frames)
     pictures = sorted(p for p in frames.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
     if not files and not pictures:
         err(f"demo: {frames}: no elements files (*.json) or pictures")

@@ -108,6 +108,15 @@ def regular_file(path: str | os.PathLike, what: str, *, max_bytes: int | None = 
     return int(st.st_size)
 
 
+#: The hand-marked subjects of a folder of pictures (issue 11): not an elements file.
+LABELS_FILE = "labels.json"
+
+
+def elements_files(folder: str | os.PathLike) -> list[Path]:
+    """The elements files of a folder: every ``*.json`` but :data:`LABELS_FILE`."""
+    return sorted(p for p in Path(folder).glob("*.json") if p.name != LABELS_FILE)
+
+
 def read_elements(path: str | os.PathLike) -> Elements:
     """Read an elements file; raise :class:`InputError` naming the file and the field.
 

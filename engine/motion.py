@@ -360,7 +360,11 @@ class Framing:
         self.filter.x = out / W
         self._held = out / W  # where it was shown in the frame (the frame-locked window)
         cx, cy, w = (float(v) for v in out)
-        return CropWindow(cx - w / 2.0, cy - R * w / 2.0, w, R * w)
+        h = R * w
+        # inside the frame to the last bit (the arithmetic above can leave -3e-14)
+        x = min(max(cx - w / 2.0, 0.0), max(W - w, 0.0))
+        y = min(max(cy - h / 2.0, 0.0), max(H - h, 0.0))
+        return CropWindow(x, y, w, h)
 
 
 def _margins(v: np.ndarray, W: float, H: float, R: float) -> np.ndarray:

@@ -15,7 +15,7 @@ from .render import WarpRenderer
 from .types import CropResult
 from .warp import NUMERICAL_ERRORS, WarpConfig, WarpResult, WarpSolver, elements_in_window
 
-__all__ = ["crop_alone", "render_or_crop", "source_size", "RecomposeResult", "Recomposer", "output_size"]
+__all__ = ["crop_alone", "pixel_cover", "render_or_crop", "source_size", "RecomposeResult", "Recomposer", "output_size"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -38,12 +38,20 @@ class RecomposeResult:
     warp_failed: str | None = None
 
 
+def pixel_cover(window, frame_wh: tuple[int, int]) -> tuple[int, int, int, int]:
+    """The pixels ``x0:x1, y0:y1`` a window covers, inside the frame and at least one
+    pixel each way (a window at y = -3e-14 must not wrap round to the last row)."""
+    W, H = frame_wh
+    x0, y0 = min(max(0, int(np.floor(window.x))), W - 1), min(max(0, int(np.floor(window.y))), H - 1)
+    x1 = min(W, max(x0 + 1, int(np.ceil(window.x + window.w))))
+    y1 = min(H, max(y0 + 1, int(np.ceil(window.y + window.h))))
+    return x0, y0, x1, y1
+
+
 def crop_alone(img: np.ndarray, window, size_wh: tuple[int, int]) -> np.ndarray:
     """The window of ``img`` (its pixel cover) resampled to ``size_wh``: I_U without the warp."""
     H, W = img.shape[:2]
-    x0, y0 = max(0, int(np.floor(window.x))), max(0, int(np.floor(window.y)))
-    x1 = min(W, max(x0 + 1, int(np.ceil(window.x + window.w))))
-    y1 = min(H, max(y0 + 1, int(np.ceil(window.y + window.h))))
+    x0, y0, x1, y1 = pixel_cover(window, (W, H))
     return cv2.resize(img[y0:y1, x0:x1], tuple(size_wh),
                       interpolation=cv2.INTER_AREA if size_wh[0] < x1 - x0 else cv2.INTER_LINEAR)
 
@@ -166,8 +174,7 @@ class Recomposer:
         size_s = source_size((W, H), win)
         size_u = output_size(size_s, width_scale=width_scale, size_wh=size_wh)
 
-        x0, y0 = int(np.floor(win.x)), int(np.floor(win.y))
-        x1, y1 = int(np.ceil(win.x + win.w)), int(np.ceil(win.y + win.h))
+        x0, y0, x1, y1 = pixel_cover(win, (W, H))
         if not warp:
             t0 = time.perf_counter()
             out = crop_alone(img, win, size_u)

@@ -63,7 +63,7 @@ from .elements import Elements, SalientObject
 from .motion import Framing, Motion, estimate_similarity, shift_elements, shift_line, shift_object
 from .distortion import distortion
 from .mesh import locate
-from .pipeline import crop_alone, output_size, render_or_crop, source_size
+from .pipeline import crop_alone, output_size, pixel_cover, render_or_crop, source_size
 from .types import CropResult, CropWindow
 from .warp import NUMERICAL_ERRORS, WarpConfig, WarpResult, WarpSolver, elements_in_window
 
@@ -822,8 +822,7 @@ class StreamEngine:
 
     def _solve(self, img, el_s, win: CropWindow, size_s, size_u):
         H, W = img.shape[:2]
-        x0, y0 = int(np.floor(win.x)), int(np.floor(win.y))
-        x1, y1 = int(np.ceil(win.x + win.w)), int(np.ceil(win.y + win.h))
+        x0, y0, x1, y1 = pixel_cover(win, (W, H))
         s_img = cv2.resize(img[y0:y1, x0:x1], size_s, interpolation=cv2.INTER_AREA)
         sal_s = None
         if self._sal is not None:

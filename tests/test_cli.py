@@ -156,9 +156,9 @@ def test_demo_overlay_marks_the_chosen_crop(tmp_path, capsys):
 
 
 def test_sample_frames_elements_are_valid():
-    from adapters.files import read_elements
+    from adapters.files import elements_files, read_elements
 
-    files = sorted(SAMPLES.glob("*.json"))
+    files = elements_files(SAMPLES)
     assert len(files) >= 5
     for f in files:
         el = read_elements(f)
@@ -286,3 +286,16 @@ def test_exif_orientation_is_applied(tmp_path, capsys):
     p.write_bytes(_exif_rotated_jpeg(img, 6))
     code, (rec,), _ = _run(["elements", p, "--no-faces"], capsys)
     assert code == 0 and (rec["width"], rec["height"]) == (480, 640)
+
+
+def test_demo_leaves_the_hand_marked_labels_alone(tmp_path, capsys):
+    """``sample_frames/labels.json`` (the subjects marked by hand) is not an elements file:
+    the demo neither reads it as one nor calls it bad input."""
+    frames = tmp_path / "frames"
+    frames.mkdir()
+    for name in ("synthetic_seascape.json", "synthetic_seascape.png", "labels.json"):
+        shutil.copy(SAMPLES / name, frames)
+    code = main(["demo", "--frames", str(frames), "--out", str(tmp_path / "out")])
+    _, err = capsys.readouterr()
+    assert code == 0 and "labels.json" not in err, err
+    assert len((tmp_path / "out" / "crop.jsonl").read_text().splitlines()) == 1

@@ -301,3 +301,16 @@ def test_a_warp_that_gives_way_to_the_crop_alone_blends_out():
     # it ends on the crop alone: every output point samples I_S where the crop alone does
     assert np.abs(_samples(res[-1].warp) - _GRID).max() < 1e-6
     assert np.array_equal(res[-1].image, crop_alone(_frame(), res[-1].crop, res[-1].image.shape[1::-1]))
+
+
+def test_a_window_a_hair_outside_the_frame_is_warped_from_its_pixels():
+    """A window at y = -3e-14 (floating arithmetic) covers rows 0.., not the last row:
+    it once made an empty picture to resize, and the frame lost its warp."""
+    from engine.pipeline import pixel_cover
+    from engine.types import CropWindow
+
+    assert pixel_cover(CropWindow(0.0, -2.8e-14, 300.0, 225.0), (W, H)) == (0, 0, 300, 225)
+    assert pixel_cover(CropWindow(-1e-9, 10.0, W + 1e-9, 200.0), (W, H)) == (0, 10, W, 210)
+    engine = _engine([_objects(A)])  # the stream's own solve, on that window
+    out = engine._solve(_frame(), _objects(A), CropWindow(0.0, -2.8e-14, 320.0, 240.0), (W, H), (W, H))
+    assert out.ok and out.fallback is None

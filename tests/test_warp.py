@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from adapters.cli import main
-from adapters.files import read_elements
+from adapters.files import elements_files, read_elements
 from engine import CropSolver, Elements, FeatureLine, SalientObject
 from engine.mesh import MeshConfig, build_mesh, locate, mesh_edges, triangle_areas
 from engine.pipeline import Recomposer
@@ -70,7 +70,7 @@ def _cases():
     for _ in range(6):
         frame, _ = make_scene(rng)
         yield frame, det.detect(frame).elements
-    for f in sorted(SAMPLES.glob("*.json")):
+    for f in elements_files(SAMPLES):
         yield cv2.imread(str(f.with_suffix(".png"))), read_elements(f)
 
 

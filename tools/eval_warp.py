@@ -354,9 +354,9 @@ def _scene_cases(n_scenes: int, seed: int):
     for _ in range(n_scenes):
         frame, _ = make_scene(rng)
         yield "scene", frame, det.detect(frame).elements
-    from adapters.files import read_elements
+    from adapters.files import elements_files, read_elements
 
-    for f in sorted(SAMPLES.glob("*.json")):
+    for f in elements_files(SAMPLES):
         img = f.with_suffix(".png")
         if img.exists():
             yield f.stem, cv2.imread(str(img)), read_elements(f)
