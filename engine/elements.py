@@ -128,6 +128,16 @@ def _points(value: Any, where: str, *, min_points: int) -> np.ndarray:
         raise ElementsError(where, f"expected a list of [x, y] points, got {type(value).__name__}")
     if len(value) > MAX_POLYGON_POINTS:
         raise ElementsError(where, f"has {len(value)} points, over the limit of {MAX_POLYGON_POINTS}")
+    if isinstance(value, np.ndarray) and value.ndim == 2 and value.shape[1] == 2 and value.dtype.kind in "fiu":
+        # the engine's own arrays: checked at once (the loop below is for JSON's lists)
+        arr = value.astype(np.float64)
+        bad = ~np.isfinite(arr)
+        if bad.any():
+            i, j = (int(v) for v in np.argwhere(bad)[0])
+            raise ElementsError(f"{where}[{i}][{j}]", f"must be finite, got {arr[i, j]!r}")
+        if len(arr) < min_points:
+            raise ElementsError(where, f"needs at least {min_points} points, got {len(arr)}")
+        return arr
     pts = []
     for i, p in enumerate(value):
         if not isinstance(p, (list, tuple, np.ndarray)) or len(p) != 2:
