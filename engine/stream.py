@@ -823,18 +823,20 @@ class StreamEngine:
     def _solve(self, img, el_s, win: CropWindow, size_s, size_u):
         H, W = img.shape[:2]
         x0, y0, x1, y1 = pixel_cover(win, (W, H))
-        s_img = cv2.resize(img[y0:y1, x0:x1], size_s, interpolation=cv2.INTER_AREA)
+        gray = None  # I_S in grey, for a new mesh only (Canny points, straight edges)
+        if not self.warp_solver.keeps(el_s, size_u):
+            gray = cv2.cvtColor(cv2.resize(img[y0:y1, x0:x1], size_s, interpolation=cv2.INTER_AREA),
+                                cv2.COLOR_BGR2GRAY)
         sal_s = None
-        if self._sal is not None:
+        if self._sal is not None and gray is not None:  # the kept QP keeps its weights too
             self._sal = sal = self._moved(self._sal, self._sal_pending)
             self._sal_pending = np.zeros(2)
             sh, sw = sal.shape
             kx, ky = sw / W, sh / H
             sal_s = sal[int(y0 * ky):max(int(y0 * ky) + 1, int(np.ceil(y1 * ky))),
                         int(x0 * kx):max(int(x0 * kx) + 1, int(np.ceil(x1 * kx)))]
-        # warm: the last mesh and factorisation kept (a preconditioned CG solve)
-        return self.warp_solver.update(el_s, size_u, gray=cv2.cvtColor(s_img, cv2.COLOR_BGR2GRAY),
-                                       saliency=sal_s, warm=True)
+        # warm: the last mesh and QP kept (OSQP's factorisation, only the targets move)
+        return self.warp_solver.update(el_s, size_u, gray=gray, saliency=sal_s, warm=True)
 
     def _recompose(self, img, elements, win: CropWindow, timings, stats):
         """I_U of this frame, why it is the crop alone (None when it is warped), and the

@@ -516,6 +516,11 @@ class WarpSolver:
             return crop_alone_result(el, size_u, why, stats=self.stats)
         return self._result(stage, system, sol)
 
+    def keeps(self, elements_s: Elements, out_size_wh: tuple[int, int]) -> bool:
+        """Whether ``update(..., warm=True)`` would solve this frame on the kept mesh and
+        QP (then it needs no picture: the caller may skip making ``gray``)."""
+        return self._reusable(elements_s, tuple(int(v) for v in out_size_wh)) is not None
+
     def _reusable(self, el: Elements, size_u) -> WarmState | None:
         """The kept state, if this frame's elements are those it was built for, barely moved."""
         k = self.warm
