@@ -82,14 +82,19 @@ def _warp_pictures(stem: str, picture: np.ndarray, elements, out: Path, config: 
     strip = []
     for k in (0.8, 1.0, 1.2):
         r = rec.run(picture, elements=elements, width_scale=k)
-        label = (f"{k:.0%} width, crop only" if r.warp is None else
-                 f"{k:.0%} width, {len(r.warp.repairs)} repairs, {r.warp.foldovers} fold-overs")
+        label = (f"{k:.0%} width, crop only" if r.warp is None or r.warp.fallback is not None else
+                 f"{k:.0%} width, s1/s2 up to {r.warp.distortion.max_anisotropy:.2f}, "
+                 f"{r.warp.foldovers} fold-overs")
         strip.append(_label_panel(r.image, label))
     row = strip[0]
     for p in strip[1:]:
         row = _side_by_side(row, p)
     write_image(out / f"{stem}_retarget.png", row)
-    return f"warp: {w.foldovers} fold-overs, E {w.energy_before:.4f} -> {w.energy:.4f} -> {stem}_warp.png, {stem}_retarget.png"
+    files = f"{stem}_warp.png, {stem}_retarget.png"
+    if w.fallback is not None:
+        return f"warp: the crop alone ({w.fallback}) -> {files}"
+    return (f"warp: s1/s2 up to {w.distortion.max_anisotropy:.2f}, {w.distortion.stretched_share:.1%} stretched, "
+            f"{w.foldovers} fold-overs, E {w.energy_before:.4f} -> {w.energy:.4f} -> {files}")
 
 
 def _overlay_clip(clip: Path, out: Path, log, err) -> int:

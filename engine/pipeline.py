@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import cv2
 import numpy as np
@@ -13,7 +13,7 @@ from .crop import CropConfig, CropSolver
 from .elements import Elements
 from .render import WarpRenderer
 from .types import CropResult
-from .warp import NUMERICAL_ERRORS, WarpConfig, WarpResult, WarpSolver, elements_in_window
+from .warp import NUMERICAL_ERRORS, WarpConfig, WarpResult, WarpSolver, crop_alone_result, elements_in_window
 
 __all__ = ["crop_alone", "pixel_cover", "render_or_crop", "source_size", "RecomposeResult", "Recomposer", "output_size"]
 
@@ -36,6 +36,9 @@ class RecomposeResult:
     reason: str | None = None
     timings_ms: dict = field(default_factory=dict)
     warp_failed: str | None = None
+    #: Retargeting with no warp to show: the crop first found, whose I_S gave the output
+    #: size, before the window was chosen again at the output's aspect (``crop``).
+    first_crop: CropResult | None = None
 
 
 def pixel_cover(window, frame_wh: tuple[int, int]) -> tuple[int, int, int, int]:
@@ -77,6 +80,11 @@ def _uniform(warp: WarpResult) -> bool:
     """Whether the mesh is the uniform scaling of I_S (the crop alone), not a blend."""
     k = np.asarray(warp.size_wh, np.float64) / np.asarray(warp.source_size_wh, np.float64)
     return bool(np.allclose(warp.source_vertices * k, warp.target_vertices, atol=1e-6))
+
+
+def _aspect_changes(size_s: tuple[int, int], size_u: tuple[int, int]) -> bool:
+    """Whether I_U's aspect differs from I_S's (retargeting) by more than a pixel's rounding."""
+    return abs(size_u[0] / size_u[1] - size_s[0] / size_s[1]) > 1.0 / min(size_u)
 
 
 def _join(*reasons: str | None) -> str | None:
@@ -199,6 +207,24 @@ class Recomposer:
         if failed is not None:  # one bad frame: the crop alone, and say why
             return RecomposeResult(elements, crop, size_s, None, out, _join(reason or crop.reason, failed), timings,
                                    warp_failed=failed)
+        if result.fallback is not None and _aspect_changes(size_s, size_u):
+            return self._crop_at_aspect(img, elements, crop, size_u, reason, result.fallback, timings)
         # a warp not worth showing is the crop alone (its mesh is the uniform scaling): say why
         return RecomposeResult(elements, crop, size_s, result, out, _join(reason or crop.reason, result.fallback),
                                timings)
+
+    def _crop_at_aspect(self, img, elements, first, size_u, reason, why, timings) -> RecomposeResult:
+        """Retargeting with no warp to show: the crop alone, squeezed to another aspect,
+        would stretch every subject. The window is chosen again at the output's aspect
+        instead, and scaled uniformly."""
+        H, W = img.shape[:2]
+        t0 = time.perf_counter()
+        crop = self.crop.update(elements, config=replace(self.crop.config, aspect_wh=tuple(size_u)))
+        self.crop.reset()
+        size_s = source_size((W, H), crop.window)
+        out = crop_alone(img, crop.window, size_u)
+        timings["crop_at_aspect"] = (time.perf_counter() - t0) * 1e3
+        why = f"{why}; cropped again at the output's aspect rather than squeeze the crop"
+        warp = crop_alone_result(elements_in_window(elements, crop.window, size_s), size_u, why)
+        return RecomposeResult(elements, crop, size_s, warp, out, _join(reason or crop.reason, why), timings,
+                               first_crop=first)

@@ -135,7 +135,8 @@ class WarpConfig:
         straight; 0 turns them off.
     min_gain : float
         The warp is shown only if it removes at least this share of the composition
-        energy that the crop alone leaves; else the result is the crop alone.
+        energy that the crop alone leaves; else the result is the crop alone. (Not when
+        retargeting: there the crop alone would stretch every object.)
     eps : float
         OSQP's absolute and relative tolerance.
     bound_margin : float
@@ -395,6 +396,8 @@ def check(system: WarpSystem, sol: WarpSolution, cfg: WarpConfig) -> str | None:
                           or d.max_scale > hi + tol):
         return (f"the bounded warp did not converge within its limits (OSQP {sol.status} after "
                 f"{sol.iterations} iterations: s1/s2 up to {d.max_anisotropy:.2f}); the crop is shown alone")
+    if abs(sx - sy) > 1e-12 * sx:
+        return None  # retargeting: the crop alone would stretch the objects, the warp keeps them
     before = system.energy(system.uniform(), "composition")
     after = system.energy(sol.z, "composition")
     if before <= 0 or after > (1.0 - cfg.min_gain) * before:

@@ -181,3 +181,24 @@ def test_an_empty_saliency_crop_is_no_saliency():
     a = WarpSolver().update(el, (320, 240), saliency=np.zeros((0, 5), np.float32))
     b = WarpSolver().update(el, (320, 240))
     assert a.ok and a.fallback is None and np.allclose(a.target_vertices, b.target_vertices)
+
+
+def test_retargeting_with_no_warp_crops_again_at_the_output_aspect():
+    """The cup of coffee.png fills most of the crop: at 80 % width no bounded warp keeps
+    it a similarity. The crop alone squeezed to 80 % would make it oval; the window is
+    chosen again at the output's aspect and scaled uniformly instead."""
+    from pathlib import Path
+
+    from adapters.files import read_elements
+    from engine.pipeline import Recomposer, crop_alone
+
+    samples = Path(__file__).resolve().parents[1] / "sample_frames"
+    img = cv2.imread(str(samples / "coffee.png"))
+    res = Recomposer().run(img, elements=read_elements(samples / "coffee.json"), width_scale=0.8)
+    H_U, W_U = res.image.shape[:2]
+    first = res.first_crop.window
+    assert (W_U, H_U) == (round(0.8 * img.shape[1]), round(img.shape[1] * first.h / first.w))
+    win = res.crop.window
+    assert win.w / win.h == pytest.approx(W_U / H_U, rel=0.01)  # the same aspect: a uniform scale
+    assert np.array_equal(res.image, crop_alone(img, win, (W_U, H_U)))
+    assert "cropped again at the output's aspect" in res.reason and res.warp.fallback in res.reason

@@ -117,8 +117,14 @@ def _recompose_once(scene: dict) -> dict:
         if isinstance(e, np.linalg.LinAlgError):
             raise
         return {"error": type(e).__name__, "message": str(e)}
-    size_u = output_size(source_size((W, H), res.crop.window), width_scale=scene["width_scale"])
-    return _run_summary(res, size_u)
+    # the output's size comes from the crop first found (retargeting may choose the window
+    # again at the output's aspect, then the picture is that window scaled uniformly)
+    size_u = output_size(source_size((W, H), (res.first_crop or res.crop).window), width_scale=scene["width_scale"])
+    out = _run_summary(res, size_u)
+    if res.first_crop is not None:
+        win = res.crop.window
+        out["uniform"] = abs(win.w / win.h - size_u[0] / size_u[1]) <= 2.0 / min(size_u)
+    return out
 
 
 def _pole_picture_runs(n: int) -> list:
@@ -190,6 +196,7 @@ def check_run(got: dict) -> None:
         assert got["message"]
         return
     assert got["shape"] == got["want"] and got["dtype"] == "uint8"
+    assert got.get("uniform", True)  # re-cropped at the output's aspect: no squeeze
     if got["warped"]:
         assert got["finite"] and got["foldovers"] == 0 and got["min_area"] > 0
         assert got["area_sum"] == pytest.approx(got["want"][0] * got["want"][1], rel=1e-6)
