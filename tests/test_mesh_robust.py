@@ -285,13 +285,18 @@ def hostile_scenes(draw):
     # an edge length the warp could pick (it aims at ~450 vertices), or a finer one, up
     # to ~6000 vertices
     edge = max(draw(st.sampled_from([4.0, 6.0, 15.0, 28.0, 35.0])), float(np.sqrt(W * H / (0.866 * 6000))))
-    L = min(edge, max(W, H) / 2)
-    lines = draw(hostile_lines(W, H, L))
+    lines, boxes = _lines_and_box(draw, W, H, edge)
+    return (W, H), lines, edge, boxes
+
+
+def _lines_and_box(draw, W, H, edge):
+    """Hostile lines for a mesh of this edge length, and maybe one box (a fifth of the frame)."""
+    lines = draw(hostile_lines(W, H, min(edge, max(W, H) / 2)))
     boxes = ()
     if draw(st.booleans()):
         x0, y0 = draw(st.floats(0, 0.8)) * W, draw(st.floats(0, 0.8)) * H
         boxes = ((x0, y0, x0 + 0.2 * W, y0 + 0.2 * H),)
-    return (W, H), lines, edge, boxes
+    return lines, boxes
 
 
 # ----------------------------------------------------------------------------------
@@ -452,12 +457,7 @@ def scenes_with_pictures(draw):
     if draw(st.booleans()):
         W, H = H, W
     edge = draw(st.sampled_from([4.0, 6.0, 15.0, 28.0, 35.0, 60.0, 120.0, 500.0]))
-    L = min(edge, max(W, H) / 2)
-    lines = draw(hostile_lines(W, H, L))
-    boxes = ()
-    if draw(st.booleans()):
-        x0, y0 = draw(st.floats(0, 0.8)) * W, draw(st.floats(0, 0.8)) * H
-        boxes = ((x0, y0, x0 + 0.2 * W, y0 + 0.2 * H),)
+    lines, boxes = _lines_and_box(draw, W, H, edge)
     return (W, H), lines, edge, boxes, draw(pictures(W, H, lines))
 
 
