@@ -43,18 +43,20 @@ VIDEO_SUFFIXES = tuple(FOURCC_BY_SUFFIX)
 _LISTED_BAD_FRAMES = 5
 
 
-def _engine(args, err):
-    """The engine the flags ask for, or None (and one line on stderr) if the backend fails."""
+def _engine(args, err, fps: float | None = None):
+    """The engine the flags ask for, or None (and one line on stderr) if the backend fails.
+    ``fps``: the source's frame rate, for every time constant of the stream (30 if unknown)."""
     from engine.saliency.registry import make_saliency
-    from engine.stream import StreamConfig, StreamEngine
+    from engine.stream import SmoothingConfig, StreamConfig, StreamEngine
 
     try:
         saliency = make_saliency(args.saliency)
     except (ValueError, OSError) as e:
         err(f"--saliency {args.saliency}: {e}")
         return None
-    return StreamEngine(StreamConfig(mode=args.mode, width_scale=getattr(args, "width_scale", None)),
-                        saliency=saliency)
+    smoothing = SmoothingConfig(fps=float(fps)) if fps else None
+    return StreamEngine(StreamConfig(mode=args.mode, width_scale=getattr(args, "width_scale", None),
+                                     smoothing=smoothing), saliency=saliency)
 
 
 def frame_record(res) -> dict:
@@ -325,7 +327,7 @@ def _video(args, err) -> int:
     except InputError as e:
         err(str(e))
         return EXIT_BAD_INPUT
-    engine = _engine(args, err)
+    engine = _engine(args, err, fps=reader.info.fps)
     if engine is None:
         reader.close()
         return EXIT_BAD_INPUT

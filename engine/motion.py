@@ -390,7 +390,12 @@ def _pushed(carried: np.ndarray, held, W: float, H: float, R: float, w_min: floa
         if (m1 >= -1e-9).all() and min(w_min, w_max) - 1e-9 <= fl[2] <= w_max + 1e-9:  # it was shown inside
             out = m0 < 0
             t = float(np.max(m0[out] / (m0[out] - np.maximum(m1[out], 0.0))))  # each crossed edge met again at t
-            return _inside(v + min(1.0, t) * (fl - v), W, H, R, w_min)  # _inside: rounding only
+            back = _inside(v + min(1.0, t) * (fl - v), W, H, R, w_min)  # _inside: rounding only
+            # a window resting on an edge meets it again at t = 1 for the slightest push,
+            # which would bring the camera's whole motion in on every axis: the plain
+            # projection inside moves it less then, and is taken when it does
+            proj = _inside(v, W, H, R, w_min)
+            return proj if np.linalg.norm((proj - v) * _HALF_W) <= np.linalg.norm((back - v) * _HALF_W) else back
     return _inside(v, W, H, R, w_min)
 
 

@@ -891,7 +891,8 @@ class StreamEngine:
             stats["warp_failed"] = failed
         # what the next new warp blends in from: this frame's picture
         self._shown = _Shown.of(shown) if shown is not None else _Shown.crop()
-        fallback = failed or (result.fallback if result is not None else None)
+        # a blend out toward the crop alone is still a warp on screen: not a fallback yet
+        fallback = failed or (result.fallback if result is not None and shown is result else None)
         self._fallbacks += fallback is not None
         d = shown.distortion if shown is not None else _NO_DISTORTION
         stats["warp_blend"] = alpha

@@ -166,7 +166,7 @@ class _Engine:
 
 def _wrap_engine(monkeypatch, on):
     real = stream_cli._engine
-    monkeypatch.setattr(stream_cli, "_engine", lambda args, err: _Engine(real(args, err), on))
+    monkeypatch.setattr(stream_cli, "_engine", lambda args, err, **kw: _Engine(real(args, err, **kw), on))
 
 
 def _no_hidden(folder: Path) -> bool:

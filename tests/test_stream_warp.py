@@ -293,7 +293,10 @@ def test_a_warp_that_gives_way_to_the_crop_alone_blends_out():
     sets = [_objects(A)] * JUMP + [_objects(on_target)] * (JUMP + 16)
     res = _run(sets, warp=WarpConfig(min_gain=0.2))
     assert res[JUMP - 1].warp is not None and res[JUMP - 1].stats["warp_fallback"] is None  # warped before
-    assert all(r.stats["warp_fallback"] is not None for r in res[-12:])  # the element tracks settle first
+    # while it blends out the picture is still warped: no fallback is reported until it ends
+    partway = [r for r in res if r.stats["warp_blend"] is not None and r.stats["warp_blend"] < 1.0]
+    assert len(partway) >= 6 and all(r.stats["warp_fallback"] is None for r in partway)
+    assert all(r.stats["warp_fallback"] is not None for r in res[-5:])
     D = np.abs(_samples(res[JUMP - 1].warp) - _GRID * [1.0, 1.0]).max()  # how far the warp was from the crop
     assert D > 5.0, D
     steps = _steps(res)
@@ -314,3 +317,14 @@ def test_a_window_a_hair_outside_the_frame_is_warped_from_its_pixels():
     engine = _engine([_objects(A)])  # the stream's own solve, on that window
     out = engine._solve(_frame(), _objects(A), CropWindow(0.0, -2.8e-14, 320.0, 240.0), (W, H), (W, H))
     assert out.ok and out.fallback is None
+
+
+def test_a_reused_warp_is_refused_when_the_object_grew_in_place():
+    """Same centre, every side within the reuse tolerance, but the box grew (IoU 0.76):
+    the warp solved for the smaller object does not fit this one."""
+    cx, cy = (SMALL[0] + SMALL[2]) / 2, (SMALL[1] + SMALL[3]) / 2
+    half = (SMALL[2] - SMALL[0]) / 2 * 1.15, (SMALL[3] - SMALL[1]) / 2 * 1.15
+    grown = (cx - half[0], cy - half[1], cx + half[0], cy + half[1])
+    results = _run([_objects(SMALL)] * 2 + [_objects(grown)] * 2)
+    kinds = [r.stats["warp"] for r in results]
+    assert kinds[1] == "reused" and kinds[2] != "reused", kinds
