@@ -156,8 +156,18 @@ def _as_u8(img: np.ndarray) -> np.ndarray:
 # ----------------------------------------------------------------------------------
 # Elements carried with the camera
 # ----------------------------------------------------------------------------------
+def _moved_extra(extra: dict, d) -> dict:
+    """``extra`` with a face's box (``face_box``, frame pixels) moved by ``d`` too."""
+    if "face_box" not in extra:
+        return extra
+    x0, y0, x1, y1 = extra["face_box"]
+    return {**extra, "face_box": [x0 + float(d[0]), y0 + float(d[1]), x1 + float(d[0]), y1 + float(d[1])]}
+
+
 def shift_object(o: SalientObject, d: np.ndarray, W: float, H: float) -> SalientObject | None:
-    """``o`` moved by ``d`` and clipped to the ``W × H`` frame (None when nothing is left)."""
+    """``o`` moved by ``d`` and clipped to the ``W × H`` frame (None when nothing is left);
+    a face's box in ``extra`` moves with it."""
+    o = replace(o, extra=_moved_extra(o.extra, d))
     try:
         if o.polygon is not None:
             return SalientObject.from_polygon(np.clip(o.polygon + d, 0, [W, H]), o.saliency, extra=o.extra,
@@ -206,7 +216,7 @@ def translate_elements(el: Elements, d, size_wh: tuple[float, float]) -> Element
         objects.append(replace(
             o, centroid=(o.centroid[0] + dx, o.centroid[1] + dy), bbox=(x0 + dx, y0 + dy, x1 + dx, y1 + dy),
             polygon=None if o.polygon is None else o.polygon + d,
-            mask_origin=(o.mask_origin[0] + dx, o.mask_origin[1] + dy)))
+            mask_origin=(o.mask_origin[0] + dx, o.mask_origin[1] + dy), extra=_moved_extra(o.extra, d)))
     lines = [replace(ln, p0=(ln.p0[0] + dx, ln.p0[1] + dy), p1=(ln.p1[0] + dx, ln.p1[1] + dy)) for ln in el.lines]
     return Elements(size_wh[0], size_wh[1], objects=tuple(objects), lines=tuple(lines), min_scale=el.min_scale,
                     extra=el.extra)

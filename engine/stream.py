@@ -481,11 +481,12 @@ def _merge_faces(el: Elements, faces: np.ndarray, max_objects: int) -> Elements:
             if inside:
                 hit = k
                 break
+        face = {"face": True, "face_box": [float(v) for v in box]}  # the warp protects its head and shoulders
         if hit is not None:
             o = objects[hit]
-            objects[hit] = replace(o, saliency=max(o.saliency, 0.95), extra={**o.extra, "face": True})
+            objects[hit] = replace(o, saliency=max(o.saliency, 0.95), extra={**o.extra, **face})
         else:
-            objects.insert(0, SalientObject.from_bbox(tuple(box), 1.0, extra={"face": True}))
+            objects.insert(0, SalientObject.from_bbox(tuple(box), 1.0, extra=face))
     objects = sorted(objects, key=lambda o: -o.weight)[:max_objects]
     return Elements(W, H, objects=tuple(objects), lines=el.lines, min_scale=el.min_scale, extra=el.extra)
 

@@ -426,3 +426,18 @@ def test_stream_measures_the_clip_zoom(photo, start, end):
     assert np.median(scale_err) < 1e-3
     assert np.mean(disp_err < 1.0) >= 0.9  # frame pixels, with the hand-shake
     assert methods.count("features") >= 0.9 * len(methods)
+
+
+def test_a_face_box_moves_with_its_object():
+    """Carried with the camera (or into a virtual frame), a face's box stays on the face:
+    the warp protects the head and shoulders from it."""
+    from engine.elements import Elements, SalientObject
+    from engine.motion import shift_elements, translate_elements
+
+    o = SalientObject.from_bbox((100, 80, 140, 130), 1.0, extra={"face": True, "face_box": [100, 80, 140, 130]})
+    el = Elements(320, 240, objects=(o,))
+    moved = shift_elements(el, np.array([12.0, -5.0])).objects[0]
+    assert moved.extra["face_box"] == pytest.approx([112, 75, 152, 125])
+    assert moved.bbox == pytest.approx((112, 75, 152, 125))
+    virt = translate_elements(el, (30.0, 20.0), (400, 300)).objects[0]
+    assert virt.extra["face_box"] == pytest.approx([130, 100, 170, 150])
