@@ -71,6 +71,21 @@ def parse_aspect(text: str) -> tuple[float, float]:
 MAX_ASPECT = 20.0
 
 
+def kept_box(o, W: float, H: float) -> tuple[float, float, float, float]:
+    """The box a window must hold of object ``o``: its own, and for a face (``extra``
+    ``face`` with a ``face_box``) its estimated head and shoulders too, within the frame.
+    A crop never cuts a person at the neck (issue 11)."""
+    fb = o.extra.get("face_box") if o.extra.get("face") else None
+    if fb is None:
+        return tuple(o.bbox)
+    from .warp_inputs import head_and_shoulders
+
+    hs = head_and_shoulders(fb, (W, H))
+    x0, y0, x1, y1 = o.bbox
+    return (min(x0, float(hs[:, 0].min())), min(y0, float(hs[:, 1].min())), max(x1, float(hs[:, 0].max())),
+            max(y1, float(hs[:, 1].max())))
+
+
 def _check_aspect(aspect_wh, name: str) -> None:
     ratio = aspect_wh[0] / aspect_wh[1]
     if not 1.0 / MAX_ASPECT <= ratio <= MAX_ASPECT:
@@ -206,7 +221,7 @@ def _scene(elements: Elements, config: CropConfig) -> _Scene:
     total = sbar.sum()
     norm = sbar / total if total > 0 else np.zeros(n)
     if n:
-        boxes = np.array([o.bbox for o in objs], dtype=np.float64) / s
+        boxes = np.array([kept_box(o, elements.width, elements.height) for o in objs], dtype=np.float64) / s
         m = config.keep_margin
         bbox = np.array([boxes[:, 0].min() - m, boxes[:, 1].min() - m, boxes[:, 2].max() + m, boxes[:, 3].max() + m])
         if m > 0:  # the margin, as far as the frame allows

@@ -390,3 +390,23 @@ def test_warm_solver_does_not_reuse_an_equality_that_no_longer_holds():
             assert a.energy == pytest.approx(cold.energy, rel=1e-9, abs=1e-9)
             checked += 1
     assert checked == 360
+
+
+def test_the_crop_holds_a_face_with_its_head_and_shoulders():
+    """A face's estimated head and shoulders (engine.warp_inputs.head_and_shoulders) must
+    fit the window, not only the face box: the crop never cuts a person at the neck."""
+    from engine.crop import CropSolver
+    from engine.elements import Elements, SalientObject
+    from engine.warp_inputs import head_and_shoulders
+
+    face = (280, 100, 360, 200)
+    plain = Elements(640, 480, objects=(SalientObject.from_bbox(face, 1.0),))
+    marked = Elements(640, 480, objects=(SalientObject.from_bbox(face, 1.0, extra={"face": True,
+                                                                                   "face_box": list(face)}),))
+    hs = head_and_shoulders(face, (640, 480))
+    w0 = CropSolver().update(plain).window
+    w1 = CropSolver().update(marked).window
+    inside = lambda w: (w.x <= hs[:, 0].min() + 1e-6 and w.y <= hs[:, 1].min() + 1e-6  # noqa: E731
+                        and w.x + w.w >= hs[:, 0].max() - 1e-6 and w.y + w.h >= hs[:, 1].max() - 1e-6)
+    assert inside(w1)
+    assert not inside(w0)  # the face alone lets the window cut the shoulders
