@@ -53,6 +53,7 @@ import numpy as np
 import osqp
 import scipy.sparse.linalg as spla
 
+from ._validate import check_number
 from .distortion import Distortion, distortion
 from .elements import Elements
 from .mesh import Mesh, MeshConfig, build_mesh
@@ -170,26 +171,19 @@ class WarpConfig:
 
     def __post_init__(self) -> None:
         for name in ("lam", "mu", "gain", "beta_weight", "boundary_stiffness", "eps"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be positive, got {v}")
-        if not 0.0 <= self.background_saliency <= 1.0:
-            raise ValueError(f"background_saliency must lie in [0, 1], got {self.background_saliency}")
+            check_number(self, name, 0.0, math.inf, lo_open=True)
+        check_number(self, "background_saliency", 0.0, 1.0)
         if self.edge_length is not None:
             MeshConfig(edge_length=self.edge_length)  # validates it
-        if not 16 <= self.target_vertices <= 100_000:
-            raise ValueError(f"target_vertices must lie in [16, 100000], got {self.target_vertices}")
-        if not 1.0 < self.max_anisotropy <= 2.0:
-            raise ValueError(f"max_anisotropy must lie in (1, 2], got {self.max_anisotropy}")
+        check_number(self, "target_vertices", 16, 100_000)
+        check_number(self, "max_anisotropy", 1.0, 2.0, lo_open=True)
         lo, hi = self.scale_range
         if not 0.0 < lo < 1.0 < hi:
             raise ValueError(f"scale_range must be (lo, hi) with 0 < lo < 1 < hi, got {self.scale_range}")
-        if not 0.0 <= self.max_rotation < 0.5:
-            raise ValueError(f"max_rotation must lie in [0, 0.5), got {self.max_rotation}")
-        if not 0.0 <= self.protect_margin < 0.5:
-            raise ValueError(f"protect_margin must lie in [0, 0.5), got {self.protect_margin}")
-        if not 0.0 <= self.min_gain < 1.0:
-            raise ValueError(f"min_gain must lie in [0, 1), got {self.min_gain}")
+        for name, hi_ in (("max_rotation", 0.49), ("protect_margin", 0.49), ("min_gain", 0.99)):
+            check_number(self, name, 0.0, hi_)
+        check_number(self, "max_retarget", 1.0, 10.0)
+        check_number(self, "bound_margin", 0.0, 0.9)
         self.bounds  # noqa: B018 - the limits must leave room around the identity
 
     @property
@@ -525,7 +519,16 @@ class WarpSolver:
         return self._reusable(elements_s, tuple(int(v) for v in out_size_wh)) is not None
 
     def _reusable(self, el: Elements, size_u) -> WarmState | None:
-        """The kept state, if this frame's elements are those it was built for, barely moved."""
+        """The kept state, if this frame's elements are those it was built for, barely moved
+        (asked once per frame: :meth:`keeps` and then :meth:`update` get the same answer)."""
+        last = self.__dict__.get("_asked")
+        if last is not None and last[0] is el and last[1] == tuple(size_u) and last[2] is self.warm:
+            return last[3]
+        got = self._reuse_check(el, size_u)
+        self._asked = (el, tuple(size_u), self.warm, got)
+        return got
+
+    def _reuse_check(self, el: Elements, size_u) -> WarmState | None:
         k = self.warm
         if k is None:
             return None

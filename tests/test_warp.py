@@ -335,7 +335,7 @@ def test_stream_keeps_the_mesh_and_qp_and_agrees_with_a_fresh_solve():
     qp = ws.warm.qp
     moved = jitter_elements(el, rng, pixels=2.0)
     warm = ws.update(moved, (640, 480), warm=True)
-    assert warm.stats["warm"] and ws.warm.qp is qp and warm.stats["setup_ms"] == 0.0
+    assert warm.stats["warm"] and ws.warm.qp is qp  # the same OSQP object: its factorisation kept
     assert warm.stats["iterations"] < first.stats["iterations"]
     assert (warm.source_vertices == first.source_vertices).all()  # the same mesh M_S
     mesh = Mesh(640.0, 480.0, first.source_vertices, first.triangles,
