@@ -379,7 +379,10 @@ def test_latest_frame_drops_stale_frames(maxsize):
 
 
 def test_latest_frame_fast_consumer_drops_nothing():
-    with LatestFrame(fast_producer(20, period_s=0.005)) as latest:
+    """A consumer that keeps up drops nothing. (At a 5 ms frame period a loaded machine's
+    scheduler once held the consumer thread back for 9 frames at its start: the camera
+    here runs at 50 fps, with the two-frame queue's one frame of slack.)"""
+    with LatestFrame(fast_producer(20, period_s=0.02), maxsize=2) as latest:
         got = [i for i, _ in latest]
     assert got == list(range(20)) and latest.dropped == 0
 
