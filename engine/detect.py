@@ -29,6 +29,7 @@ import numpy as np
 
 from ._validate import as_bgr8
 from .elements import Elements, FeatureLine, SalientObject
+from .lines import detect_lines, line_detector, merge_collinear as _merge_collinear, scene_lines
 
 __all__ = ["resize_long", "DetectConfig", "DetectResult", "ElementDetector", "detect_elements", "detect_lines", "find_objects"]
 
@@ -312,126 +313,6 @@ def _elongated_line(obj: SalientObject, mask: np.ndarray, inv_scale, ratio: floa
 
 
 # ----------------------------------------------------------------------------------
-# Lines
-# ----------------------------------------------------------------------------------
-def _merge_collinear(segs: np.ndarray, *, angle_tol_deg: float, dist_tol: float, gap_tol: float) -> np.ndarray:
-    """Merge segments (N, 4) that lie on one line and overlap or nearly touch.
-
-    Longest first, each segment joins the first merged line it is parallel to (within
-    ``angle_tol_deg``), near (both ends within ``dist_tol``) and close along
-    (within ``gap_tol``), extending it; otherwise it starts a line of its own.
-    """
-    if len(segs) == 0:
-        return segs.reshape(0, 4)
-    lengths = np.hypot(segs[:, 2] - segs[:, 0], segs[:, 3] - segs[:, 1])
-    order = np.argsort(-lengths)
-    cos_tol = math.cos(math.radians(angle_tol_deg))
-    lines = np.zeros((len(segs), 4))  # x0, y0, x1, y1 of the merged lines
-    n = 0
-    for i in order:
-        s = segs[i]
-        if n:
-            m = lines[:n]
-            d = m[:, 2:] - m[:, :2]
-            L = np.hypot(d[:, 0], d[:, 1])
-            d = d / L[:, None]
-            e = s[2:] - s[:2]
-            cosang = np.abs(d @ e) / lengths[i]
-            r0, r1 = s[:2] - m[:, :2], s[2:] - m[:, :2]
-            off = np.maximum(np.abs(r0[:, 0] * -d[:, 1] + r0[:, 1] * d[:, 0]),
-                             np.abs(r1[:, 0] * -d[:, 1] + r1[:, 1] * d[:, 0]))
-            t0, t1 = (r0 * d).sum(1), (r1 * d).sum(1)
-            lo, hi = np.minimum(t0, t1), np.maximum(t0, t1)
-            ok = (cosang >= cos_tol) & (off <= dist_tol) & (lo <= L + gap_tol) & (hi >= -gap_tol)
-            hit = np.flatnonzero(ok)
-            if len(hit):
-                k = hit[0]
-                a, b = min(0.0, lo[k]), max(L[k], hi[k])
-                p, dk = lines[k, :2].copy(), d[k]
-                lines[k] = [p[0] + a * dk[0], p[1] + a * dk[1], p[0] + b * dk[0], p[1] + b * dk[1]]
-                continue
-        lines[n] = s
-        n += 1
-    return lines[:n].copy()
-
-
-def _edge_strength(gray: np.ndarray, seg: np.ndarray, offset: float = 3.0, samples: int = 64) -> float:
-    """Mean absolute contrast between the two sides of a segment, in [0, 1]."""
-    x0, y0, x1, y1 = seg
-    t = np.linspace(0.05, 0.95, samples)
-    px = x0 + t * (x1 - x0)
-    py = y0 + t * (y1 - y0)
-    L = math.hypot(x1 - x0, y1 - y0)
-    nx, ny = -(y1 - y0) / L, (x1 - x0) / L
-    h, w = gray.shape
-    a = cv2.remap(gray, (px + offset * nx).astype(np.float32)[None], (py + offset * ny).astype(np.float32)[None],
-                  cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    b = cv2.remap(gray, (px - offset * nx).astype(np.float32)[None], (py - offset * ny).astype(np.float32)[None],
-                  cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    return float(np.abs(a.astype(np.float32) - b.astype(np.float32)).mean() / 255.0)
-
-
-def _sample_along(img: np.ndarray, seg: np.ndarray, samples: int = 64) -> float:
-    x0, y0, x1, y1 = seg
-    t = np.linspace(0.0, 1.0, samples)
-    px = (x0 + t * (x1 - x0)).astype(np.float32)[None]
-    py = (y0 + t * (y1 - y0)).astype(np.float32)[None]
-    return float(cv2.remap(img, px, py, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).mean())
-
-
-def detect_lines(gray: np.ndarray, saliency: np.ndarray | None = None, *, min_length: float = 0.15,
-                 max_lines: int = 3, detector=None) -> list[tuple[np.ndarray, float]]:
-    """Feature lines: detected segments, fragments dropped, collinear pieces merged.
-
-    Parameters
-    ----------
-    gray : ndarray of shape (H, W), uint8
-    saliency : ndarray of shape (H, W), float, optional
-        In [0, 1]; when given, a line's saliency mixes the mean saliency along it with
-        its edge strength.
-    min_length : float
-        Fraction of the long side under which a merged line is dropped.
-
-    Returns
-    -------
-    lines : list of (segment, saliency)
-        ``segment`` is ``[x0, y0, x1, y1]`` in ``gray``'s pixels; most salient first.
-
-    Examples
-    --------
-    >>> g = np.zeros((120, 160), np.uint8); g[70:] = 200
-    >>> (seg, s), = detect_lines(g)
-    >>> abs(seg[1] - 70) < 2 and abs(seg[3] - 70) < 2 and s > 0.5
-    True
-    """
-    H, W = gray.shape
-    if detector is None:
-        detector = cv2.ximgproc.createFastLineDetector(length_threshold=max(8, int(0.03 * max(H, W))))
-    raw = detector.detect(gray)
-    if raw is None or len(raw) == 0:
-        return []
-    segs = raw.reshape(-1, 4).astype(np.float64)
-    lengths = np.hypot(segs[:, 2] - segs[:, 0], segs[:, 3] - segs[:, 1])
-    keep_short = lengths >= 0.03 * max(H, W)
-    segs, lengths = segs[keep_short], lengths[keep_short]
-    segs = segs[np.argsort(-lengths)[:80]]  # texture makes many fragments: merge the longest
-    # the two edges of a thin bar lie a few pixels apart: one feature line
-    merged = _merge_collinear(segs, angle_tol_deg=2.5, dist_tol=max(2.0, 0.02 * max(H, W)),
-                              gap_tol=0.06 * max(H, W))
-    lengths = np.hypot(merged[:, 2] - merged[:, 0], merged[:, 3] - merged[:, 1])
-    keep = merged[lengths >= min_length * max(H, W)]
-    out = []
-    sal = None if saliency is None else cv2.resize(saliency.astype(np.float32), (W, H), interpolation=cv2.INTER_AREA)
-    for seg in keep:
-        edge = min(1.0, _edge_strength(gray, seg) / 0.2)
-        along = 0.0 if sal is None else _sample_along(sal, seg)
-        s = 1.0 - (1.0 - along) * (1.0 - edge)
-        out.append((seg, float(np.clip(s, 0.0, 1.0))))
-    out.sort(key=lambda t: -t[1] * math.hypot(t[0][2] - t[0][0], t[0][3] - t[0][1]))
-    return out[:max_lines]
-
-
-# ----------------------------------------------------------------------------------
 # Faces
 # ----------------------------------------------------------------------------------
 
@@ -562,31 +443,10 @@ class ElementDetector:
             t0 = time.perf_counter()
             lg, ls = resize_long(gray, cfg.line_side)
             if self._fld is None or self._fld_side != max(lg.shape):
-                # Canny thresholds well above FLD's 50/50 default: texture gives hundreds of
-                # fragments there (4 ms at 640 px), real feature lines survive
-                lo, hi = cfg.line_canny
-                self._fld = cv2.ximgproc.createFastLineDetector(max(8, int(0.03 * max(lg.shape))), 1.414, lo, hi, 3,
-                                                                False)
+                self._fld = line_detector(max(lg.shape), cfg.line_canny)
                 self._fld_side = max(lg.shape)
-            union = np.zeros((mh, mw), np.uint8)
-            for m in obj_masks:
-                union |= m.astype(np.uint8)
-            # grown by two cells: a line along an object's outline is its edge too
-            union = cv2.dilate(union, np.ones((5, 5), np.uint8)).astype(bool)
-            for seg, sl in detect_lines(lg, sal, min_length=cfg.min_line_length, max_lines=cfg.max_lines + 2,
-                                        detector=self._fld):
-                p = np.clip(seg / (ls * s), 0, [W0, H0, W0, H0])
-                # a line mostly on an object (inside or along its outline) is that object's
-                # own edge, not a line of the scene
-                t = np.linspace(0.0, 1.0, 32)[:, None]
-                pts = (p[:2] + t * (p[2:] - p[:2])) / to_input
-                inside = union[np.clip(pts[:, 1].astype(int), 0, mh - 1), np.clip(pts[:, 0].astype(int), 0, mw - 1)]
-                if inside.mean() > 0.5 or len(lines) >= cfg.max_lines:
-                    continue
-                try:
-                    lines.append(FeatureLine.from_points(p[:2], p[2:], sl))
-                except ValueError:
-                    continue
+            lines = scene_lines(lg, sal, obj_masks, to_input=to_input, to_frame=1.0 / (ls * s), size_wh=(W0, H0),
+                                min_length=cfg.min_line_length, max_lines=cfg.max_lines, detector=self._fld)
             for o, m in zip(objects, obj_masks):
                 if m.any():
                     ln = _elongated_line(o, m, to_input, cfg.elongation, (W0, H0))
