@@ -113,6 +113,9 @@ def crop_record(source: str, elements: Elements, result: CropResult, crop_ms: fl
         "reason": result.reason,
         "region": None if result.region is None else {"index": list(result.region), **result.assignment},
         "terms": result.terms,
+        # which objects (indices into the elements' objects) the window holds whole, and
+        # which it leaves wholly out; null for a fallback window
+        "objects": None if result.kept is None else {"kept": list(result.kept), "left_out": list(result.left_out)},
     }
     return rec
 

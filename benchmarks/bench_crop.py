@@ -61,11 +61,15 @@ def _bench(benchmark, n_elements: int, top_k: int, mode: str) -> None:
     benchmark.extra_info.update(mode=mode, top_k=top_k)
 
 
+EXCLUSION = pytest.mark.parametrize("exclusion", [None, 0.02], ids=["keep-all", "may-leave-out"])
+
+
+@EXCLUSION
 @pytest.mark.parametrize("top_k", [0, 2], ids=["top0", "top2"])
 @pytest.mark.parametrize("n_objects, n_lines, seed", SCENES)
-def test_bench_crop_cold(benchmark, n_objects, n_lines, seed, top_k):
+def test_bench_crop_cold(benchmark, n_objects, n_lines, seed, top_k, exclusion):
     el = _scene(n_objects, n_lines, seed)
-    cfg = CropConfig(top_k=top_k)
+    cfg = CropConfig(top_k=top_k, exclusion=exclusion)
     _bench(benchmark, n_objects + n_lines, top_k, "cold")
     res = benchmark.pedantic(lambda: CropSolver(cfg).update(el), rounds=ROUNDS, iterations=1,
                              warmup_rounds=WARMUP_ROUNDS)
@@ -73,11 +77,12 @@ def test_bench_crop_cold(benchmark, n_objects, n_lines, seed, top_k):
     benchmark.extra_info.update(CropSolver(cfg).update(el).stats)  # regions, QPs, pruned
 
 
+@EXCLUSION
 @pytest.mark.parametrize("top_k", [0, 2], ids=["top0", "top2"])
 @pytest.mark.parametrize("n_objects, n_lines, seed", SCENES)
-def test_bench_crop_warm(benchmark, n_objects, n_lines, seed, top_k):
+def test_bench_crop_warm(benchmark, n_objects, n_lines, seed, top_k, exclusion):
     frames = _sequence(_scene(n_objects, n_lines, seed), seed + 1)
-    solver = CropSolver(CropConfig(top_k=top_k))
+    solver = CropSolver(CropConfig(top_k=top_k, exclusion=exclusion))
     _check(solver.update(frames[0]), frames[0], top_k)  # warm-up: sets up OSQP, first winner
     stream = iter(frames[1:])
     last: list[Elements] = []

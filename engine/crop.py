@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import osqp
@@ -121,6 +121,11 @@ class CropConfig:
         peaks (a *size plane*). An optimum on such a plane is kept this fraction of the
         width on its good side, so that an area a few percent off (a detected outline)
         still falls on that side; 0 keeps it just inside (the exact optimum).
+    exclusion : float or None
+        ω_ex, the weight of E_ex: the crop may leave an object out, wholly, at the cost
+        ``ω_ex · σ̄_o / Σσ̄`` (its share of the objects' saliency mass, eq. 1's σ̄ =
+        saliency × area), so a small or weak object no longer forces the window out to
+        the full frame. None keeps every object, as eq. 7 does.
     shortcuts : bool
         Answer a region without OSQP when an exact, certified answer is at hand: its
         minimum with no or one active constraint (closed form), or, in a stream, the
@@ -137,8 +142,12 @@ class CropConfig:
     keep_margin: float = 0.0
     plane_margin: float = 0.0
     max_scale: float = 1.0
+    exclusion: float | None = 0.02
 
     def __post_init__(self) -> None:
+        if self.exclusion is not None and not (isinstance(self.exclusion, (int, float))
+                                               and math.isfinite(self.exclusion) and self.exclusion >= 0):
+            raise ValueError(f"exclusion must be None or a non-negative number, got {self.exclusion!r}")
         if not (isinstance(self.max_scale, (int, float)) and 0.0 < self.max_scale <= 1.0):
             raise ValueError(f"max_scale must lie in (0, 1], got {self.max_scale!r}")
         if not (isinstance(self.plane_margin, (int, float)) and 0.0 <= self.plane_margin < 0.5):
@@ -195,15 +204,38 @@ class _Scene:
     y_wts: np.ndarray
     weights: tuple[float, float, float, float]
     peaks: np.ndarray
+    # which objects the window holds, and what leaving the others out costs (E_ex)
+    kept: tuple[int, ...]  # indices into the elements' objects
+    penalty: float  # E_ex, normalised units
+    rects: np.ndarray  # (m, 4) x0, y0, x1, y1: the window lies inside one of them
+    sides: list  # (m,) per rectangle, the side of each left-out object it lies on
 
     @property
     def n_objects(self) -> int:
         return len(self.obj_area)
 
 
-def _scene(elements: Elements, config: CropConfig) -> _Scene:
+def _object_boxes(elements: Elements, config: CropConfig) -> np.ndarray:
+    """(n, 4) the box each object needs whole (:func:`kept_box`), grown by
+    ``keep_margin``, in normalised units."""
+    W, H = elements.width, elements.height
+    boxes = np.array([kept_box(o, W, H) for o in elements.objects], dtype=np.float64).reshape(-1, 4)
+    m = config.keep_margin
+    return boxes / max(W, H) + np.array([-m, -m, m, m])
+
+
+def _scene(elements: Elements, config: CropConfig, kept: tuple[int, ...] | None = None, penalty: float = 0.0,
+           rects: np.ndarray | None = None, sides: list | None = None) -> _Scene:
+    """The crop problem of the objects ``kept`` (all by default) and every line, for
+    windows inside one of ``rects`` (the frame by default)."""
     W, H = elements.width, elements.height
     s = max(W, H)
+    all_boxes = _object_boxes(elements, config)
+    if kept is None:
+        kept = tuple(range(len(elements.objects)))
+    else:
+        elements = Elements(W, H, objects=tuple(elements.objects[i] for i in kept), lines=elements.lines,
+                            min_scale=elements.min_scale)
     Wn, Hn = W / s, H / s
     R = (config.aspect_wh[1] / config.aspect_wh[0]) if config.aspect_wh else H / W
     w_max = min(Wn, Hn / R)
@@ -221,10 +253,9 @@ def _scene(elements: Elements, config: CropConfig) -> _Scene:
     total = sbar.sum()
     norm = sbar / total if total > 0 else np.zeros(n)
     if n:
-        boxes = np.array([kept_box(o, elements.width, elements.height) for o in objs], dtype=np.float64) / s
-        m = config.keep_margin
-        bbox = np.array([boxes[:, 0].min() - m, boxes[:, 1].min() - m, boxes[:, 2].max() + m, boxes[:, 3].max() + m])
-        if m > 0:  # the margin, as far as the frame allows
+        boxes = all_boxes[list(kept)]
+        bbox = np.array([boxes[:, 0].min(), boxes[:, 1].min(), boxes[:, 2].max(), boxes[:, 3].max()])
+        if config.keep_margin > 0:  # the margin, as far as the frame allows
             bbox = np.clip(bbox, 0.0, [Wn, Hn, Wn, Hn])
         mass = (area[:, None] * obj_c).sum(0) / area.sum()
     else:
@@ -259,8 +290,93 @@ def _scene(elements: Elements, config: CropConfig) -> _Scene:
         horiz=horiz, vert=vert, diag_pos=diag_pos, diag_neg=diag_neg,
         x_vals=np.concatenate([obj_c[:, 0], vert[0]]), x_wts=np.concatenate([w_ob * norm, vert[1]]),
         y_vals=np.concatenate([obj_c[:, 1], horiz[0]]), y_wts=np.concatenate([w_ob * norm, horiz[1]]),
-        weights=config.weights, peaks=peaks,
+        weights=config.weights, peaks=peaks, kept=tuple(kept), penalty=float(penalty),
+        rects=np.array([[0.0, 0.0, Wn, Hn]]) if rects is None else np.asarray(rects, dtype=np.float64).reshape(-1, 4),
+        sides=[()] if sides is None else list(sides),
     )
+
+
+_SIDES = ((2, 0), (0, 2), (3, 1), (1, 3))  # (rect edge set, box edge): left of, right of, above, below
+
+
+def _leave_out_options(elements: Elements, config: CropConfig):
+    """Every way of keeping some objects whole and leaving the others wholly out, with
+    its E_ex, cheapest first: yields ``(kept, E_ex, rects, sides)``.
+
+    A window misses an axis-aligned box exactly when it lies wholly left of, right of,
+    above or below it, so leaving object o out is a disjunction of four half-planes:
+    ``x + w ≤ o.x0``, ``x ≥ o.x1``, ``y + h ≤ o.y0`` or ``y ≥ o.y1``. Each choice of a
+    side per left-out object shrinks the frame to a rectangle (``rects``, with the
+    choice in ``sides``: a tuple of side numbers 0–3 per left-out object); the window
+    must lie in one of them and hold the kept objects' box. Rectangles that cannot hold
+    that box at ``min_scale``, or that lie inside another, are dropped: the union of
+    what remains is the feasible set exactly. A kept set with no rectangle left is
+    not yielded. The rectangles are worked out only for the sets a caller asks for.
+
+    E_ex = ω_ex · Σ_{o left out} σ̄_o / Σ_o σ̄_o, with σ̄ = saliency × area as in eq. 1.
+    At least one object is kept; with ``exclusion`` None, all are.
+    """
+    objs = elements.objects
+    n = len(objs)
+    W, H = elements.width, elements.height
+    Wn, Hn = W / max(W, H), H / max(W, H)
+    frame = np.array([[0.0, 0.0, Wn, Hn]])
+    if config.exclusion is None or n <= 1:
+        yield tuple(range(n)), 0.0, frame, [()]
+        return
+    R = (config.aspect_wh[1] / config.aspect_wh[0]) if config.aspect_wh else H / W
+    w_max = config.max_scale * min(Wn, Hn / R)
+    min_scale = config.min_scale if config.min_scale is not None else (
+        elements.min_scale if elements.min_scale is not None else 0.5)
+    w_min = min(min_scale * min(Wn, Hn / R), w_max)
+    boxes = _object_boxes(elements, config)
+    sbar = np.array([o.saliency * o.area for o in objs], dtype=np.float64)
+    share = sbar / sbar.sum() if sbar.sum() > 0 else np.full(n, 1.0 / n)
+    masks = np.arange(1, 1 << n)
+    bits = (masks[:, None] >> np.arange(n)) & 1  # (2^n - 1, n): 1 where kept
+    penalty = config.exclusion * ((1 - bits) * share).sum(1)
+    # the kept objects' box of every set; a left-out box that overlaps it cannot be missed
+    held_all = bits.astype(bool)
+    k0 = np.where(held_all[..., None], boxes[None, :, :2], np.inf).min(1)
+    k1 = np.where(held_all[..., None], boxes[None, :, 2:], -np.inf).max(1)
+    clash = ((boxes[None, :, 0] < k1[:, None, 0] - _FEAS_TOL) & (boxes[None, :, 2] > k0[:, None, 0] + _FEAS_TOL)
+             & (boxes[None, :, 1] < k1[:, None, 1] - _FEAS_TOL) & (boxes[None, :, 3] > k0[:, None, 1] + _FEAS_TOL))
+    separable = ~(clash & ~held_all).any(1)
+    for m in np.lexsort((-bits.sum(1), penalty)):  # cheapest first, then the most kept
+        if not separable[m]:
+            continue
+        held = held_all[m]
+        (kx0, ky0), (kx1, ky1) = k0[m], k1[m]
+        if config.keep_margin > 0:
+            kx0, ky0, kx1, ky1 = np.clip([kx0, ky0, kx1, ky1], 0.0, [Wn, Hn, Wn, Hn])
+        w_need = max(w_min, kx1 - kx0, (ky1 - ky0) / R)
+        rects, sides = frame, [()]
+        for i in np.flatnonzero(~held):
+            grown, named = [], []
+            for k, (edge, side) in enumerate(_SIDES):
+                r = rects.copy()
+                r[:, edge] = np.maximum(r[:, edge], boxes[i, side]) if edge < 2 else np.minimum(r[:, edge],
+                                                                                                 boxes[i, side])
+                grown.append(r)
+                named += [t + (k,) for t in sides]
+            r = np.concatenate(grown)
+            room = np.minimum(r[:, 2] - r[:, 0], (r[:, 3] - r[:, 1]) / R)
+            fits = ((r[:, 0] <= kx0 + _FEAS_TOL) & (r[:, 1] <= ky0 + _FEAS_TOL) & (r[:, 2] >= kx1 - _FEAS_TOL)
+                    & (r[:, 3] >= ky1 - _FEAS_TOL) & (np.minimum(room, w_max) >= w_need - _FEAS_TOL))
+            rects, sides = r[fits], [t for t, f in zip(named, fits) if f]
+            if not len(rects):
+                break
+        if not len(rects):
+            continue
+        # a rectangle inside another adds no window
+        inside = ((rects[:, None, :2] >= rects[None, :, :2] - _FEAS_TOL).all(-1)
+                  & (rects[:, None, 2:] <= rects[None, :, 2:] + _FEAS_TOL).all(-1))
+        np.fill_diagonal(inside, False)
+        order = np.arange(len(rects))
+        inside &= ~(inside & inside.T & (order[:, None] < order[None, :]))  # of equal ones, keep the first
+        keep = ~inside.any(1)
+        yield (tuple(int(i) for i in np.flatnonzero(held)), float(penalty[m]), rects[keep],
+               [t for t, k in zip(sides, keep) if k])
 
 
 # ----------------------------------------------------------------------------------
@@ -304,7 +420,7 @@ def _energy_terms(sc: _Scene, x, y, w, h) -> dict[str, np.ndarray]:
 
 
 def crop_energy(elements: Elements, window, *, config: CropConfig | None = None) -> float:
-    """E_cr (eq. 5) of any window, in input pixels squared.
+    """E_cr (eq. 5) + E_ex of any window, in input pixels squared.
 
     Parameters
     ----------
@@ -315,7 +431,9 @@ def crop_energy(elements: Elements, window, *, config: CropConfig | None = None)
         ``(x, y, w, h)``. A window of another aspect is scored with its own power points,
         diagonals and area, so a user's own crop can be compared.
     config : CropConfig, optional
-        Weights, size peaks and target aspect.
+        Weights, size peaks, target aspect and ``exclusion``: the objects the window
+        misses wholly are left out at their cost E_ex, the others count in E_cr (a
+        window that cuts an object, which the solver never gives, counts it as held).
 
     Examples
     --------
@@ -325,34 +443,49 @@ def crop_energy(elements: Elements, window, *, config: CropConfig | None = None)
     True
     """
     config = config or CropConfig()
-    sc = _scene(elements, config)
     if isinstance(window, CropWindow):
-        x, y, w, h = window.x, window.y, window.w, window.h
+        vals = [window.x, window.y, window.w, window.h]
     else:
         vals = [float(v) for v in window]
         if len(vals) == 3:
-            vals.append(vals[2] * sc.aspect * 1.0)
+            W, H = elements.width, elements.height
+            R = (config.aspect_wh[1] / config.aspect_wh[0]) if config.aspect_wh else H / W
+            vals.append(vals[2] * R)
         if len(vals) != 4:
             raise ValueError(f"window must be (x, y, w) or (x, y, w, h), got {window!r}")
-        x, y, w, h = vals
-    if not all(math.isfinite(v) for v in (x, y, w, h)) or w <= 0 or h <= 0:
-        raise ValueError(f"window must be finite with positive size, got {(x, y, w, h)}")
-    s = sc.scale
-    terms = _energy_terms(sc, x / s, y / s, w / s, h / s)
-    return float(sum(terms.values())) * s * s
+    if not all(math.isfinite(v) for v in vals) or vals[2] <= 0 or vals[3] <= 0:
+        raise ValueError(f"window must be finite with positive size, got {tuple(vals)}")
+    return float(crop_energies(elements, [vals], config=config)[0])
 
 
 def crop_energies(elements: Elements, windows, *, config: CropConfig | None = None) -> np.ndarray:
-    """E_cr (eq. 5) of many windows at once: ``windows`` is ``(n, 4)`` as ``(x, y, w, h)``
-    in input pixels (each scored with its own power points, as :func:`crop_energy`)."""
+    """E_cr (eq. 5) + E_ex of many windows at once: ``windows`` is ``(n, 4)`` as
+    ``(x, y, w, h)`` in input pixels (each scored as :func:`crop_energy` does)."""
     config = config or CropConfig()
-    sc = _scene(elements, config)
     win = np.asarray(windows, dtype=np.float64).reshape(-1, 4)
     if not np.isfinite(win).all() or (win[:, 2:] <= 0).any():
         raise ValueError("windows must be finite with positive size")
-    s = sc.scale
-    terms = _energy_terms(sc, *(win / s).T)
-    return sum(terms.values()) * s * s
+    s = max(elements.width, elements.height)
+    n = len(elements.objects)
+    held = np.ones((len(win), n), bool)
+    if config.exclusion is not None and n > 1:
+        boxes = _object_boxes(elements, replace(config, keep_margin=0.0)) * s
+        x0, y0, x1, y1 = (win[:, None, k] for k in range(4))
+        x1, y1 = x0 + x1, y0 + y1
+        tol = 1e-9 * s
+        held = ~((x1 <= boxes[:, 0] + tol) | (x0 >= boxes[:, 2] - tol) | (y1 <= boxes[:, 1] + tol)
+                 | (y0 >= boxes[:, 3] - tol))
+    sbar = np.array([o.saliency * o.area for o in elements.objects], dtype=np.float64)
+    share = sbar / sbar.sum() if n and sbar.sum() > 0 else np.full(n, 1.0 / max(n, 1))
+    out = np.empty(len(win))
+    for pattern in np.unique(held, axis=0):
+        rows = (held == pattern).all(1)
+        kept = tuple(int(i) for i in np.flatnonzero(pattern))
+        penalty = 0.0 if config.exclusion is None else config.exclusion * float(share[~pattern].sum())
+        sc = _scene(elements, config, kept, penalty)
+        terms = _energy_terms(sc, *(win[rows] / s).T)
+        out[rows] = (sum(terms.values()) + penalty) * s * s
+    return out
 
 
 # ----------------------------------------------------------------------------------
@@ -367,6 +500,7 @@ class _Regions:
 
     shape: tuple[int, int, int]  # (Nx, Ny, Nw): all regions, empty ones included
     idx: np.ndarray  # (F, 3) (i, j, k) of the F non-empty regions; arrays below are (F, …)
+    rect: np.ndarray  # (F,) which of the scene's rectangles the region lies in
     G: np.ndarray  # (F, 3, 3): E(z) = zᵀGz + 2bᵀz + k
     b: np.ndarray  # (F, 3)
     k: np.ndarray  # (F,)
@@ -414,26 +548,28 @@ def _axis_parts(vals: np.ndarray, wts: np.ndarray, axis: int, R: float):
     return planes, after, G, b, k
 
 
-def _axis_feasible_w(planes: np.ndarray, hi_edge: float, box0: float, box1: float,
+def _axis_feasible_w(planes: np.ndarray, lo_edge: np.ndarray, hi_edge: np.ndarray, box0: float, box1: float,
                      c: float) -> tuple[np.ndarray, np.ndarray]:
-    """Per centre interval, the w-interval on which some t fits (t = x or y, h = c·w).
+    """Per rectangle and centre interval, the w-interval on which some t fits (t = x or
+    y, h = c·w): arrays ``(m, n)`` for ``m`` rectangles ``[lo_edge, hi_edge]`` on this axis.
 
-    t must satisfy ``0 ≤ t ≤ box0``, ``box1 − c·w ≤ t ≤ extent − c·w`` and
+    t must satisfy ``lo_edge ≤ t ≤ box0``, ``box1 − c·w ≤ t ≤ hi_edge − c·w`` and
     ``P_i − c·w/2 ≤ t ≤ P_{i+1} − c·w/2``; for fixed w this is an interval, non-empty
     iff every lower bound is below every upper bound: nine conditions ``κ·w ≤ ρ``.
     """
-    n = len(planes) - 1
-    lo_a = np.empty((n, 3))
-    lo_a[:, 0], lo_a[:, 1], lo_a[:, 2] = 0.0, box1, planes[:-1]
-    up_a = np.empty((n, 3))
-    up_a[:, 0], up_a[:, 1], up_a[:, 2] = box0, hi_edge, planes[1:]
+    lo_edge, hi_edge = np.asarray(lo_edge, float).reshape(-1), np.asarray(hi_edge, float).reshape(-1)
+    m, n = len(lo_edge), len(planes) - 1
+    lo_a = np.empty((m, n, 3))
+    lo_a[..., 0], lo_a[..., 1], lo_a[..., 2] = lo_edge[:, None], box1, planes[:-1]
+    up_a = np.empty((m, n, 3))
+    up_a[..., 0], up_a[..., 1], up_a[..., 2] = box0, hi_edge[:, None], planes[1:]
     slope = np.array([0.0, -c, -c / 2])  # w-coefficients of both the lower and upper bounds
     kappa = slope[:, None] - slope[None, :]  # (lower, upper)
-    rho = up_a[:, None, :] - lo_a[:, :, None]  # (n, lower, upper)
+    rho = up_a[..., None, :] - lo_a[..., :, None]  # (m, n, lower, upper)
     pos, neg, flat = kappa > 0, kappa < 0, kappa == 0
-    w_hi = (rho[:, pos] / kappa[pos]).min(-1)
-    w_lo = (rho[:, neg] / kappa[neg]).max(-1)
-    w_lo[(rho[:, flat] < -_FEAS_TOL).any(-1)] = np.inf
+    w_hi = (rho[..., pos] / kappa[pos]).min(-1)
+    w_lo = (rho[..., neg] / kappa[neg]).max(-1)
+    w_lo[(rho[..., flat] < -_FEAS_TOL).any(-1)] = np.inf
     return w_lo, w_hi
 
 
@@ -480,18 +616,20 @@ def _regions(sc: _Scene) -> _Regions:
 
     # exact emptiness: the w-range of each region (x and y decouple once w is fixed)
     x0, y0, x1, y1 = sc.bbox
-    wx_lo, wx_hi = _axis_feasible_w(xp, sc.width, x0, x1, 1.0)
-    wy_lo, wy_hi = _axis_feasible_w(yp, sc.height, y0, y1, R)
+    rects = sc.rects
+    wx_lo, wx_hi = _axis_feasible_w(xp, rects[:, 0], rects[:, 2], x0, x1, 1.0)
+    wy_lo, wy_hi = _axis_feasible_w(yp, rects[:, 1], rects[:, 3], y0, y1, R)
     ww_lo = np.maximum(wp[:-1], sc.w_min)
     ww_hi = np.minimum(wp[1:], sc.w_max)
     # intervals of zero width (two elements on one plane) are faces of their neighbours
-    wx_lo[np.diff(xp) <= 0] = np.inf
-    wy_lo[np.diff(yp) <= 0] = np.inf
+    wx_lo[:, np.diff(xp) <= 0] = np.inf
+    wy_lo[:, np.diff(yp) <= 0] = np.inf
     ww_lo[np.diff(wp) <= 0] = np.inf
     shape = (len(xp) - 1, len(yp) - 1, Nw)
-    w_lo = np.maximum(np.maximum(wx_lo[:, None, None], wy_lo[None, :, None]), ww_lo[None, None, :])
-    w_hi = np.minimum(np.minimum(wx_hi[:, None, None], wy_hi[None, :, None]), ww_hi[None, None, :])
-    idx = np.argwhere(w_lo <= w_hi + _FEAS_TOL)  # (F, 3): only these are assembled
+    w_lo = np.maximum(np.maximum(wx_lo[:, :, None, None], wy_lo[:, None, :, None]), ww_lo[None, None, None, :])
+    w_hi = np.minimum(np.minimum(wx_hi[:, :, None, None], wy_hi[:, None, :, None]), ww_hi[None, None, None, :])
+    full = np.argwhere(w_lo <= w_hi + _FEAS_TOL)  # (F, 4): only these are assembled
+    rect, idx = full[:, 0], full[:, 1:]
     I, J, K = idx.T
     G = G0 + Gx[I] + Gy[J] + Gw[K]
     b = b0 + bx[I] + by[J] + bw[K]
@@ -503,11 +641,11 @@ def _regions(sc: _Scene) -> _Regions:
     u = np.empty((F, _ROWS))
     l[:, 0], u[:, 0] = xp[I], xp[I + 1]
     l[:, 1], u[:, 1] = yp[J], yp[J + 1]
-    l[:, 2], u[:, 2] = w_lo[I, J, K], w_hi[I, J, K]
-    l[:, 3], u[:, 3] = 0.0, x0
-    l[:, 4], u[:, 4] = 0.0, y0
-    l[:, 5], u[:, 5] = x1, sc.width
-    l[:, 6], u[:, 6] = y1, sc.height
+    l[:, 2], u[:, 2] = w_lo[rect, I, J, K], w_hi[rect, I, J, K]
+    l[:, 3], u[:, 3] = rects[rect, 0], x0
+    l[:, 4], u[:, 4] = rects[rect, 1], y0
+    l[:, 5], u[:, 5] = x1, rects[rect, 2]
+    l[:, 6], u[:, 6] = y1, rects[rect, 3]
     # a region judged non-empty within the tolerance may have l a hair above u: OSQP
     # refuses such data (and says so on stderr), so close the gap
     np.maximum(u, l, out=u)
@@ -549,7 +687,7 @@ def _regions(sc: _Scene) -> _Regions:
     pick = np.argmax(feas1, axis=-1)
     z_exact = np.where(free_ok[:, None], z_free, Z1[np.arange(len(idx)), pick])
     lower = np.where(feas1.any(-1) & ~free_ok, free + np.take_along_axis(slab, pick[:, None], -1)[:, 0], lower)
-    return _Regions(shape, idx, G, b, k, xp, yp, wp, x_right, y_bottom, peak_idx, lower, z_free, l, u,
+    return _Regions(shape, idx, rect, G, b, k, xp, yp, wp, x_right, y_bottom, peak_idx, lower, z_free, l, u,
                     exact, z_exact)
 
 
@@ -691,27 +829,77 @@ class CropSolver:
         Returns
         -------
         result : CropResult
+            With ``kept`` and ``left_out``: which objects the window holds whole, and
+            which it leaves wholly out (E_ex, ``terms['ex']``).
         """
         if not isinstance(elements, Elements):
             raise TypeError(f"elements must be an Elements, got {type(elements).__name__}")
         cfg = config or self.config
-        sc = _scene(elements, cfg)
         stats = dict(regions=0, feasible=0, closed_form=0, reused_active_set=0, qp=0, qp_iters=0, enumerated=0,
-                     pruned=0)
+                     pruned=0, kept_sets=0)
         self.stats = stats
-
         if not elements.objects and not elements.lines:
-            return self._fallback(sc, "no visual elements: the full frame is kept", ok=True)
-        x0, y0, x1, y1 = sc.bbox
-        if elements.objects and (x1 - x0 > sc.w_max + _FEAS_TOL or y1 - y0 > sc.aspect * sc.w_max + _FEAS_TOL):
-            return self._fallback(sc, "the objects do not fit in any window of the target aspect; "
-                                      "the largest window centred on them is given", ok=False)
+            return self._fallback(_scene(elements, cfg), "no visual elements: the full frame is kept", ok=True)
 
-        reg = _regions(sc)
-        stats["regions"] = int(np.prod(reg.shape))
-        stats["feasible"] = len(reg.idx)
-        queue = np.argsort(reg.lower, kind="stable").tolist()  # positions f in reg's arrays
-        keys = [self._key(reg, f) for f in queue]
+        found: list[tuple[_Scene, _Regions, int, tuple, np.ndarray, float]] = []
+        threshold = math.inf
+        A = None
+        for kept, penalty, rects, sides in _leave_out_options(elements, cfg):
+            if penalty >= threshold * (1 + 1e-12):
+                break  # the options come cheapest first: no later one can beat what was found
+            sc = _scene(elements, cfg, kept, penalty, rects, sides)
+            x0, y0, x1, y1 = sc.bbox
+            if sc.n_objects and (x1 - x0 > sc.w_max + _FEAS_TOL or y1 - y0 > sc.aspect * sc.w_max + _FEAS_TOL):
+                continue
+            reg = _regions(sc)
+            stats["kept_sets"] += 1
+            stats["regions"] += int(np.prod(reg.shape)) * len(rects)
+            stats["feasible"] += len(reg.idx)
+            if A is None:
+                A = _a_dense(sc.aspect)
+            threshold = self._search(sc, reg, A, cfg, found, threshold)
+        if not found:
+            return self._fallback(_scene(elements, cfg), "the objects do not fit in any window of the target aspect; "
+                                                         "the largest window centred on them is given", ok=False)
+
+        # score every optimum with the exact energy, conventions and all
+        Z = np.array([f[4] for f in found])
+        terms = {name: np.zeros(len(found)) for name in ("ob", "li", "vb", "sz", "ex")}
+        for sc in {id(f[0]): f[0] for f in found}.values():
+            rows = np.array([f[0] is sc for f in found])
+            z = Z[rows]
+            for name, v in _energy_terms(sc, z[:, 0], z[:, 1], z[:, 2], sc.aspect * z[:, 2]).items():
+                terms[name][rows] = v
+            terms["ex"][rows] = sc.penalty
+        energy = sum(terms.values())
+        sc0 = found[0][0]
+        ranked = self._distinct(sc0, Z, energy, cfg)
+        self._last_keys = [found[i][3] for i in ranked]
+        s2 = sc0.scale**2
+        n = len(elements.objects)
+
+        def candidate(i):
+            sc, reg, r = found[i][:3]
+            return CropCandidate(self._window(sc, Z[i]), float(energy[i]) * s2, self._region(reg, r),
+                                 self._assignment(sc, reg, r), kept=sc.kept)
+
+        best = candidate(ranked[0])
+        return CropResult(
+            window=best.window, energy=best.energy, region=best.region,
+            alternatives=tuple(candidate(i) for i in ranked[1:cfg.top_k + 1]),
+            assignment=best.assignment,
+            terms={name: float(v[ranked[0]]) * s2 for name, v in terms.items()},
+            stats=dict(stats), kept=best.kept, left_out=tuple(i for i in range(n) if i not in best.kept),
+        )
+
+    def _search(self, sc: _Scene, reg: _Regions, A: np.ndarray, cfg: CropConfig, found: list,
+                threshold: float) -> float:
+        """Solve the regions of one kept set whose bound can beat ``threshold``, the last
+        frame's winners first, appending to ``found``; returns the new threshold."""
+        stats = self.stats
+        lower = reg.lower + sc.penalty
+        queue = np.argsort(lower, kind="stable").tolist()  # positions f in reg's arrays
+        keys = [self._key(sc, reg, f) for f in queue]
         # last frame's winner and alternatives first: their energies prune the most
         front = [k for k in self._last_keys if k in keys]
         for k in reversed(front):
@@ -719,48 +907,21 @@ class CropSolver:
             queue.insert(0, queue.pop(pos))
             keys.insert(0, keys.pop(pos))
         n_front = len(front)
-
-        A = _a_dense(sc.aspect)
-        found_z, found_e, found_r = [], [], []
-        threshold = math.inf
         for pos, (r, key) in enumerate(zip(queue, keys)):
             # queue[n_front:] is sorted by bound: once one cannot beat the framings
             # found, none after it can
-            if reg.lower[r] >= threshold * (1 + 1e-12):
+            if lower[r] >= threshold * (1 + 1e-12):
                 if pos < n_front:
                     stats["pruned"] += 1
                     continue
                 stats["pruned"] += len(queue) - pos
                 break
             z = self._nudge(sc, reg, r, self._solve_region(reg, r, key, A, cfg.shortcuts), cfg.plane_margin)
-            e = float(z @ reg.G[r] @ z + 2.0 * reg.b[r] @ z + reg.k[r])  # region's own
-            found_z.append(z)
-            found_e.append(e)
-            found_r.append(r)
+            e = float(z @ reg.G[r] @ z + 2.0 * reg.b[r] @ z + reg.k[r]) + sc.penalty  # region's own
+            found.append((sc, reg, r, key, z, e))
             if e < threshold:
-                threshold = self._threshold(sc, found_z, found_e, cfg)
-
-        # score every optimum with the exact energy, conventions and all
-        Z = np.array(found_z)
-        terms = _energy_terms(sc, Z[:, 0], Z[:, 1], Z[:, 2], sc.aspect * Z[:, 2])
-        energy = sum(terms.values())
-        ranked = self._distinct(sc, Z, energy, cfg)
-        best = ranked[0]
-        self._last_keys = [keys[queue.index(found_r[i])] for i in ranked]
-        s2 = sc.scale**2
-        alts = tuple(
-            CropCandidate(self._window(sc, Z[i]), float(energy[i]) * s2, self._region(reg, found_r[i]),
-                          self._assignment(sc, reg, found_r[i]))
-            for i in ranked[1:cfg.top_k + 1])
-        return CropResult(
-            window=self._window(sc, Z[best]),
-            energy=float(energy[best]) * s2,
-            region=self._region(reg, found_r[best]),
-            alternatives=alts,
-            assignment=self._assignment(sc, reg, found_r[best]),
-            terms={name: float(v[best]) * s2 for name, v in terms.items()},
-            stats=dict(stats),
-        )
+                threshold = self._threshold(sc, [f[4] for f in found], [f[5] for f in found], cfg)
+        return threshold
 
     # -- pieces ----------------------------------------------------------------------
     @staticmethod
@@ -769,10 +930,12 @@ class CropSolver:
         return (i, j, k)
 
     @staticmethod
-    def _key(reg: _Regions, f: int) -> tuple:
-        """A region's identity that survives re-sorting: what it assigns to each element."""
+    def _key(sc: _Scene, reg: _Regions, f: int) -> tuple:
+        """A region's identity that survives re-sorting: the objects kept, the rectangle
+        and what it assigns to each element."""
         i, j, k = reg.idx[f]
-        return (reg.x_right[i].tobytes(), reg.y_bottom[j].tobytes(), reg.peak_idx[k].tobytes())
+        return (sc.kept, sc.sides[reg.rect[f]], reg.x_right[i].tobytes(), reg.y_bottom[j].tobytes(),
+                reg.peak_idx[k].tobytes())
 
     @staticmethod
     def _distinct(sc: _Scene, Z, energy, cfg: CropConfig) -> list[int]:
@@ -814,7 +977,7 @@ class CropSolver:
         i, j, k = reg.idx[f]
         n = sc.n_objects
         xr, yb = reg.x_right[i], reg.y_bottom[j]
-        objects = [{"power_point": _POINT_NAMES[(int(xr[o]), int(yb[o]))],
+        objects = [{"object": sc.kept[o], "power_point": _POINT_NAMES[(int(xr[o]), int(yb[o]))],
                     "size_peak": float(sc.peaks[reg.peak_idx[k, o]])} for o in range(n)]
         return {"objects": objects,
                 "vertical_lines": ["right third" if v else "left third" for v in xr[n:]],
@@ -899,19 +1062,20 @@ class CropSolver:
         top = reg.wp[reg.idx[r, 2] + 1]
         R = sc.aspect
         x0, y0, x1, y1 = sc.bbox
+        ax, ay, bx, by = sc.rects[reg.rect[r]]  # the frame, or what leaving objects out leaves of it
         # the margin inside the face if the objects allow it, else just inside, else w
         cands = [top * (1.0 - margin) - 1e-9] if margin > 0 else []
         cands = [c for c in cands + [top - 1e-9] if w >= c - 1e-12] or [w]
         for cand in (*cands, w):
-            x_lo, x_hi = max(0.0, x1 - cand, l[0] - cand / 2), min(x0, sc.width - cand, u[0] - cand / 2)
-            y_lo, y_hi = max(0.0, y1 - R * cand, l[1] - R * cand / 2), min(y0, sc.height - R * cand, u[1] - R * cand / 2)
+            x_lo, x_hi = max(ax, x1 - cand, l[0] - cand / 2), min(x0, bx - cand, u[0] - cand / 2)
+            y_lo, y_hi = max(ay, y1 - R * cand, l[1] - R * cand / 2), min(y0, by - R * cand, u[1] - R * cand / 2)
             if x_lo <= x_hi + _FEAS_TOL and y_lo <= y_hi + _FEAS_TOL:
                 w = cand
                 break
-        x = min(max(x, max(0.0, x1 - w, l[0] - w / 2)), min(x0, sc.width - w, u[0] - w / 2))
-        y = min(max(y, max(0.0, y1 - R * w, l[1] - R * w / 2)), min(y0, sc.height - R * w, u[1] - R * w / 2))
-        x = min(max(x, max(0.0, x1 - w)), min(x0, sc.width - w))
-        y = min(max(y, max(0.0, y1 - R * w)), min(y0, sc.height - R * w))
+        x = min(max(x, max(ax, x1 - w, l[0] - w / 2)), min(x0, bx - w, u[0] - w / 2))
+        y = min(max(y, max(ay, y1 - R * w, l[1] - R * w / 2)), min(y0, by - R * w, u[1] - R * w / 2))
+        x = min(max(x, max(ax, x1 - w)), min(x0, bx - w))
+        y = min(max(y, max(ay, y1 - R * w)), min(y0, by - R * w))
         return np.array([x, y, w])
 
 

@@ -55,9 +55,13 @@ class CropCandidate:
     energy: float
     region: tuple[int, int, int]
     assignment: dict = field(default_factory=dict, compare=False)
+    kept: tuple[int, ...] | None = None
 
     def to_dict(self) -> dict:
-        return {**self.window.to_dict(), "energy": self.energy}
+        out = {**self.window.to_dict(), "energy": self.energy}
+        if self.kept is not None:
+            out["kept"] = list(self.kept)
+        return out
 
 
 @dataclass(frozen=True)
@@ -79,7 +83,11 @@ class CropResult:
     reason : str or None
         Why the result is special: no elements, objects too large, ….
     terms : dict
-        The energy split into E_ob, E_li, E_vb and E_sz (unweighted) for ``window``.
+        The energy split into E_ob, E_li, E_vb, E_sz and E_ex (each weighted) for
+        ``window``.
+    kept, left_out : tuple of int
+        Indices into the elements' objects: those the window holds whole, and those it
+        leaves wholly out. None when no search ran (a fallback window).
     stats : dict
         Solver counters: regions, feasible regions, QPs solved, pruned, iterations.
     """
@@ -93,6 +101,8 @@ class CropResult:
     assignment: dict = field(default_factory=dict, compare=False)
     terms: dict = field(default_factory=dict, compare=False)
     stats: dict = field(default_factory=dict, compare=False)
+    kept: tuple[int, ...] | None = None
+    left_out: tuple[int, ...] | None = None
 
     def to_dict(self) -> dict:
         return {**self.window.to_dict(), "energy": self.energy}

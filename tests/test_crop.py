@@ -107,7 +107,7 @@ def test_operator_never_beaten_by_brute_force(shape_group):
             kinds[ln.kind.value] += 1
         for o in el.objects:
             shapes[o.shape] += 1
-        _check_case(el, CropConfig(shortcuts=case % 2 == 0), el.min_scale, gaps)
+        _check_case(el, CropConfig(exclusion=None, shortcuts=case % 2 == 0), el.min_scale, gaps)
     # the generator really covered every kind of element
     assert min(kinds.values()) > 10 and min(shapes.values()) > 30, (kinds, shapes)
     # and the search is a real search: it gets close to the optimum in most cases
@@ -121,7 +121,7 @@ def test_target_aspect_never_beaten_by_brute_force(aspect):
     done = 0
     while done < 20:
         el = random_elements(rng)
-        cfg = CropConfig(aspect_wh=aspect)
+        cfg = CropConfig(exclusion=None, aspect_wh=aspect)
         R = aspect[1] / aspect[0]
         w_lo, w_max, _, _ = feasible_ranges(el, R, el.min_scale)
         if w_lo > w_max:  # the objects do not fit this aspect: covered elsewhere
@@ -133,8 +133,8 @@ def test_target_aspect_never_beaten_by_brute_force(aspect):
 def test_flag_min_scale_overrides_file():
     el = random_elements(np.random.RandomState(5), n_objects=1, n_lines=0, min_scale=0.9)
     gaps: list[float] = []
-    _check_case(el, CropConfig(min_scale=0.3), 0.3, gaps)
-    res = optimal_crop(el)
+    _check_case(el, CropConfig(exclusion=None, min_scale=0.3), 0.3, gaps)
+    res = optimal_crop(el, config=CropConfig(exclusion=None))
     assert res.window.w >= 0.9 * min(el.width, el.height / (el.height / el.width)) - 1e-6
 
 
@@ -147,7 +147,7 @@ def test_single_object_lands_on_a_power_point_when_free():
     W, H = 900, 600
     o = SalientObject.from_bbox((440, 290, 460, 310))  # A = 400, F1 = 0.1 -> w*h = 4000
     el = Elements(W, H, objects=(o,), min_scale=0.05)
-    res = optimal_crop(el)
+    res = optimal_crop(el, config=CropConfig(exclusion=None))
     # the size term wants w = sqrt(400 / (R * 0.1)) = 77.5 px; placing the object on a
     # power point of that window and the mass centre... the balance term pulls to the
     # centre, so the optimum trades them: check against the closed form of that trade
@@ -165,7 +165,7 @@ def test_single_object_lands_on_a_power_point_when_free():
 def test_horizontal_line_goes_to_a_thirds_line():
     """A lone horizon: the window can put it on a thirds line exactly (energy 0)."""
     el = Elements(600, 400, lines=(FeatureLine.from_points((0, 150), (600, 150)),), min_scale=0.5)
-    res = optimal_crop(el)
+    res = optimal_crop(el, config=CropConfig(exclusion=None))
     y3 = (res.window.y + res.window.h / 3, res.window.y + 2 * res.window.h / 3)
     assert min(abs(150 - y) for y in y3) < 1e-6
     assert res.energy == pytest.approx(0.0, abs=1e-9)
@@ -173,7 +173,7 @@ def test_horizontal_line_goes_to_a_thirds_line():
 
 def test_diagonal_line_goes_to_its_diagonal():
     el = Elements(800, 600, lines=(FeatureLine.from_points((100, 100), (500, 400)),), min_scale=0.5)
-    res = optimal_crop(el)
+    res = optimal_crop(el, config=CropConfig(exclusion=None))
     assert res.energy == pytest.approx(0.0, abs=1e-9)
     # the line's midpoint lies on the window's main diagonal
     x, y, w, h = res.window.x, res.window.y, res.window.w, res.window.h
@@ -185,13 +185,13 @@ def test_diagonal_line_goes_to_its_diagonal():
 # Degenerate cases
 # ----------------------------------------------------------------------------------
 def test_no_elements_gives_full_frame_with_reason():
-    res = optimal_crop(Elements(640, 480))
+    res = optimal_crop(Elements(640, 480), config=CropConfig(exclusion=None))
     assert (res.window.x, res.window.y, res.window.w, res.window.h) == (0, 0, 640, 480)
     assert res.reason and "no visual elements" in res.reason
 
 
 def test_no_elements_other_aspect_is_largest_centred_window():
-    res = optimal_crop(Elements(640, 480), config=CropConfig(aspect_wh=(1, 1)))
+    res = optimal_crop(Elements(640, 480), config=CropConfig(exclusion=None, aspect_wh=(1, 1)))
     assert (res.window.x, res.window.y, res.window.w, res.window.h) == (80, 0, 480, 480)
 
 
@@ -199,7 +199,7 @@ def test_objects_too_large_for_min_scale_give_smallest_feasible_window():
     """The bbox needs a window wider than min_scale allows for: the smallest feasible
     window is the one at the bbox's width, and nothing infeasible comes back."""
     el = Elements(640, 480, objects=(SalientObject.from_bbox((20, 30, 600, 450)),), min_scale=0.3)
-    res = optimal_crop(el)
+    res = optimal_crop(el, config=CropConfig(exclusion=None))
     assert res.ok
     _assert_feasible(el, res.window, 0.75, 0.3)
     assert res.window.w >= 580 - 1e-9
@@ -209,7 +209,7 @@ def test_objects_too_large_for_min_scale_give_smallest_feasible_window():
 
 def test_objects_that_fit_no_window_of_the_aspect():
     el = Elements(640, 480, objects=(SalientObject.from_bbox((10, 100, 630, 200)),))
-    res = optimal_crop(el, config=CropConfig(aspect_wh=(1, 1)))
+    res = optimal_crop(el, config=CropConfig(exclusion=None, aspect_wh=(1, 1)))
     assert not res.ok and "do not fit" in res.reason
     assert res.window.w == res.window.h == 480
     assert 0 <= res.window.x and res.window.x + res.window.w <= 640
@@ -217,7 +217,7 @@ def test_objects_that_fit_no_window_of_the_aspect():
 
 def test_whole_frame_object_gives_whole_frame():
     el = Elements(640, 480, objects=(SalientObject.from_bbox((0, 0, 640, 480)),))
-    res = optimal_crop(el)
+    res = optimal_crop(el, config=CropConfig(exclusion=None))
     assert res.window.x == pytest.approx(0, abs=1e-9) and res.window.w == pytest.approx(640, abs=1e-9)
 
 
@@ -244,7 +244,7 @@ def test_mirroring_the_frame_mirrors_the_optimum():
     rng = np.random.RandomState(3)
     for _ in range(40):
         el = random_elements(rng)
-        a, b = optimal_crop(el), optimal_crop(_mirror(el))
+        a, b = optimal_crop(el, config=CropConfig(exclusion=None)), optimal_crop(_mirror(el), config=CropConfig(exclusion=None))
         assert b.energy == pytest.approx(a.energy, rel=1e-6, abs=1e-9)
         # the mirrored window scores the same energy on the mirrored elements
         mw = (el.width - a.window.x - a.window.w, a.window.y, a.window.w)
@@ -258,13 +258,13 @@ def test_warm_stream_matches_fresh_solver():
     rng = np.random.RandomState(17)
     for _ in range(6):
         el = random_elements(rng, n_objects=4, n_lines=2)
-        warm = CropSolver(CropConfig(top_k=2))
+        warm = CropSolver(CropConfig(exclusion=None, top_k=2))
         warm.update(el)
         for _ in range(15):
             el = jitter_elements(el, rng, pixels=2.0)
             a = warm.update(el)
-            b = CropSolver(CropConfig(top_k=2)).update(el)
-            c = CropSolver(CropConfig(top_k=2, shortcuts=False)).update(el)
+            b = CropSolver(CropConfig(exclusion=None, top_k=2)).update(el)
+            c = CropSolver(CropConfig(exclusion=None, top_k=2, shortcuts=False)).update(el)
             assert a.energy == pytest.approx(b.energy, rel=1e-9, abs=1e-12)
             assert c.energy == pytest.approx(b.energy, rel=1e-9, abs=1e-12)
             assert [x.energy for x in a.alternatives] == pytest.approx([x.energy for x in b.alternatives], rel=1e-9)
@@ -278,12 +278,12 @@ def test_osqp_warm_start_cuts_iterations():
     warm_iters = cold_iters = warm_qps = cold_qps = 0
     for _ in range(5):
         el = random_elements(rng, n_objects=4, n_lines=1)
-        warm = CropSolver(CropConfig(top_k=0, shortcuts=False))
+        warm = CropSolver(CropConfig(exclusion=None, top_k=0, shortcuts=False))
         warm.update(el)
         for _ in range(15):
             el = jitter_elements(el, rng, pixels=1.0)
             a = warm.update(el)
-            b = CropSolver(CropConfig(top_k=0, shortcuts=False)).update(el)
+            b = CropSolver(CropConfig(exclusion=None, top_k=0, shortcuts=False)).update(el)
             warm_iters += a.stats["qp_iters"]
             warm_qps += a.stats["qp"]
             cold_iters += b.stats["qp_iters"]
@@ -322,7 +322,7 @@ def test_every_feasible_window_lies_in_an_assembled_region_with_its_energy(seed,
     lower bound must not exceed it."""
     rng = np.random.RandomState(seed)
     el = random_elements(rng)
-    cfg = CropConfig(aspect_wh=aspect)
+    cfg = CropConfig(exclusion=None, aspect_wh=aspect)
     sc = _scene(el, cfg)
     R = sc.aspect
     w_lo, w_max, xr, yr = feasible_ranges(el, R, el.min_scale)
@@ -373,7 +373,7 @@ def test_warm_solver_does_not_reuse_an_equality_that_no_longer_holds():
     rng = np.random.RandomState(0)
     checked = 0
     for _ in range(60):
-        warm = CropSolver(CropConfig(top_k=2))
+        warm = CropSolver(CropConfig(exclusion=None, top_k=2))
         base = np.array([rng.uniform(0, 4), rng.uniform(0, 4), rng.uniform(636, 640), rng.uniform(476, 480)])
         notch = rng.uniform(0.1, 0.45, 2)
         for _ in range(6):
@@ -386,7 +386,7 @@ def test_warm_solver_does_not_reuse_an_equality_that_no_longer_holds():
             nx, ny = x0 + notch[0] * (x1 - x0), y0 + notch[1] * (y1 - y0)
             poly = [(x0, y0), (nx, y0), (nx, ny), (x1, ny), (x1, y1), (x0, y1)]
             el = Elements(640, 480, objects=(SalientObject.from_polygon(poly, 0.95),))
-            a, cold = warm.update(el), CropSolver(CropConfig(top_k=2)).update(el)
+            a, cold = warm.update(el), CropSolver(CropConfig(exclusion=None, top_k=2)).update(el)
             assert a.energy == pytest.approx(cold.energy, rel=1e-9, abs=1e-9)
             checked += 1
     assert checked == 360
@@ -404,8 +404,8 @@ def test_the_crop_holds_a_face_with_its_head_and_shoulders():
     marked = Elements(640, 480, objects=(SalientObject.from_bbox(face, 1.0, extra={"face": True,
                                                                                    "face_box": list(face)}),))
     hs = head_and_shoulders(face, (640, 480))
-    w0 = CropSolver().update(plain).window
-    w1 = CropSolver().update(marked).window
+    w0 = CropSolver(CropConfig(exclusion=None)).update(plain).window
+    w1 = CropSolver(CropConfig(exclusion=None)).update(marked).window
     inside = lambda w: (w.x <= hs[:, 0].min() + 1e-6 and w.y <= hs[:, 1].min() + 1e-6  # noqa: E731
                         and w.x + w.w >= hs[:, 0].max() - 1e-6 and w.y + w.h >= hs[:, 1].max() - 1e-6)
     assert inside(w1)

@@ -157,7 +157,7 @@ def test_crop_energies_is_crop_energy_of_each_window(aspect):
         W, H = el.width, el.height
         w = rng.uniform(0.2, 1.0, 12) * W
         h = np.where(np.arange(12) % 2 == 0, rng.uniform(0.2, 1.0, 12) * H, 0.0)
-        for cfg in (CropConfig(aspect_wh=aspect), CropConfig(aspect_wh=aspect, **other)):
+        for cfg in (CropConfig(exclusion=None, aspect_wh=aspect), CropConfig(exclusion=None, aspect_wh=aspect, **other)):
             R = _aspect(el, cfg)
             hh = np.where(h > 0, h, R * w)  # odd rows: of the target aspect
             x, y = rng.uniform(-0.1, 1.0, 12) * (W - w), rng.uniform(-0.1, 1.0, 12) * np.maximum(H - hh, 1.0)
@@ -239,7 +239,7 @@ def test_keep_margin_holds_the_padded_box_and_is_never_beaten_by_brute_force():
             el = Elements(el.width, el.height, objects=(moved,) + el.objects[1:], lines=el.lines,
                           min_scale=el.min_scale)
         m = (0.02, 0.05, 0.1)[done % 3]
-        cfg = CropConfig(keep_margin=m, aspect_wh=[None, (1, 1), (16, 9)][(done // 3) % 3])
+        cfg = CropConfig(exclusion=None, keep_margin=m, aspect_wh=[None, (1, 1), (16, 9)][(done // 3) % 3])
         R = _aspect(el, cfg)
         fs = _Feasible(el, R, min_scale=el.min_scale, keep_margin=m)
         if fs.w_lo > fs.w_hi:  # the padded box fits no window of this aspect
@@ -251,7 +251,7 @@ def test_keep_margin_holds_the_padded_box_and_is_never_beaten_by_brute_force():
                               b[2] + m * max(el.width, el.height), b[3] + m * max(el.width, el.height))
         res, _ = _check_optimal(el, cfg, fs, gaps)
         # without the margin the set is larger: never worse, and better where it binds
-        plain = CropSolver(CropConfig(aspect_wh=cfg.aspect_wh)).update(el)
+        plain = CropSolver(CropConfig(exclusion=None, aspect_wh=cfg.aspect_wh)).update(el)
         assert plain.energy <= res.energy * (1 + 1e-9) + 1e-9
         binding += plain.energy < res.energy * (1 - 1e-6)
         done += 1
@@ -272,12 +272,12 @@ def test_max_scale_bounds_the_width_and_is_never_beaten_by_brute_force():
     while done < 18:
         el = random_elements(rng, size_wh=FRAME_SIZES[done % len(FRAME_SIZES)], min_scale=0.3)
         aspect = [None, (4, 5), (16, 9)][(done // 3) % 3]
-        free = CropSolver(CropConfig(aspect_wh=aspect)).update(el)
-        R = _aspect(el, CropConfig(aspect_wh=aspect))
+        free = CropSolver(CropConfig(exclusion=None, aspect_wh=aspect)).update(el)
+        R = _aspect(el, CropConfig(exclusion=None, aspect_wh=aspect))
         w_max = min(el.width, el.height / R)
         # a bound under the free optimum's width, most of the time
         ms = float(np.clip(free.window.w / w_max * rng.uniform(0.75, 1.05), 0.35, 1.0))
-        cfg = CropConfig(aspect_wh=aspect, max_scale=ms)
+        cfg = CropConfig(exclusion=None, aspect_wh=aspect, max_scale=ms)
         fs = _Feasible(el, R, min_scale=el.min_scale, max_scale=ms)
         if fs.w_lo > fs.w_hi:
             continue
@@ -297,17 +297,17 @@ def test_max_scale_below_min_scale_gives_the_widest_allowed_window():
     el = random_elements(np.random.RandomState(3), size_wh=(640, 480), n_objects=1, min_scale=0.8)
     box = _padded_box(el, 0.0)
     assert box[2] - box[0] < 0.5 * 640 and box[3] - box[1] < 0.5 * 480
-    res = CropSolver(CropConfig(max_scale=0.6)).update(el)
+    res = CropSolver(CropConfig(exclusion=None, max_scale=0.6)).update(el)
     assert res.ok
     assert res.window.w == pytest.approx(0.6 * 640, rel=1e-9)
-    _check_optimal(el, CropConfig(max_scale=0.6), _Feasible(el, 0.75, min_scale=0.8, max_scale=0.6))
+    _check_optimal(el, CropConfig(exclusion=None, max_scale=0.6), _Feasible(el, 0.75, min_scale=0.8, max_scale=0.6))
 
 
 def test_objects_wider_than_max_scale_allows_fail_softly():
     """A box no window under max_scale can hold: not ok, a reason, and the widest
     allowed window centred on the objects (the fallback), inside the frame."""
     el = Elements(640, 480, objects=(SalientObject.from_bbox((100, 100, 500, 300)),), min_scale=0.3)
-    res = CropSolver(CropConfig(max_scale=0.5)).update(el)
+    res = CropSolver(CropConfig(exclusion=None, max_scale=0.5)).update(el)
     assert not res.ok and "do not fit" in res.reason
     w = res.window
     assert w.w == pytest.approx(320) and w.h == pytest.approx(240)
@@ -322,7 +322,7 @@ def test_all_limits_together_never_beaten_by_brute_force():
     gaps: list[float] = []
     while done < 10:
         el = random_elements(rng, size_wh=FRAME_SIZES[done % len(FRAME_SIZES)], min_scale=0.3)
-        cfg = CropConfig(keep_margin=float(rng.uniform(0.01, 0.08)), max_scale=float(rng.uniform(0.6, 0.95)),
+        cfg = CropConfig(exclusion=None, keep_margin=float(rng.uniform(0.01, 0.08)), max_scale=float(rng.uniform(0.6, 0.95)),
                          aspect_wh=[None, (1, 1), (3, 2)][done % 3])
         fs = _Feasible(el, _aspect(el, cfg), min_scale=0.3, max_scale=cfg.max_scale, keep_margin=cfg.keep_margin)
         if fs.w_lo > fs.w_hi:
@@ -344,7 +344,7 @@ def _on_plane_scenes(rng, n, margin):
         tries += 1
         assert tries < 60 * n, "the generator rarely puts the optimum on a plane"
         el = _big_subject_scene(rng, size_wh=FRAME_SIZES[tries % len(FRAME_SIZES)])
-        cfg = CropConfig(aspect_wh=[None, (1, 1), (16, 9)][tries % 3])
+        cfg = CropConfig(exclusion=None, aspect_wh=[None, (1, 1), (16, 9)][tries % 3])
         res = CropSolver(cfg).update(el)
         if not res.ok:
             continue
@@ -368,7 +368,7 @@ def test_plane_margin_keeps_the_optimum_off_size_planes(margin):
     for el, cfg0, plane in _on_plane_scenes(rng, 10, margin):
         exact = CropSolver(cfg0).update(el)
         assert exact.window.w < plane  # the exact optimum is in the region under the plane
-        cfg = CropConfig(aspect_wh=cfg0.aspect_wh, plane_margin=margin)
+        cfg = CropConfig(exclusion=None, aspect_wh=cfg0.aspect_wh, plane_margin=margin)
         res = CropSolver(cfg).update(el)
         R = _aspect(el, cfg)
         fs = _Feasible(el, R, min_scale=el.min_scale, band=margin)
@@ -397,9 +397,9 @@ def test_plane_margin_blocked_by_the_objects_stays_just_inside():
     with plane_margin = 0, not a window of twice its energy."""
     el = Elements(640, 480, objects=(SalientObject.from_bbox((100, 180, 540, 300)),), min_scale=0.3)
     w12 = math.sqrt(2 * 440 * 120 / (0.75 * (F1 + F2)))
-    exact = CropSolver().update(el)
+    exact = CropSolver(CropConfig(exclusion=None)).update(el)
     assert exact.window.w == pytest.approx(w12, abs=1e-5) and exact.window.w < w12
-    res = CropSolver(CropConfig(plane_margin=0.2)).update(el)
+    res = CropSolver(CropConfig(exclusion=None, plane_margin=0.2)).update(el)
     assert res.energy <= exact.energy * (1 + 1e-6)
 
 
@@ -412,16 +412,16 @@ def test_warm_solver_fed_changing_limits_matches_cold_solvers():
     what a new solver gives on every frame: warm starts, reused active sets and the
     last frame's regions carry nothing wrong from one config to the next."""
     rng = np.random.RandomState(29)
-    configs = [CropConfig(top_k=2)]
+    configs = [CropConfig(exclusion=None, top_k=2)]
     for _ in range(24):
-        configs.append(CropConfig(
+        configs.append(CropConfig(exclusion=None, 
             top_k=2, keep_margin=float(rng.choice([0.0, 0.02, 0.06])), max_scale=float(rng.choice([1.0, 0.9, 0.7])),
             plane_margin=float(rng.choice([0.0, 0.05])), aspect_wh=[None, (1, 1), (16, 9)][rng.randint(3)],
             shortcuts=bool(rng.rand() < 0.8)))
     compared = reused = 0
     for stream in range(4):
         el = _big_subject_scene(rng) if stream % 2 else random_elements(rng, n_objects=3, n_lines=2)
-        warm = CropSolver()
+        warm = CropSolver(CropConfig(exclusion=None))
         for i, cfg in enumerate(configs):
             if i % 3 == 0:
                 el = jitter_elements(el, rng, pixels=2.0)
