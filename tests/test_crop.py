@@ -248,7 +248,7 @@ def test_mirroring_the_frame_mirrors_the_optimum():
         assert b.energy == pytest.approx(a.energy, rel=1e-6, abs=1e-9)
         # the mirrored window scores the same energy on the mirrored elements
         mw = (el.width - a.window.x - a.window.w, a.window.y, a.window.w)
-        assert crop_energy(_mirror(el), mw) == pytest.approx(a.energy, rel=1e-6, abs=1e-9)
+        assert crop_energy(_mirror(el), mw, config=CropConfig(exclusion=None)) == pytest.approx(a.energy, rel=1e-6, abs=1e-9)
 
 
 def test_warm_stream_matches_fresh_solver():
@@ -300,7 +300,7 @@ def test_user_window_scored_like_the_reference():
         w = rng.uniform(0.3, 1.0) * el.width
         x = rng.uniform(0, el.width - w)
         y = rng.uniform(0, el.height - R * w)
-        assert crop_energy(el, (x, y, w)) == pytest.approx(float(reference_energy(el, x, y, w, R)), rel=1e-9)
+        assert crop_energy(el, (x, y, w), config=CropConfig(exclusion=None)) == pytest.approx(float(reference_energy(el, x, y, w, R)), rel=1e-9)
 
 
 def test_energy_rejects_bad_windows():
