@@ -296,14 +296,18 @@ def _warp_record(rec) -> dict | None:
 def image_record(source: str, out_path: str | None, rec) -> dict:
     """The ``recompose image`` object of one input (the contract of the warp issue)."""
     el = rec.elements
+    kept = rec.crop.kept
     out = {
         "schema": SCHEMA,
         "source": source,
         "output": out_path,
         "input": {"width": el.width, "height": el.height},
         "elements": {
-            "objects": [{"centroid": list(o.centroid), "bbox": list(o.bbox), "area": o.area, "saliency": o.saliency}
-                        for o in el.objects],
+            # "kept": the crop holds the object whole (false: leaves it wholly out; null:
+            # a fallback window, which decided nothing)
+            "objects": [{"centroid": list(o.centroid), "bbox": list(o.bbox), "area": o.area, "saliency": o.saliency,
+                         "kept": None if kept is None else i in kept}
+                        for i, o in enumerate(el.objects)],
             "lines": [{"p0": list(ln.p0), "p1": list(ln.p1), "saliency": ln.saliency, "kind": ln.kind.value}
                       for ln in el.lines],
         },

@@ -17,6 +17,7 @@ __all__ = ["draw_crop_overlay", "draw_hint_overlay", "draw_mesh", "blank_canvas"
 _CROP = (60, 220, 60)
 _ALTS = ((0, 165, 255), (255, 170, 40), (200, 80, 220))
 _OBJECT = (40, 40, 240)
+_LEFT_OUT = (170, 170, 170)  # an object the crop leaves wholly out
 _LINE = {LineKind.HORIZONTAL: (255, 255, 0), LineKind.VERTICAL: (255, 0, 255), LineKind.DIAGONAL: (0, 255, 255)}
 
 
@@ -89,7 +90,14 @@ def draw_crop_overlay(frame: np.ndarray, result: CropResult, elements: Elements 
         img[mask] = (img[mask] * 0.45).astype(np.uint8)
 
     if elements is not None:
-        for o in elements.objects:
+        left_out = set(getattr(result, "left_out", None) or ())
+        for i, o in enumerate(elements.objects):
+            if i in left_out:  # the crop leaves it wholly out: its box, dashed grey
+                bx0, by0, bx1, by1 = (int(round(v)) for v in o.bbox)
+                _dashed_rect(img, (bx0, by0), (bx1, by1), _LEFT_OUT, t)
+                ly = by0 - 4 * t if by0 > 24 * scale else by1 + int(18 * scale) + 2 * t
+                _label(img, f"left out {o.saliency:.2f}", (bx0 + 2 * t, ly), _LEFT_OUT, scale * 0.8)
+                continue
             if o.polygon is not None:
                 pts = np.round(o.polygon).astype(np.int32)
                 cv2.polylines(img, [pts], True, _OBJECT, t, cv2.LINE_AA)

@@ -72,6 +72,8 @@ def frame_record(res) -> dict:
     """
     return {"frame": res.index, "crop": res.crop.to_dict(), "region": res.region, "hint": res.hint.to_dict(),
             "reset": res.reset, "objects": len(res.elements.objects), "lines": len(res.elements.lines),
+            # the objects (indices into this frame's) that the exact optimum leaves wholly out
+            "left_out": None if res.raw.left_out is None else list(res.raw.left_out),
             "timings_ms": res.timings_ms, "reason": res.reason, "warp_failed": res.stats.get("warp_failed"),
             "warp": _warp_record(res.stats)}
 

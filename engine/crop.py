@@ -299,6 +299,41 @@ def _scene(elements: Elements, config: CropConfig, kept: tuple[int, ...] | None 
 _SIDES = ((2, 0), (0, 2), (3, 1), (1, 3))  # (rect edge set, box edge): left of, right of, above, below
 
 
+#: At most this many groups of objects are decided on (2^12 kept sets); the lightest
+#: groups beyond them are always kept.
+MAX_DECIDED_GROUPS = 12
+
+
+def _kept_sets(boxes: np.ndarray, share: np.ndarray) -> np.ndarray:
+    """The kept sets worth trying, ``(m, n)`` of 0/1 (1: kept), none of them empty.
+
+    Two objects whose boxes overlap are kept together or left out together: a window
+    holding one box and missing a box that overlaps it does not exist. So the choice is
+    per group of overlapping objects (connected through overlaps), which is exact and
+    keeps a pile of many objects cheap. Of more than ``MAX_DECIDED_GROUPS`` groups the
+    lightest are always kept.
+    """
+    n = len(boxes)
+    group = np.arange(n)
+    over = ((boxes[:, None, 0] < boxes[None, :, 2] - _FEAS_TOL) & (boxes[None, :, 0] < boxes[:, None, 2] - _FEAS_TOL)
+            & (boxes[:, None, 1] < boxes[None, :, 3] - _FEAS_TOL) & (boxes[None, :, 1] < boxes[:, None, 3] - _FEAS_TOL))
+    for _ in range(n):  # label propagation: each object takes the least label it overlaps
+        nxt = np.where(over, group[None, :], n).min(1)
+        nxt = np.minimum(nxt, group)
+        if np.array_equal(nxt, group):
+            break
+        group = nxt
+    labels, group = np.unique(group, return_inverse=True)
+    g = len(labels)
+    weight = np.bincount(group, weights=share, minlength=g)
+    decided = np.argsort(-weight, kind="stable")[:MAX_DECIDED_GROUPS]
+    d = len(decided)
+    choose = (np.arange(1, 1 << d)[:, None] >> np.arange(d)) & 1  # (2^d - 1, d)
+    per_group = np.ones((len(choose), g), dtype=np.int64)
+    per_group[:, decided] = choose
+    return per_group[:, group]
+
+
 def _leave_out_options(elements: Elements, config: CropConfig):
     """Every way of keeping some objects whole and leaving the others wholly out, with
     its E_ex, cheapest first: yields ``(kept, E_ex, rects, sides)``.
@@ -332,8 +367,7 @@ def _leave_out_options(elements: Elements, config: CropConfig):
     boxes = _object_boxes(elements, config)
     sbar = np.array([o.saliency * o.area for o in objs], dtype=np.float64)
     share = sbar / sbar.sum() if sbar.sum() > 0 else np.full(n, 1.0 / n)
-    masks = np.arange(1, 1 << n)
-    bits = (masks[:, None] >> np.arange(n)) & 1  # (2^n - 1, n): 1 where kept
+    bits = _kept_sets(boxes, share)
     penalty = config.exclusion * ((1 - bits) * share).sum(1)
     # the kept objects' box of every set; a left-out box that overlaps it cannot be missed
     held_all = bits.astype(bool)
