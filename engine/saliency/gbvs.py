@@ -23,8 +23,9 @@ Pipeline (``DIO`` channels, pyramid levels 2, 3 and 4, 24 maps):
 4. Per map, a fully connected graph on the working lattice with weights
    ``exp(-D / (2 sigma^2)) * |A(r) - A(c)|`` (``sigma = 0.15 * mean(h, w)``).
    Its Markov chain is a random walk on an undirected graph, so the
-   equilibrium is each node's weighted degree over the total; all 24 maps go
-   through one batched computation.
+   equilibrium is each node's weighted degree over the total. The degrees
+   of all 24 maps come from separable blurs of 32 ramp functions of the map
+   values (``_band_degrees``), not from the N^2 pairwise differences.
 5. Activations to the power 1.5, summed, 4 px border taper, rescale, Gaussian
    blur (``sigma = 0.02 * max(h, w)``), rescale; optional bicubic upscale to
    the input size.
@@ -37,17 +38,23 @@ Departures from Harel's code, all deliberate:
   result is brought back to the input size as usual.
 * The equilibrium is exact; Harel's power iteration stops at
   ``||v_k - v_{k-1}|| <= 1e-4``, up to about 2 % short of it per node.
+* The dissimilarity is ``|A(r) - A(c)|`` exactly for two values in
+  different bands of width 1/32 of the map's range, and larger by at most
+  1/64 for two values in the same band (``GBVS(bands=None)``: exact
+  everywhere, about four times slower). On the shared photographs and on
+  generated scenes the maps correlate with the exact ones at r >= 0.9989.
 * A raw map whose span is below 1e-5 counts as constant (uniform
   activation), instead of having its round-off noise stretched to [0, 1].
 * A gray (H, W) frame is replicated to three channels (Harel's code skips
   the colour channel for gray input).
 * Most steps run in float32; a constant final map rescales to all zeros.
 
-Threads: the graph step shares its work with one pool thread
+Threads: everything runs on the calling thread; only the exact graph step
+(``bands=None``) shares its work with one pool thread
 (``GBVS(n_threads=...)``). Nothing in the per-frame path wakes the worker
 threads of OpenBLAS or OpenCV (matrix products are cut into small pieces,
 cv2.gemm and cv2.cvtColor are not used): those workers spin for a while
-after each job and would take the core the pool thread needs.
+after each job and would take the core another thread needs.
 """
 
 from __future__ import annotations
@@ -82,7 +89,10 @@ _NORM_POWER = 1.5  # normalizationType 1
 # survives decimation and resizing well above this.
 _FLAT_SPAN = 1e-5
 _DECIMATE_MIN = 10  # mySubsample: a side <= 10 px comes back unchanged
-_EQ_BLOCK = 16  # columns of the graph handled per batched step
+_EQ_BLOCK = 16  # columns of the graph handled per batched step (exact path)
+# Ramps through which the graph step evaluates |A(r) - A(c)| (_band_degrees):
+# exact across bands of width 1 / 32, over by at most 1 / 64 within one.
+_BANDS = 32
 # Largest m*n*k per matrix product. OpenBLAS (numpy's BLAS) runs products
 # this small on the calling thread; bigger ones wake its worker threads,
 # which then spin and take the core the graph step wants. cv2.gemm and
@@ -751,13 +761,152 @@ def _falloff_matrix(h: int, w: int, dtype=np.float64) -> np.ndarray:
     falloff : ndarray of shape (h * w, h * w)
         Symmetric.
     """
+    f = np.kron(*_falloff_factors(h, w, dtype))
+    np.fill_diagonal(f, 0.0)
+    return f
+
+
+def _falloff_factors(h: int, w: int, dtype=np.float32) -> tuple[np.ndarray, np.ndarray]:
+    """The 1-D Gaussians ``gy`` (h, h) and ``gx`` (w, w) of the falloff.
+
+    ``np.kron(gy, gx)`` is :func:`_falloff_matrix` with ones on its
+    diagonal, so applying the falloff to an (h, w) image ``v`` is
+    ``gy @ v @ gx - v``: two small products instead of one (N, N) one.
+
+    Examples
+    --------
+    >>> gy, gx = _falloff_factors(3, 4, np.float64)
+    >>> f = np.kron(gy, gx)
+    >>> np.fill_diagonal(f, 0.0)
+    >>> bool(np.allclose(f, _falloff_matrix(3, 4)))
+    True
+    """
     sigma = _SIGMA_FRAC_ACT * (h + w) / 2.0
     denom = 2.0 * sigma * sigma
     gy = np.exp(-(np.subtract.outer(np.arange(h), np.arange(h)) ** 2) / denom)
     gx = np.exp(-(np.subtract.outer(np.arange(w), np.arange(w)) ** 2) / denom)
-    f = np.kron(gy.astype(dtype), gx.astype(dtype))
-    np.fill_diagonal(f, 0.0)
-    return f
+    return gy.astype(dtype), gx.astype(dtype)
+
+
+def _matmul_into(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
+    """``out[:] = a @ b`` for 2-D views, cut into products small enough to
+    stay on the calling thread (rows of ``a`` or columns of ``b``, whichever
+    side is long)."""
+    m, k = a.shape
+    n = b.shape[1]
+    if m >= n:
+        step = max(1, _GEMM_MAX_MNK // max(1, k * n))
+        for r0 in range(0, m, step):
+            np.matmul(a[r0 : r0 + step], b, out=out[r0 : r0 + step])
+    else:
+        step = max(1, _GEMM_MAX_MNK // max(1, k * m))
+        for c0 in range(0, n, step):
+            np.matmul(a, b[:, c0 : c0 + step], out=out[:, c0 : c0 + step])
+
+
+def _band_degrees(
+    maps: np.ndarray,
+    size_hw: tuple[int, int],
+    factors: tuple[np.ndarray, np.ndarray],
+    *,
+    bands: int = _BANDS,
+    chunk: int = 2,
+) -> np.ndarray:
+    """Weighted degrees of the activation graphs through ``bands`` ramps.
+
+    ``deg[m, c] = sum_r falloff[r, c] * d(A[r], A[c])`` as in
+    :func:`_weighted_degrees`, without forming the (N, N) differences:
+    ``|x - y| = x + y - 2 min(x, y)`` and, with the ramps
+    ``v_k(x) = clip(K x - k, 0, 1)`` (k = 0 .. K-1, K = ``bands``),
+    ``min(x, y) = (1 / K) sum_k v_k(x) v_k(y)`` whenever x and y lie in
+    different bands ``[k / K, (k + 1) / K)``. So
+
+        deg = F a + a * (F 1) - (2 / K) sum_k (F v_k) * v_k,
+
+    where ``F v`` is the falloff applied separably (:func:`_falloff_factors`):
+    K + 1 blurs of an (h, w) image per map, O(K N (h + w)) work instead of
+    O(N^2). ``d(x, y)`` is ``|x - y|`` exactly for values in different
+    bands; within one band it is ``|x - y| + (2 / K) (min(s, t) - s t)``
+    (s, t the positions in the band), larger by at most ``1 / (2 K)``, and
+    still symmetric, so the chain keeps its closed-form equilibrium.
+
+    Parameters
+    ----------
+    maps : ndarray of shape (M, N), float32
+        Rescaled to [0, 1], nodes row-major on the (h, w) lattice.
+    size_hw : tuple of int
+    factors : tuple of ndarray
+        ``(gy, gx)`` of :func:`_falloff_factors`, float32.
+    bands : int, optional
+    chunk : int, optional
+        Maps per step (their ramps stay in cache).
+
+    Returns
+    -------
+    deg : ndarray of shape (M, N), float32
+        Non-negative.
+
+    Examples
+    --------
+    Against the brute-force sum with the banded dissimilarity:
+
+    >>> rng = np.random.RandomState(0)
+    >>> a = rng.rand(3, 20).astype(np.float32)
+    >>> k = 4
+    >>> v = np.clip(k * a[:, :, None] - np.arange(k), 0, 1)
+    >>> d = a[:, :, None] + a[:, None, :] - 2.0 / k * np.einsum("mrk,mck->mrc", v, v)
+    >>> f = _falloff_matrix(4, 5)
+    >>> ref = np.einsum("mrc,rc->mc", d, f)
+    >>> got = _band_degrees(a, (4, 5), _falloff_factors(4, 5), bands=k)
+    >>> bool(np.allclose(got, ref, rtol=1e-5))
+    True
+
+    and within ``1 / (2 K)`` per unit of falloff above the exact degrees:
+
+    >>> exact = np.einsum("mrc,rc->mc", np.abs(a[:, :, None] - a[:, None, :]), f)
+    >>> bool(np.all(got >= exact - 1e-5) and np.all(got <= exact + f.sum(0) / (2 * k)))
+    True
+    """
+    gy, gx = factors
+    h, w = size_hw
+    m_all = maps.shape[0]
+    dt = maps.dtype.type
+    # (h, M, w): one map's rows side by side, so that each blur direction
+    # is a single product over every map and ramp of a chunk.
+    a = np.ascontiguousarray(maps.reshape(m_all, h, w).transpose(1, 0, 2))
+    ak = a * dt(bands)
+    blur_a = np.empty_like(a)
+    tmp = np.empty_like(a)
+    _matmul_into(a.reshape(h * m_all, w), gx, tmp.reshape(h * m_all, w))
+    _matmul_into(gy, tmp.reshape(h, m_all * w), blur_a.reshape(h, m_all * w))
+    one_blur = (gy.sum(axis=0)[:, None] * gx.sum(axis=0)[None, :])[:, None, :]
+    # F a + a F1 with F = Kron - I: the two -a terms.
+    deg = blur_a + a * one_blur
+    deg -= dt(2.0) * a
+    knots = np.arange(bands, dtype=maps.dtype)[None, None, :, None]
+    size = h * min(chunk, m_all) * bands * w
+    bufs = np.empty((3, size), dtype=maps.dtype)
+    cross = np.empty_like(a)
+    for m0 in range(0, m_all, chunk):
+        m1 = min(m_all, m0 + chunk)
+        shape = (h, m1 - m0, bands, w)
+        # contiguous, so that the reshapes below are views
+        v, y, z = (b[: math.prod(shape)].reshape(shape) for b in bufs)
+        np.subtract(ak[:, m0:m1, None, :], knots, out=v)
+        np.clip(v, 0.0, 1.0, out=v)
+        _matmul_into(v.reshape(-1, w), gx, y.reshape(-1, w))
+        _matmul_into(gy, y.reshape(h, -1), z.reshape(h, -1))
+        np.multiply(z, v, out=z)
+        np.sum(z, axis=2, out=cross[:, m0:m1])
+    # sum_k v_k^2 = floor(K a) + frac^2 (the full ramps, then the partial
+    # one): the diagonal of the Kronecker product, which the falloff lacks.
+    whole = np.floor(ak)
+    frac = ak - whole
+    cross -= whole
+    cross -= frac * frac
+    deg -= dt(2.0 / bands) * cross
+    np.maximum(deg, 0.0, out=deg)  # round-off near zero-contrast nodes
+    return np.ascontiguousarray(deg.transpose(1, 0, 2)).reshape(m_all, h * w)
 
 
 def _rescale_maps(maps: np.ndarray) -> np.ndarray:
@@ -935,11 +1084,15 @@ def _equilibrium(
            [0.33333333, 0.33333333, 0.33333333]])
     """
     deg = _weighted_degrees(maps, falloff, executor=executor, n_workers=n_workers)
+    return _normalise_degrees(deg)
+
+
+def _normalise_degrees(deg: np.ndarray) -> np.ndarray:
+    """Each row over its sum; a row without contrast (all zero) is uniform."""
     total = deg.sum(axis=1, keepdims=True)
-    n = maps.shape[1]
     ok = total > 0
-    act = np.where(ok, deg / np.where(ok, total, 1.0), 1.0 / n)
-    return act.astype(maps.dtype, copy=False)
+    act = np.where(ok, deg / np.where(ok, total, 1.0), 1.0 / deg.shape[1])
+    return act.astype(deg.dtype, copy=False)
 
 
 def _power_iteration_equilibrium(
@@ -1027,6 +1180,14 @@ def _check_frame(frame: np.ndarray) -> np.ndarray:
     return frame
 
 
+def _usable_cores() -> int:
+    """Cores this process may run on (its affinity mask), at least 1."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
 _POOL_LOCK = threading.Lock()
 _POOL: ThreadPoolExecutor | None = None
 _POOL_SIZE = 0
@@ -1061,13 +1222,21 @@ class GBVS:
     Parameters
     ----------
     n_threads : int, optional
-        Threads for the graph step (a process-wide pool). Default: 2, or 1
-        on a single-core machine. 1 runs everything on the calling thread.
+        Threads for the exact graph step (``bands=None``; a process-wide
+        pool). Default: 2, or 1 when the process may run on one core only.
+        1 runs everything on the calling thread.
+    bands : int or None, optional
+        The graph step evaluates the dissimilarity ``|A(r) - A(c)|``
+        through this many ramp functions of the map values
+        (:func:`_band_degrees`): exact between values in different bands
+        of width ``1 / bands``, larger by at most ``1 / (2 bands)`` within
+        one; it runs on the calling thread. ``None``: the exact O(N^2)
+        pairwise sum (:func:`_equilibrium`), about four times slower.
 
     Raises
     ------
     ValueError
-        If ``n_threads`` < 1.
+        If ``n_threads`` < 1 or ``bands`` < 1.
 
     Examples
     --------
@@ -1081,13 +1250,17 @@ class GBVS:
     (24, 32)
     """
 
-    def __init__(self, n_threads: int | None = None) -> None:
+    def __init__(self, n_threads: int | None = None, *, bands: int | None = _BANDS) -> None:
         if n_threads is None:
-            n_threads = min(2, os.cpu_count() or 1)
+            n_threads = min(2, _usable_cores())
         if int(n_threads) != n_threads or n_threads < 1:
             raise ValueError(f"n_threads must be an integer >= 1, got {n_threads!r}")
+        if bands is not None and (int(bands) != bands or bands < 1):
+            raise ValueError(f"bands must be an integer >= 1 or None, got {bands!r}")
         self.n_threads = int(n_threads)
+        self.bands = None if bands is None else int(bands)
         self._falloff: dict[tuple[int, int], np.ndarray] = {}
+        self._factors: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
         self._gabor: dict[tuple[int, int], np.ndarray] = {}
         self._resize: dict[tuple[int, int], np.ndarray] = {}
         self._masks: dict[tuple[int, int, int], np.ndarray] = {}
@@ -1095,7 +1268,7 @@ class GBVS:
     # -- caches ------------------------------------------------------------
     def clear_cache(self) -> None:
         """Drop every size-dependent constant (the next call is cold)."""
-        for cache in (self._falloff, self._gabor, self._resize, self._masks):
+        for cache in (self._falloff, self._factors, self._gabor, self._resize, self._masks):
             cache.clear()
 
     @staticmethod
@@ -1113,6 +1286,17 @@ class GBVS:
         return self._cached(
             self._falloff, (h, w), lambda: _falloff_matrix(h, w, np.float32), 4
         )
+
+    def _get_factors(self, h: int, w: int) -> tuple[np.ndarray, np.ndarray]:
+        value = self._factors.get((h, w))
+        if value is None:
+            if len(self._factors) >= 4:
+                self._factors.clear()
+            value = _falloff_factors(h, w, np.float32)
+            for v in value:
+                v.flags.writeable = False
+            self._factors[(h, w)] = value
+        return value
 
     def _get_gabor(self, h: int, w: int) -> np.ndarray:
         return self._cached(self._gabor, (h, w), lambda: _gabor_spectra(h, w), 16)
@@ -1159,29 +1343,26 @@ class GBVS:
             0, 45, 90, 135 degrees), levels 2, 3, 4.
         """
         h, w = size_hw
-        # First halving straight from uint8 BGR, with the /255 folded in;
-        # channels are put in R, G, B, I order afterwards (at 1/4 the size).
+        # First halving straight from uint8 BGR, with the /255 folded in.
+        # Colour and intensity stay two pyramids (joining them into one
+        # 4-channel image costs more than it saves).
         inten = np.maximum(np.maximum(frame[:, :, 0], frame[:, :, 1]), frame[:, :, 2])
         inv255 = 1.0 / 255.0
-        level = np.concatenate(
-            [
-                _decimate(frame, inv255)[:, :, ::-1],
-                _decimate(inten, inv255)[:, :, None],
-            ],
-            axis=2,
-        )
+        bgr = _decimate(frame, inv255)
+        inten = _decimate(inten, inv255)
         per_level: list[np.ndarray] = []
         # A side > 10 px halves to >= 5 px and MIN_SIDE keeps frames >= 16 px,
         # so Harel's pruning of levels under 3 px never triggers here.
         for k in range(1, max(_LEVELS) + 1):
             if k > 1:
-                level = _decimate(level)
+                bgr = _decimate(bgr)
+                inten = _decimate(inten)
             if k not in _LEVELS:
                 continue
-            lh, lw = level.shape[:2]
+            lh, lw = inten.shape
             maps = np.empty((8, lh, lw), dtype=np.float32)
-            maps[0:3] = _dkl_maps(level[:, :, :3])
-            maps[3] = level[:, :, 3]
+            maps[0:3] = _dkl_maps(bgr[:, :, ::-1])
+            maps[3] = inten
             _orientation_maps(maps[3], self._get_gabor(lh, lw), maps[4:8])
             maps[4:8] *= self._get_mask(lh, lw, _GABOR_BORDER)
             per_level.append(self._resize_stack(maps, h, w))
@@ -1204,10 +1385,16 @@ class GBVS:
         """Activation, normalisation, combination and blur -> (h, w) float64."""
         n_maps, h, w = maps.shape
         flat = _rescale_maps(maps.reshape(n_maps, h * w))
-        pool = _shared_pool(self.n_threads) if self.n_threads > 1 else None
-        act = _equilibrium(
-            flat, self._get_falloff(h, w), executor=pool, n_workers=self.n_threads
-        ).astype(np.float64)
+        if self.bands is not None:
+            deg = _band_degrees(
+                flat, (h, w), self._get_factors(h, w), bands=self.bands
+            )
+            act = _normalise_degrees(deg).astype(np.float64)
+        else:
+            pool = _shared_pool(self.n_threads) if self.n_threads > 1 else None
+            act = _equilibrium(
+                flat, self._get_falloff(h, w), executor=pool, n_workers=self.n_threads
+            ).astype(np.float64)
         # Sum within channels, then channels with unit weights: one total.
         master = (act**_NORM_POWER).sum(axis=0).reshape(h, w)
         master *= _border_mask(h, w, _MASTER_BORDER)
