@@ -8,7 +8,8 @@ import numpy as np
 
 from .elements import Elements, FeatureLine, SalientObject
 
-__all__ = ["random_elements", "jitter_elements", "camera_clip", "FRAME_SIZES"]
+__all__ = ["random_elements", "jitter_elements", "camera_clip", "make_scene", "make_hard_scene", "paste_subjects",
+           "SceneTruth", "FRAME_SIZES", "HARD_FRAME_SIZES"]
 
 #: Landscape, portrait and square frames.
 FRAME_SIZES = ((640, 480), (800, 450), (480, 640), (450, 800), (500, 500))
@@ -108,12 +109,29 @@ from dataclasses import dataclass  # noqa: E402
 
 @dataclass(frozen=True)
 class SceneTruth:
-    """Where things really are in a generated scene."""
+    """Where things really are in a generated scene.
+
+    ``subject_bbox`` and ``subject_mask`` are the main subject's (the one a person would
+    pick: the largest and most salient). ``subject_boxes`` and ``subject_masks`` hold
+    every subject, the main one first; left empty they are filled with the main one.
+    ``horizon_y`` and ``horizon_angle_deg`` are None where the scene has no known
+    horizon (a photograph with pasted subjects). ``traits`` names what makes the scene
+    hard (see :func:`make_hard_scene`); empty for :func:`make_scene`.
+    """
 
     subject_bbox: tuple[float, float, float, float]
     subject_mask: np.ndarray
-    horizon_y: float  # at the frame's centre column
-    horizon_angle_deg: float  # positive: the right end lower (image y down)
+    horizon_y: float | None  # at the frame's centre column
+    horizon_angle_deg: float | None  # positive: the right end lower (image y down)
+    subject_boxes: tuple = ()
+    subject_masks: tuple = ()
+    traits: frozenset = frozenset()
+
+    def __post_init__(self) -> None:
+        if not self.subject_boxes:
+            object.__setattr__(self, "subject_boxes", (tuple(self.subject_bbox),))
+        if not self.subject_masks:
+            object.__setattr__(self, "subject_masks", (self.subject_mask,))
 
 
 def _texture(rng: np.random.RandomState, h: int, w: int, base: np.ndarray, amp: float) -> np.ndarray:
@@ -200,6 +218,595 @@ def make_scene(rng: np.random.RandomState, *, size_wh: tuple[int, int] | None = 
     ys, xs = np.nonzero(mask)
     bbox = (float(xs.min()), float(ys.min()), float(xs.max() + 1), float(ys.max() + 1))
     return frame, SceneTruth(bbox, mask.astype(bool), float(horizon_y), float(angle))
+
+
+# ----------------------------------------------------------------------------------
+# Harder generated pictures (issue 11): stripes, several subjects, a subject on the
+# horizon or cut by the border, low contrast, busy backgrounds; and generated subjects
+# pasted on real photographs.
+# ----------------------------------------------------------------------------------
+
+#: make_hard_scene's frame sizes: FRAME_SIZES, a small one and a wide one.
+HARD_FRAME_SIZES = FRAME_SIZES + ((320, 240), (960, 540))
+
+#: Strong subject colours (BGR): red, yellow, magenta, white, orange, blue, near-black.
+_STRONG = np.array([[40, 40, 220], [30, 200, 240], [200, 60, 200], [235, 235, 235],
+                    [20, 120, 240], [200, 90, 20], [30, 28, 25]], np.float32)
+_SKIN = np.array([[120, 150, 205], [95, 125, 180], [60, 85, 130]], np.float32)
+_TROUSERS = np.array([[110, 60, 40], [40, 38, 40], [90, 130, 150]], np.float32)
+_SHAPES = ("ellipse", "rectangle", "blob", "person")
+
+
+def _shape_labels(rng: np.random.RandomState, kind: str, cx: float, cy: float, sw: float, sh: float,
+                  size_wh: tuple[int, int]) -> np.ndarray:
+    """Rasterise a subject of bounding size about ``sw × sh`` centred on (cx, cy).
+
+    Returns (H, W) uint8: 0 outside, 1 the body, 2 a person's head, 3 a person's legs.
+    Parts outside the frame are cut off.
+    """
+    import cv2
+
+    W, H = size_wh
+    lab = np.zeros((H, W), np.uint8)
+    if kind == "ellipse":
+        cv2.ellipse(lab, (round(cx), round(cy)), (max(1, round(sw / 2)), max(1, round(sh / 2))),
+                    rng.uniform(-30, 30), 0, 360, 1, -1)
+    elif kind == "rectangle":
+        angle = rng.uniform(-35, 35) if rng.rand() < 0.7 else 0.0
+        pts = cv2.boxPoints(((cx, cy), (sw, sh), angle))
+        cv2.fillPoly(lab, [np.round(pts).astype(np.int32)], 1)
+    elif kind == "blob":
+        t = np.linspace(0, 2 * np.pi, 72, endpoint=False)
+        r = np.ones_like(t)
+        for k in (2, 3, 4):
+            r += rng.uniform(0, 0.13) * np.cos(k * t + rng.uniform(0, 2 * np.pi))
+        r /= r.max()
+        pts = np.stack([cx + sw / 2 * r * np.cos(t), cy + sh / 2 * r * np.sin(t)], -1)
+        cv2.fillPoly(lab, [np.round(pts).astype(np.int32)], 1)
+    elif kind == "person":
+        y0 = cy - sh / 2
+        legs_top, hip = y0 + 0.56 * sh, y0 + 0.6 * sh
+        for side in (-1, 1):
+            x_in, x_out = cx + side * 0.03 * sw, cx + side * 0.36 * sw
+            leg = [(x_in, legs_top), (x_out, legs_top), (cx + side * 0.3 * sw, y0 + sh), (cx + side * 0.08 * sw, y0 + sh)]
+            cv2.fillPoly(lab, [np.round(leg).astype(np.int32)], 3)
+        ys = y0 + 0.19 * sh
+        torso = [(cx - 0.4 * sw, ys), (cx + 0.4 * sw, ys), (cx + 0.5 * sw, ys + 0.07 * sh), (cx + 0.4 * sw, hip),
+                 (cx - 0.4 * sw, hip), (cx - 0.5 * sw, ys + 0.07 * sh)]
+        cv2.fillPoly(lab, [np.round(torso).astype(np.int32)], 1)
+        cv2.circle(lab, (round(cx), round(y0 + 0.105 * sh)), max(1, round(0.1 * sh)), 2, -1)
+    else:
+        raise ValueError(f"kind must be one of {_SHAPES}, got {kind!r}")
+    return lab
+
+
+def _subject_size(rng: np.random.RandomState, kind: str, short: float, lo: float, hi: float) -> tuple[float, float]:
+    """(sw, sh) of a subject whose sides are ``lo``–``hi`` of the frame's short side
+    (a person: 1.35 times that tall, 0.36–0.46 as wide as tall)."""
+    if kind == "person":
+        sh = rng.uniform(lo, hi) * 1.35 * short
+        return sh * rng.uniform(0.36, 0.46), sh
+    sw = rng.uniform(lo, hi) * short
+    sh = float(np.clip(sw * math.exp(rng.uniform(-0.9, 0.9)), lo * short, hi * short))
+    return sw, sh
+
+
+def _ramp(rng: np.random.RandomState, h: int, w: int) -> np.ndarray:
+    """(h, w) float32 linear ramp in [-1, 1] along a random direction: light from one side."""
+    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+    a = rng.uniform(0, 2 * np.pi)
+    p = (xx - w / 2) * math.cos(a) + (yy - h / 2) * math.sin(a)
+    return p / max(1.0, float(np.abs(p).max()))
+
+
+def _fill(rng: np.random.RandomState, pattern: str, h: int, w: int, colour: np.ndarray,
+          second: np.ndarray | None = None, *, amp: float = 20.0) -> np.ndarray:
+    """(h, w, 3) float32 paint: 'shaded' (one colour lit from a side, by at most ``amp``
+    levels), 'textured' (:func:`_texture` of amplitude ``amp``) or 'striped' (hard
+    stripes of ``colour`` and ``second``, 5–11 across the longer side)."""
+    if pattern == "shaded":  # the shading's swing kept under amp, so a faint subject stays apart from the background
+        g = min(rng.uniform(0.06, 0.18), amp / max(1.0, float(colour.max())))
+        return colour[None, None, :] * (1 + g * _ramp(rng, h, w))[..., None]
+    if pattern == "textured":
+        return _texture(rng, h, w, colour, amp)
+    if pattern == "striped":
+        yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+        a = rng.uniform(0, np.pi)
+        width = max(h, w) / rng.uniform(5, 11)
+        t = (np.floor((xx * math.cos(a) + yy * math.sin(a)) / width) % 2)[..., None]
+        shade = (1 + rng.uniform(0.0, 0.1) * _ramp(rng, h, w))[..., None]
+        return (colour[None, None, :] * (1 - t) + second[None, None, :] * t) * shade
+    raise ValueError(f"pattern must be 'shaded', 'textured' or 'striped', got {pattern!r}")
+
+
+def _local_refs(img: np.ndarray, mask: np.ndarray, below: np.ndarray | None) -> list[np.ndarray]:
+    """Mean background colours under ``mask``: of its sky and ground parts separately
+    (each that holds 10% of it), so a subject on the horizon stands out from both."""
+    if below is None:
+        return [img[mask].mean(0)]
+    n = mask.sum()
+    refs = [img[mask & part].mean(0) for part in (below, ~below) if (mask & part).sum() >= 0.1 * n]
+    return refs or [img[mask].mean(0)]
+
+
+def _palette_distance(refs: list[np.ndarray]) -> np.ndarray:
+    """Each palette colour's distance from ``refs``: colours (3,) or pixels (N, 3), whose
+    mean distance counts (a grey mean of black and white pixels is not grey); the
+    nearest ref counts."""
+    return np.min([np.linalg.norm(_STRONG[:, None, :] - np.reshape(r, (-1, 3))[None], axis=2).mean(1)
+                   for r in refs], axis=0)
+
+
+def _strong_colour(rng: np.random.RandomState, refs: list[np.ndarray], *, avoid: np.ndarray | None = None) -> np.ndarray:
+    """One of the three palette colours farthest from ``refs`` (see _palette_distance)."""
+    dist = _palette_distance(refs)
+    if avoid is not None:
+        dist = np.where(np.linalg.norm(_STRONG - avoid, axis=1) < 60, -1, dist)
+    top = np.argsort(-dist)[:3]
+    return _STRONG[top[rng.choice(3, p=(0.5, 0.3, 0.2))]] * rng.uniform(0.88, 1.0)
+
+
+def _faint_colour(rng: np.random.RandomState, ref: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    """A colour ``lo``–``hi`` away (RGB distance) from ``ref``, mostly lighter or darker."""
+    for _ in range(20):
+        d = rng.normal(0, 0.5, 3) + rng.choice([-1, 1])
+        d /= np.linalg.norm(d)
+        c = np.clip(ref + d * rng.uniform(lo, hi), 8, 247)
+        if np.linalg.norm(c - ref) >= lo:
+            return c.astype(np.float32)
+    return np.clip(ref + (60 if ref.mean() < 128 else -60), 8, 247).astype(np.float32)
+
+
+def _far_palette(rng: np.random.RandomState, ref: np.ndarray) -> np.ndarray:
+    """A random palette colour, or the farthest one from ``ref`` if it is near it."""
+    c = _STRONG[rng.randint(len(_STRONG))]
+    return c if np.linalg.norm(c - ref) >= 80 else _STRONG[np.argmax(np.linalg.norm(_STRONG - ref, axis=1))]
+
+
+def _toward(ref: np.ndarray, colour: np.ndarray, distance: float) -> np.ndarray:
+    """The colour on the way from ``ref`` to ``colour`` at most ``distance`` from ``ref``."""
+    d = colour - ref
+    n = float(np.linalg.norm(d))
+    return (ref + d * min(1.0, distance / max(n, 1e-6))).astype(np.float32)
+
+
+def _place(rng: np.random.RandomState, mode: str, sw: float, sh: float, size_wh: tuple[int, int],
+           horizon=None) -> tuple[float, float]:
+    """A centre for a ``sw × sh`` subject: 'free' (inside the middle 76%), 'border' (cut
+    by one side or a corner: 3–35% of it out of the frame) or 'horizon' (sitting on or
+    straddling ``horizon = (y_at_centre, slope)``)."""
+    W, H = size_wh
+
+    def free(extent, side, margin):
+        lo, hi = margin * side + extent / 2, (1 - margin) * side - extent / 2
+        return rng.uniform(lo, hi) if hi > lo else side / 2
+
+    cx, cy = free(sw, W, 0.12), free(sh, H, 0.12)
+    if mode == "border":
+        sides = [rng.randint(4)]
+        if rng.rand() < 0.25:
+            sides.append((sides[0] + 1 + 2 * rng.randint(2)) % 4)  # an adjacent side: a corner
+        for side in sides:
+            f = rng.uniform(0.03, 0.35 if len(sides) == 1 else 0.2)
+            if side == 0:
+                cx = sw / 2 - f * sw
+            elif side == 1:
+                cx = W - sw / 2 + f * sw
+            elif side == 2:
+                cy = sh / 2 - f * sh
+            else:
+                cy = H - sh / 2 + f * sh
+    elif mode == "horizon":
+        y_h = horizon[0] + (cx - W / 2) * horizon[1]
+        if rng.rand() < 0.5:  # standing on it
+            cy = y_h - sh / 2 + rng.uniform(0.03, 0.15) * sh
+        else:
+            cy = y_h + rng.uniform(-0.3, 0.3) * sh
+    elif mode != "free":
+        raise ValueError(f"mode must be 'free', 'border' or 'horizon', got {mode!r}")
+    return float(cx), float(cy)
+
+
+def _bbox(mask: np.ndarray) -> tuple[float, float, float, float]:
+    ys, xs = np.nonzero(mask)
+    return float(xs.min()), float(ys.min()), float(xs.max() + 1), float(ys.max() + 1)
+
+
+def _boxes_apart(a, b, gap: float) -> bool:
+    return a[2] + gap <= b[0] or b[2] + gap <= a[0] or a[3] + gap <= b[1] or b[3] + gap <= a[1]
+
+
+def _paint(rng: np.random.RandomState, img: np.ndarray, lab: np.ndarray, pattern: str, colour: np.ndarray,
+           second: np.ndarray | None, amp: float, *, person_faint: bool = False) -> tuple[slice, slice, np.ndarray]:
+    """The paint of one subject over its box: (rows, cols, (h, w, 3) float32); a
+    person's head is skin and their legs trousers."""
+    x0, y0, x1, y1 = (int(v) for v in _bbox(lab > 0))
+    rows, cols = slice(y0, y1), slice(x0, x1)
+    h, w = y1 - y0, x1 - x0
+    paint = _fill(rng, pattern, h, w, colour, second, amp=amp)
+    part = lab[rows, cols]
+    if (part == 2).any() or (part == 3).any():
+        skin = _SKIN[rng.randint(len(_SKIN))] * rng.uniform(0.9, 1.05)
+        trousers = _TROUSERS[rng.randint(len(_TROUSERS))] * rng.uniform(0.85, 1.1)
+        if person_faint:  # a faint person: head and legs as faint as the body
+            bg = img[rows, cols][part > 0].mean(0)
+            skin, trousers = _toward(bg, skin, np.linalg.norm(colour - bg)), _toward(bg, trousers, np.linalg.norm(colour - bg))
+        shade = (1 + 0.08 * _ramp(rng, h, w))[..., None]
+        paint = np.where((part == 2)[..., None], skin * shade, paint)
+        paint = np.where((part == 3)[..., None], trousers * shade, paint)
+    return rows, cols, paint.astype(np.float32)
+
+
+def _hard_background(rng: np.random.RandomState, W: int, H: int, *, calm: bool):
+    """Sky over textured ground with a tilted horizon; clouds, pebbles and tufts and
+    strong ground texture unless ``calm``. Returns (img float32, horizon_y, angle,
+    below, busy)."""
+    import cv2
+
+    horizon_y = rng.uniform(0.28, 0.72) * H
+    angle = rng.uniform(-6.0, 6.0)
+    slope = math.tan(math.radians(angle))
+    yy, xx = np.mgrid[0:H, 0:W].astype(np.float32)
+    below = yy > horizon_y + (xx - W / 2) * slope
+    sky_top = np.array([rng.uniform(170, 250), rng.uniform(120, 200), rng.uniform(60, 140)], np.float32)
+    sky_bottom = np.clip(sky_top + rng.uniform(10, 50), 0, 255)
+    t = (yy / H)[..., None]
+    sky = sky_top * (1 - t) + sky_bottom * t
+    busy = False
+    if rng.rand() < (0.25 if calm else 0.5):  # clouds: soft low-frequency whitening
+        field = cv2.resize(rng.normal(0, 1, (6, 8)).astype(np.float32), (W, H), interpolation=cv2.INTER_CUBIC)
+        cover = np.clip((field - rng.uniform(0.2, 0.9)) * rng.uniform(0.3, 0.6), 0, 0.6)[..., None]
+        sky = sky * (1 - cover) + np.float32([238, 236, 232]) * cover
+        busy = not calm
+    contrast = rng.uniform(0.35, 0.8)
+    ground_base = np.array([rng.uniform(40, 120), rng.uniform(80, 160), rng.uniform(50, 130)], np.float32)
+    ground_base = np.clip(ground_base * (1 - contrast) / 0.6 * 0.8 + 10, 10, 200)
+    amp = rng.uniform(4, 12) if calm else rng.uniform(4, 30)
+    busy |= amp > 18
+    ground = _texture(rng, H, W, ground_base, amp)
+    img = np.where(below[..., None], ground, sky).astype(np.float32)
+    if not calm and rng.rand() < 0.4:  # pebbles and tufts on the ground: small, not subjects
+        short = min(W, H)
+        for _ in range(rng.randint(10, 40)):
+            x, y = rng.uniform(0, W), rng.uniform(horizon_y + 0.05 * H, H)
+            r = rng.uniform(0.005, 0.02) * short
+            c = np.clip(ground_base + rng.choice([-1, 1]) * rng.uniform(15, 35), 0, 255)
+            cv2.ellipse(img, (round(x), round(y)), (max(1, round(r * rng.uniform(1, 2))), max(1, round(r))),
+                        rng.uniform(0, 180), 0, 360, tuple(float(v) for v in c), -1)
+        busy = True
+    return img, float(horizon_y), float(angle), below, busy
+
+
+def _other_subjects(rng: np.random.RandomState, img: np.ndarray, main: np.ndarray, main_contrast: float, n: int,
+                    below: np.ndarray, near_line: np.ndarray) -> list:
+    """Up to ``n`` (mask, paint) subjects smaller (at most 0.45 of ``main``'s area) and
+    fainter than the main one, apart from it and from each other and off the horizon."""
+    H, W = main.shape
+    short = min(W, H)
+    layers = []
+    boxes = [_bbox(main)]
+    for _ in range(n):
+        for attempt in range(25):
+            k = _SHAPES[rng.choice(4, p=(0.3, 0.25, 0.3, 0.15))]
+            s = rng.uniform(0.3, 0.55)
+            sw2, sh2 = _subject_size(rng, k, short, 0.16 * s, 0.42 * s)
+            cx2, cy2 = rng.uniform(0.05 * W, 0.95 * W), rng.uniform(0.05 * H, 0.95 * H)
+            lab2 = _shape_labels(rng, k, cx2, cy2, sw2, sh2, (W, H))
+            m2 = lab2 > 0
+            if m2.sum() < 0.002 * W * H or m2.sum() > 0.45 * main.sum() or (m2 & near_line).any():
+                continue  # a speck, too big, or across the horizon (faint against both is impossible)
+            b2 = _bbox(m2)
+            if all(_boxes_apart(b2, b, 0.03 * short) for b in boxes):
+                break
+        else:
+            continue
+        ref2 = _local_refs(img, m2, below)[0]
+        c2 = _toward(ref2, _far_palette(rng, ref2), min(main_contrast * rng.uniform(0.4, 0.6), rng.uniform(50, 80)))
+        p2 = "shaded" if rng.rand() < 0.6 else "textured"
+        amp2 = min(rng.uniform(4, 12), 0.3 * float(np.linalg.norm(c2 - ref2)))  # texture fainter than the colour
+        layers.append((m2, _paint(rng, img, lab2, p2, c2, None, amp2, person_faint=True)))
+        boxes.append(b2)
+    return layers
+
+
+def make_hard_scene(rng: np.random.RandomState, *, size_wh: tuple[int, int] | None = None,
+                    subjects: bool = True):
+    """A harder generated photograph: sky, ground and horizon, a main subject and up to
+    two smaller, fainter ones.
+
+    What varies with ``rng`` (and is named in ``truth.traits`` where it happens):
+
+    - the main subject's paint: 'textured', 'striped' (hard stripes of two strong
+      colours, or of one and a darker shade of it) or 'shaded' (one colour lit from a
+      side);
+    - its shape: an ellipse, a rotated rectangle, a smooth blob or a 'person' (skin
+      head, painted body, dark legs);
+    - 'several': one or two more subjects, each at most 0.45 of the main one's area,
+      apart from it and off the horizon, and fainter (their colour at 0.4–0.6 of its
+      distance from the background, and at most 50–80 from it);
+    - 'touches_border': the main subject cut by a side or a corner of the frame;
+    - 'touches_horizon': it stands on or straddles the horizon;
+    - 'low_contrast': its colour only 35–55 (RGB distance) from the background under
+      it, which then is calm (weak texture, little noise), and it lies wholly in the sky
+      or on the ground;
+    - 'busy_background': clouds, pebbles and tufts, or strong ground texture;
+    - frame sizes from :data:`HARD_FRAME_SIZES`, sensor noise, a lighting gradient.
+
+    Parameters
+    ----------
+    rng : numpy.random.RandomState
+    size_wh : tuple of int, optional
+        Frame size; drawn from :data:`HARD_FRAME_SIZES` if not given.
+    subjects : bool, optional
+        False renders the very same scene (the same draws from ``rng``, the same noise)
+        without its subjects: the background the truth is measured against.
+
+    Returns
+    -------
+    frame : ndarray of shape (H, W, 3), uint8
+        BGR picture.
+    truth : SceneTruth
+        The main subject's box and mask, every subject's (main first, masks disjoint),
+        the horizon and the traits. Masks are exactly the painted pixels.
+
+    Examples
+    --------
+    >>> frame, truth = make_hard_scene(np.random.RandomState(0), size_wh=(320, 240))
+    >>> frame.shape, truth.subject_bbox == truth.subject_boxes[0]
+    ((240, 320, 3), True)
+    """
+    import cv2
+
+    W, H = size_wh if size_wh is not None else HARD_FRAME_SIZES[rng.randint(len(HARD_FRAME_SIZES))]
+    short = min(W, H)
+    n_subjects = int(rng.choice([1, 2, 3], p=(0.45, 0.35, 0.2)))
+    low = rng.rand() < 0.22
+    pattern = ("textured", "striped", "shaded")[rng.choice(3, p=(0.35, 0.35, 0.3))]
+    mode = ("free", "border", "horizon")[rng.choice(3, p=(0.45, 0.3, 0.25))]
+    if low and mode == "horizon":
+        mode = "free"
+    kind = _SHAPES[rng.choice(4, p=(0.3, 0.25, 0.3, 0.15))] if not low else _SHAPES[rng.randint(3)]
+    img, horizon_y, angle, below, busy = _hard_background(rng, W, H, calm=low)
+    slope = math.tan(math.radians(angle))
+    near_line = cv2.dilate(below.astype(np.uint8), np.ones((7, 7), np.uint8)) != cv2.erode(
+        below.astype(np.uint8), np.ones((7, 7), np.uint8))  # within 3 pixels of the horizon
+
+    # the main subject, tried until it is big enough (and, when faint, off the horizon)
+    for attempt in range(30):
+        sw, sh = _subject_size(rng, kind, short, 0.16, 0.42)
+        cx, cy = _place(rng, mode if attempt < 20 else "free", sw, sh, (W, H), (horizon_y, slope))
+        lab = _shape_labels(rng, kind, cx, cy, sw, sh, (W, H))
+        mask = lab > 0
+        if mask.sum() >= 0.02 * W * H and not (low and (mask & near_line).any()):
+            break
+    else:  # nothing fitted (a faint subject in a thin sky): a centred ellipse, any contrast
+        kind, low = "ellipse", False
+        lab = _shape_labels(rng, kind, W / 2, H / 2, 0.3 * short, 0.25 * short, (W, H))
+        mask = lab > 0
+    refs = _local_refs(img, mask, below)
+    if low:
+        colour = _faint_colour(rng, refs[0], 35, 55)
+        second = refs[0] + (colour - refs[0]) * 0.5 if pattern == "striped" else None  # fainter still
+        amp = rng.uniform(5, 10)
+    else:
+        colour = _strong_colour(rng, refs)
+        if rng.rand() < 0.5 and colour.mean() > 60:
+            second = colour * rng.uniform(0.4, 0.6)  # a darker shade of it
+        else:
+            second = _strong_colour(rng, refs, avoid=colour)
+        amp = rng.uniform(10, 35)
+    main_contrast = min(float(np.linalg.norm(colour - r)) for r in refs)
+    layers = [(mask, _paint(rng, img, lab, pattern, colour, second, amp, person_faint=low))]
+    main_box = _bbox(mask)
+
+    layers += _other_subjects(rng, img, mask, main_contrast, n_subjects - 1, below, near_line)
+    boxes = [main_box] + [_bbox(m) for m, _ in layers[1:]]
+
+    if subjects:
+        for m, (rows, cols, paint) in layers:
+            region = img[rows, cols]
+            sel = m[rows, cols]
+            region[sel] = paint[sel]
+    yy, xx = np.mgrid[0:H, 0:W].astype(np.float32)
+    a = rng.uniform(0, 2 * np.pi)
+    light = 1 + rng.uniform(0, 0.2) * ((xx / W - 0.5) * math.cos(a) + (yy / H - 0.5) * math.sin(a))
+    img = img * light[..., None]
+    sigma = rng.uniform(0.0, 5.0) if low else rng.uniform(0.0, 12.0)
+    img = img + rng.normal(0, sigma, img.shape).astype(np.float32)
+    frame = np.clip(img, 0, 255).astype(np.uint8)
+
+    traits = {pattern}
+    if kind == "person":
+        traits.add("person")
+    if len(layers) > 1:
+        traits.add("several")
+    if mask[0].any() or mask[-1].any() or mask[:, 0].any() or mask[:, -1].any():
+        traits.add("touches_border")
+    grown = cv2.dilate(mask.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+    if (grown & below).any() and (grown & ~below).any():
+        traits.add("touches_horizon")
+    if low:
+        traits.add("low_contrast")
+    if busy:
+        traits.add("busy_background")
+    masks = tuple(m for m, _ in layers)
+    return frame, SceneTruth(main_box, mask, horizon_y, angle, subject_boxes=tuple(boxes),
+                             subject_masks=masks, traits=frozenset(traits))
+
+
+def _around(img: np.ndarray, mask: np.ndarray, *, at_most: int = 4000) -> np.ndarray:
+    """(N, 3) pixels of ``img`` under ``mask`` and in a ring around it (a tenth of its
+    size wide), evenly subsampled: what a pasted subject must stand out from."""
+    import cv2
+
+    x0, y0, x1, y1 = _bbox(mask)
+    r = max(2, round(0.1 * max(x1 - x0, y1 - y0)))
+    grown = cv2.dilate(mask.astype(np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))) > 0
+    px = img[grown]
+    return px[:: max(1, len(px) // at_most)]
+
+
+def _random_crop(photo: np.ndarray, rng: np.random.RandomState, size_wh: tuple[int, int]) -> np.ndarray:
+    """A random window of ``photo`` shaped like ``size_wh``, 60–100% of the largest
+    such, resized to ``size_wh``."""
+    import cv2
+
+    W, H = (int(v) for v in size_wh)
+    ph, pw = photo.shape[:2]
+    k = min(pw / W, ph / H) * rng.uniform(0.6, 1.0)
+    cw, ch = W * k, H * k
+    x0, y0 = rng.uniform(0, pw - cw), rng.uniform(0, ph - ch)
+    if k > 1:  # shrinking: INTER_AREA, which works with resize only, so crop then resize
+        crop = photo[int(y0):int(y0) + max(1, round(ch)), int(x0):int(x0) + max(1, round(cw))]
+        return cv2.resize(crop, (W, H), interpolation=cv2.INTER_AREA)
+    M = np.float64([[1 / k, 0, -x0 / k], [0, 1 / k, -y0 / k]])
+    return cv2.warpAffine(photo, M, (W, H), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+
+
+def paste_subjects(background: np.ndarray, rng: np.random.RandomState, *, size_wh: tuple[int, int] | None = None,
+                   n_subjects: int | None = None, feather: float = 1.5, subjects: bool = True):
+    """A real photograph with one or two generated subjects pasted on it, masks known.
+
+    The main subject (the first) is 20–45% of the short side, placed where the photo is
+    calm and like its average and painted in the strong colour farthest from the photo under it; a second
+    one is at most 0.45 of its area, apart from it and fainter. Paints are 'shaded',
+    'textured', 'striped' or 'photo' (the photo's own light and shade from elsewhere,
+    tinted); shapes as in :func:`make_hard_scene`, and the main one is cut by the frame's
+    border in about one scene in five.
+
+    Parameters
+    ----------
+    background : ndarray of shape (h, w, 3), uint8
+        BGR photograph (grey and BGRA are accepted, as by the engine).
+    rng : numpy.random.RandomState
+    size_wh : tuple of int, optional
+        Frame size: a random crop of 60–100% of the largest ``size_wh``-shaped window,
+        resized. If not given, the photograph at its own size, not cropped.
+    n_subjects : int, optional
+        1 or 2; drawn if not given.
+    feather : float, optional
+        Edge softness (Gaussian sigma, pixels). Only pixels inside a mask change: the
+        subject is blended over the photo with alpha = mask × blur(mask), about 0.6 on
+        the mask's outermost pixels. That feather band is the mask's outer
+        ``3 · feather`` pixels; deeper in, the subject is opaque (alpha > 0.99). No
+        shadow. 0 gives hard edges.
+    subjects : bool, optional
+        False gives the same frame (the same draws from ``rng``) with nothing pasted.
+
+    Returns
+    -------
+    frame : ndarray of shape (H, W, 3), uint8
+    truth : SceneTruth
+        Main subject first; no horizon (``horizon_y`` is None). Pixels outside the
+        masks are the (cropped, resized) photo's, exactly.
+
+    Examples
+    --------
+    >>> photo = np.full((120, 160, 3), 90, np.uint8)
+    >>> frame, truth = paste_subjects(photo, np.random.RandomState(0))
+    >>> bool((frame[~truth.subject_mask] == 90).all()), truth.horizon_y is None
+    (True, True)
+    """
+    import cv2
+
+    from ._validate import as_bgr8
+
+    photo = as_bgr8(background, name="background")
+    if n_subjects is not None and n_subjects not in (1, 2):
+        raise ValueError(f"n_subjects must be 1 or 2, got {n_subjects!r}")
+    if feather < 0 or not math.isfinite(feather):
+        raise ValueError(f"feather must be a finite number >= 0, got {feather!r}")
+    if size_wh is not None:
+        photo = _random_crop(photo, rng, size_wh)
+    H, W = photo.shape[:2]
+    short = min(W, H)
+    n = int(rng.choice([1, 2], p=(0.6, 0.4))) if n_subjects is None else n_subjects
+    img = photo.astype(np.float32)
+    gray = cv2.cvtColor(photo, cv2.COLOR_BGR2GRAY).astype(np.float32)
+
+    def paint_for(lab, colour, pattern, amp, faint):
+        if pattern == "photo":  # the photo's own light and shade from elsewhere, tinted
+            x0, y0, x1, y1 = (int(v) for v in _bbox(lab > 0))
+            h, w = y1 - y0, x1 - x0
+            sy, sx = rng.randint(0, H - h + 1), rng.randint(0, W - w + 1)
+            g = gray[sy:sy + h, sx:sx + w]
+            g = (g - g.mean()) / (g.std() + 1e-3)
+            rows, cols = slice(y0, y1), slice(x0, x1)
+            return rows, cols, (colour[None, None, :] * (1 + 0.18 * np.clip(g, -2, 2))[..., None]).astype(np.float32)
+        second = colour * rng.uniform(0.4, 0.6) if (pattern == "striped" and rng.rand() < 0.5) else \
+            _strong_colour(rng, [colour], avoid=colour)
+        return _paint(rng, img, lab, pattern, colour, second, amp, person_faint=faint)
+
+    # the main subject: of a few tries, where the photo is calmest, most like its
+    # average (not on its own subject) and a palette colour stands out most
+    best = None
+    kind = _SHAPES[rng.choice(4, p=(0.3, 0.25, 0.3, 0.15))]
+    mode = "border" if rng.rand() < 0.2 else "free"
+    overall = img.reshape(-1, 3).mean(0)
+    for attempt in range(12):
+        sw, sh = _subject_size(rng, kind, short, 0.2, 0.45)
+        cx, cy = _place(rng, mode, sw, sh, (W, H))
+        lab = _shape_labels(rng, kind, cx, cy, sw, sh, (W, H))
+        mask = lab > 0
+        if mask.sum() < 0.025 * W * H:
+            continue
+        px = _around(img, mask)
+        ref = px.mean(0)
+        score = (float(_palette_distance([px]).max()) - 1.5 * float(px.std(0).mean())
+                 - 0.5 * float(np.linalg.norm(ref - overall)))
+        if best is None or score > best[0]:
+            best = (score, lab, mask)
+    if best is None:  # every try was cut too much: a centred ellipse
+        lab = _shape_labels(rng, "ellipse", W / 2, H / 2, 0.3 * short, 0.3 * short, (W, H))
+        mask = lab > 0
+        kind = "ellipse"
+    else:
+        _, lab, mask = best
+    px = _around(img, mask)
+    ref = px.mean(0)
+    colour = _strong_colour(rng, [px])
+    pattern = ("shaded", "textured", "striped", "photo")[rng.choice(4, p=(0.25, 0.25, 0.3, 0.2))]
+    layers = [(mask, paint_for(lab, colour, pattern, rng.uniform(10, 30), False))]
+    main_contrast = float(np.linalg.norm(colour - ref))
+    boxes = [_bbox(mask)]
+    if n == 2:
+        for attempt in range(25):
+            k = _SHAPES[rng.choice(4, p=(0.3, 0.25, 0.3, 0.15))]
+            s = rng.uniform(0.35, 0.6)
+            sw2, sh2 = _subject_size(rng, k, short, 0.2 * s, 0.45 * s)
+            cx2, cy2 = rng.uniform(0.08 * W, 0.92 * W), rng.uniform(0.08 * H, 0.92 * H)
+            lab2 = _shape_labels(rng, k, cx2, cy2, sw2, sh2, (W, H))
+            m2 = lab2 > 0
+            if m2.sum() < 0.003 * W * H or m2.sum() > 0.45 * mask.sum():
+                continue
+            b2 = _bbox(m2)
+            if _boxes_apart(b2, boxes[0], 0.03 * short):
+                ref2 = img[m2].mean(0)
+                c2 = _toward(ref2, _far_palette(rng, ref2), min(main_contrast * rng.uniform(0.4, 0.6),
+                                                                rng.uniform(50, 80)))
+                layers.append((m2, paint_for(lab2, c2, "shaded" if rng.rand() < 0.6 else "textured",
+                                             rng.uniform(4, 12), True)))
+                boxes.append(b2)
+                break
+
+    out = img.copy()
+    for m, (rows, cols, paint) in layers:
+        paint = paint + rng.normal(0, rng.uniform(1.5, 4.0), paint.shape).astype(np.float32)  # grain
+        mf = m.astype(np.float32)
+        alpha = mf * cv2.GaussianBlur(mf, (0, 0), feather) if feather > 0 else mf
+        a = alpha[rows, cols][..., None]
+        out[rows, cols] = out[rows, cols] * (1 - a) + paint * a
+    frame = np.clip(np.round(out), 0, 255).astype(np.uint8) if subjects else photo.copy()
+
+    traits = {"pasted", pattern}
+    if kind == "person":
+        traits.add("person")
+    if len(layers) > 1:
+        traits.add("several")
+    if mask[0].any() or mask[-1].any() or mask[:, 0].any() or mask[:, -1].any():
+        traits.add("touches_border")
+    return frame, SceneTruth(boxes[0], mask, None, None, subject_boxes=tuple(boxes),
+                             subject_masks=tuple(m for m, _ in layers), traits=frozenset(traits))
 
 
 def broken_saliency_model(kind: str) -> bytes:

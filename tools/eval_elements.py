@@ -1,11 +1,20 @@
 """Accuracy of the element stage on generated scenes with known truth, and on the
 hand-marked photos.
 
-    python tools/eval_elements.py [--scenes N] [--saliency gbvs|onnx|...] [--seed S] [--labels]
+    python tools/eval_elements.py [--scenes N] [--hard N] [--pasted N] [--saliency gbvs|onnx|...]
+                                  [--seed S] [--labels] [--sheet DIR]
 
 Prints the share of scenes whose subject is found with box IoU >= 0.6 (by the most
 salient object, and by the best-matching one) and whose horizon is found within 2% of
-the height and 2 degrees. ``--labels`` also measures the pictures of
+the height and 2 degrees. ``--hard N`` does the same on N harder generated scenes
+(``engine.synthetic.make_hard_scene``: stripes, several subjects, a subject on the
+horizon or cut by the border, low contrast, busy backgrounds), with the shares per trait;
+``--pasted N`` on N photographs of ``../shared/photos/*.jpg`` with generated subjects
+pasted on them (``paste_subjects``; no horizon there; not on the three photos of an
+animal, whose own subject a person would pick). The subject is the main one.
+``--sheet DIR`` writes contact sheets of the first 24 hard and 12 pasted scenes with
+their truth boxes (main red, others yellow) to DIR/hard_scenes.png and
+DIR/pasted_scenes.png. ``--labels`` also measures the pictures of
 ``sample_frames/labels.json`` (issue 11): the most salient object's and the kept set's
 box IoU with the marked subject, how often the crop takes 95 % or more of the frame, and
 how often it cuts a marked subject.
@@ -26,7 +35,10 @@ import numpy as np
 from engine.detect import ElementDetector
 from engine.elements import LineKind
 from engine.saliency.registry import make_saliency
-from engine.synthetic import make_scene
+from engine.synthetic import FRAME_SIZES, make_hard_scene, make_scene, paste_subjects
+
+
+REPO = Path(__file__).resolve().parents[1]
 
 
 def box_iou(a, b) -> float:
@@ -38,7 +50,10 @@ def box_iou(a, b) -> float:
 
 
 def horizon_error(elements, truth, width, height):
-    """(|dy| / H, |d angle| in degrees) of the most salient horizontal line, or None."""
+    """(|dy| / H, |d angle| in degrees) of the most salient horizontal line, or None
+    (also where the scene has no known horizon)."""
+    if truth.horizon_y is None:
+        return None
     lines = [ln for ln in elements.lines if ln.kind is LineKind.HORIZONTAL and not ln.extra.get("from_object")]
     if not lines:
         return None
@@ -53,6 +68,118 @@ def horizon_error(elements, truth, width, height):
     if angle < -90:
         angle += 180
     return abs(y_mid - truth.horizon_y) / height, abs(angle - truth.horizon_angle_deg)
+
+
+def _measure(det, scenes):
+    """Run ``det`` on each (frame, truth) of ``scenes``: per scene, the most salient
+    object's and the best object's box IoU with the main subject, whether the horizon
+    was found (None where there is none), the element stage's seconds and the traits."""
+    rows = []
+    for frame, truth in scenes:
+        t0 = time.perf_counter()
+        res = det.detect(frame)
+        dt = time.perf_counter() - t0
+        ious = [box_iou(o.bbox, truth.subject_bbox) for o in res.elements.objects]  # most salient first
+        if truth.horizon_y is None:
+            hz = None
+        else:
+            h = horizon_error(res.elements, truth, frame.shape[1], frame.shape[0])
+            hz = h is not None and h[0] <= 0.02 and h[1] <= 2.0
+        rows.append(dict(top=ious[0] if ious else 0.0, best=max(ious, default=0.0), horizon=hz, s=dt,
+                         traits=truth.traits))
+    return rows
+
+
+def _summary(rows) -> dict:
+    n = len(rows)
+    with_horizon = [r["horizon"] for r in rows if r["horizon"] is not None]
+    traits = sorted({t for r in rows for t in r["traits"]})
+    by_trait = {}
+    for t in traits:
+        sub = [r for r in rows if t in r["traits"]]
+        by_trait[t] = (len(sub), sum(r["top"] >= 0.6 for r in sub) / len(sub), sum(r["best"] >= 0.6 for r in sub) / len(sub))
+    return dict(scenes=n, subject_top=sum(r["top"] >= 0.6 for r in rows) / n,
+                subject_best=sum(r["best"] >= 0.6 for r in rows) / n,
+                horizon=sum(with_horizon) / len(with_horizon) if with_horizon else None,
+                median_ms=float(np.median([r["s"] for r in rows]) * 1e3), by_trait=by_trait)
+
+
+def hard_scenes(n: int, seed: int = 2376609660):
+    """The n harder generated scenes of ``seed``: (frame, truth) pairs."""
+    rng = np.random.RandomState(seed)
+    for _ in range(n):
+        yield make_hard_scene(rng)
+
+
+PHOTOS = REPO.parent / "shared" / "photos"
+#: Photos whose own subject (an animal filling much of the frame) a person would pick
+#: over a pasted one: not used as backgrounds.
+OWN_SUBJECT = ("baboon.jpg", "butterfly.jpg", "squirrel.jpg")
+
+
+def _backgrounds(photos_dir) -> list[Path]:
+    return [p for p in sorted(Path(photos_dir).glob("*.jpg")) if p.name not in OWN_SUBJECT]
+
+
+def pasted_scenes(n: int, seed: int = 2376609660, photos_dir=PHOTOS):
+    """The n scenes of ``seed`` with subjects pasted on the photos of ``photos_dir``
+    (but :data:`OWN_SUBJECT`): a photo and a frame size drawn per scene, each a random
+    crop of it."""
+    paths = _backgrounds(photos_dir)
+    if not paths:
+        return
+    cache = {}
+    rng = np.random.RandomState(seed)
+    for _ in range(n):
+        i = rng.randint(len(paths))
+        if i not in cache:
+            cache[i] = cv2.imread(str(paths[i]))
+        size_wh = FRAME_SIZES[rng.randint(len(FRAME_SIZES))]
+        yield paste_subjects(cache[i], rng, size_wh=size_wh)
+
+
+def evaluate_hard(n: int, saliency: str = "gbvs", seed: int = 2376609660, det=None) -> dict:
+    """:func:`evaluate`'s figures on :func:`hard_scenes`, and ``by_trait``:
+    {trait: (scenes, most salient share, best share)}."""
+    det = det or ElementDetector(make_saliency(saliency))
+    return _summary(_measure(det, hard_scenes(n, seed)))
+
+
+def evaluate_pasted(n: int, saliency: str = "gbvs", seed: int = 2376609660, photos_dir=PHOTOS, det=None):
+    """:func:`evaluate_hard`'s figures on :func:`pasted_scenes` (``horizon`` None), or
+    None if ``photos_dir`` holds no JPEG."""
+    if not _backgrounds(photos_dir):
+        return None
+    det = det or ElementDetector(make_saliency(saliency))
+    return _summary(_measure(det, pasted_scenes(n, seed, photos_dir)))
+
+
+def contact_sheet(scenes, *, columns: int = 6, tile_w: int = 320) -> np.ndarray:
+    """One picture of the scenes side by side, truth boxes drawn (main red, others
+    yellow), the horizon green, the traits written under each."""
+    tiles = []
+    for frame, truth in scenes:
+        k = tile_w / max(frame.shape[:2])
+        img = cv2.resize(frame, (round(frame.shape[1] * k), round(frame.shape[0] * k)), interpolation=cv2.INTER_AREA)
+        if truth.horizon_y is not None:
+            W = frame.shape[1]
+            slope = math.tan(math.radians(truth.horizon_angle_deg))
+            ya, yb = truth.horizon_y - W / 2 * slope, truth.horizon_y + W / 2 * slope
+            cv2.line(img, (0, round(ya * k)), (img.shape[1] - 1, round(yb * k)), (0, 200, 0), 1)
+        for j, b in enumerate(truth.subject_boxes):
+            cv2.rectangle(img, (round(b[0] * k), round(b[1] * k)), (round(b[2] * k) - 1, round(b[3] * k) - 1),
+                          (0, 0, 255) if j == 0 else (0, 230, 255), 2 if j == 0 else 1)
+        tile = np.full((tile_w + 40, tile_w + 4, 3), 255, np.uint8)  # a square for any frame, text under it
+        tile[:img.shape[0], :img.shape[1]] = img
+        text = " ".join(sorted(t.replace("_", " ") for t in truth.traits if t != "pasted"))
+        for i, chunk in enumerate((text[:52], text[52:104])):
+            cv2.putText(tile, chunk, (3, tile_w + 15 + 15 * i), cv2.FONT_HERSHEY_SIMPLEX, 0.38,
+                        (0, 0, 0), 1, cv2.LINE_AA)
+        tiles.append(tile)
+    while len(tiles) % columns:
+        tiles.append(np.full_like(tiles[0], 255))
+    rows = [np.hstack(tiles[i:i + columns]) for i in range(0, len(tiles), columns)]
+    return np.vstack(rows)
 
 
 def evaluate(n: int, saliency: str = "gbvs", seed: int = 2376609660):
@@ -74,8 +201,6 @@ def evaluate(n: int, saliency: str = "gbvs", seed: int = 2376609660):
     return dict(scenes=n, subject_top=top_hits / n, subject_best=best_hits / n, horizon=hz_hits / n,
                 median_ms=float(np.median(times) * 1e3))
 
-
-REPO = Path(__file__).resolve().parents[1]
 
 
 def _union(boxes):
@@ -126,12 +251,27 @@ def evaluate_labels(saliency: str = "gbvs", side: int = 640) -> dict:
                 full=sum(r["crop_share"] >= 0.95 for r in rows) / n, cut=sum(r["cut"] for r in rows) / n)
 
 
+def _print_set(title: str, r: dict, saliency: str) -> None:
+    print(f"{title}, saliency {saliency}:")
+    print(f"  subject found (box IoU >= 0.6), most salient object: {r['subject_top']:.1%}")
+    print(f"  subject found (box IoU >= 0.6), best object:         {r['subject_best']:.1%}")
+    if r["horizon"] is not None:
+        print(f"  horizon within 2% of the height and 2 degrees:       {r['horizon']:.1%}")
+    print(f"  median element stage: {r['median_ms']:.1f} ms per frame")
+    print("  by trait (scenes: most salient / best):")
+    for t, (k, top, best) in r["by_trait"].items():
+        print(f"    {t:<16} {k:>4}: {top:6.1%} / {best:6.1%}")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenes", type=int, default=200)
     ap.add_argument("--saliency", default="gbvs")
     ap.add_argument("--seed", type=int, default=2376609660)
     ap.add_argument("--labels", action="store_true", help="also the hand-marked photos (sample_frames/labels.json)")
+    ap.add_argument("--hard", type=int, default=0, help="also N harder generated scenes (make_hard_scene)")
+    ap.add_argument("--pasted", type=int, default=0, help="also N photos of ../shared/photos with pasted subjects")
+    ap.add_argument("--sheet", default=None, help="write contact sheets of hard and pasted scenes to this folder")
     a = ap.parse_args(argv)
     if a.labels:
         r = evaluate_labels(a.saliency)
@@ -143,14 +283,30 @@ def main(argv=None) -> int:
         print(f"  it or the kept set IoU >= 0.6:             {r['kept']:.1%}")
         print(f"  crop of 95 % of the frame or more:         {r['full']:.1%}")
         print(f"  crop cutting a marked subject:             {r['cut']:.1%}")
-    if a.scenes <= 0:
-        return 0
-    r = evaluate(a.scenes, a.saliency, a.seed)
-    print(f"{r['scenes']} generated scenes, saliency {a.saliency}:")
-    print(f"  subject found (box IoU >= 0.6), most salient object: {r['subject_top']:.1%}")
-    print(f"  subject found (box IoU >= 0.6), best object:         {r['subject_best']:.1%}")
-    print(f"  horizon within 2% of the height and 2 degrees:       {r['horizon']:.1%}")
-    print(f"  median element stage: {r['median_ms']:.1f} ms per frame")
+    if a.scenes > 0:
+        r = evaluate(a.scenes, a.saliency, a.seed)
+        print(f"{r['scenes']} generated scenes, saliency {a.saliency}:")
+        print(f"  subject found (box IoU >= 0.6), most salient object: {r['subject_top']:.1%}")
+        print(f"  subject found (box IoU >= 0.6), best object:         {r['subject_best']:.1%}")
+        print(f"  horizon within 2% of the height and 2 degrees:       {r['horizon']:.1%}")
+        print(f"  median element stage: {r['median_ms']:.1f} ms per frame")
+    det = ElementDetector(make_saliency(a.saliency)) if a.hard > 0 or a.pasted > 0 else None
+    if a.hard > 0:
+        _print_set(f"{a.hard} harder generated scenes", evaluate_hard(a.hard, a.saliency, a.seed, det=det), a.saliency)
+    if a.pasted > 0:
+        r = evaluate_pasted(a.pasted, a.saliency, a.seed, det=det)
+        if r is None:
+            print(f"no photographs in {PHOTOS}: the pasted scenes are skipped")
+        else:
+            _print_set(f"{a.pasted} photographs with pasted subjects", r, a.saliency)
+    if a.sheet:
+        out = Path(a.sheet)
+        out.mkdir(parents=True, exist_ok=True)
+        cv2.imwrite(str(out / "hard_scenes.png"), contact_sheet(hard_scenes(24, a.seed)))
+        pasted = list(pasted_scenes(12, a.seed))
+        if pasted:
+            cv2.imwrite(str(out / "pasted_scenes.png"), contact_sheet(pasted, columns=4))
+        print(f"contact sheets written to {out}")
     return 0
 
 
