@@ -416,7 +416,8 @@ class Coach:
         w_max = min(Wv, Hv * W / H)  # the widest window of the frame's aspect
         crop_cfg = CropConfig(**self._crop_base, aspect_wh=(W, H), min_scale=min(1.0, w_lo / w_max),
                               max_scale=min(1.0, w_hi / w_max),
-                              keep_margin=self.config.keep_margin * W / max(Wv, Hv))
+                              keep_margin=self.config.keep_margin * W / max(Wv, Hv),
+                              exclusion_scale=max(W, H))  # leaving out costs what it costs in the frame
         return self.solver.update(virtual, config=crop_cfg), virtual, crop_cfg, (-bx0, -by0)
 
     def _solve(self, elements: Elements) -> tuple[CropResult, float, float, tuple]:

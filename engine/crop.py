@@ -126,6 +126,11 @@ class CropConfig:
         ``ω_ex · σ̄_o / Σσ̄`` (its share of the objects' saliency mass, eq. 1's σ̄ =
         saliency × area), so a small or weak object no longer forces the window out to
         the full frame. None keeps every object, as eq. 7 does.
+    exclusion_scale : float or None
+        The length, in pixels, that E_ex is measured in (it is ``ω_ex · share · L²``
+        in pixels squared, like E_cr): the frame's long side by default. A caller
+        that scores windows in a larger virtual frame (the coach) pins it to the real
+        frame's, so that leaving an object out costs what it costs in the crop.
     shortcuts : bool
         Answer a region without OSQP when an exact, certified answer is at hand: its
         minimum with no or one active constraint (closed form), or, in a stream, the
@@ -143,11 +148,16 @@ class CropConfig:
     plane_margin: float = 0.0
     max_scale: float = 1.0
     exclusion: float | None = 0.02
+    exclusion_scale: float | None = None
 
     def __post_init__(self) -> None:
         if self.exclusion is not None and not (isinstance(self.exclusion, (int, float))
                                                and math.isfinite(self.exclusion) and self.exclusion >= 0):
             raise ValueError(f"exclusion must be None or a non-negative number, got {self.exclusion!r}")
+        if self.exclusion_scale is not None and not (isinstance(self.exclusion_scale, (int, float))
+                                                     and math.isfinite(self.exclusion_scale)
+                                                     and self.exclusion_scale > 0):
+            raise ValueError(f"exclusion_scale must be None or a positive number, got {self.exclusion_scale!r}")
         if not (isinstance(self.max_scale, (int, float)) and 0.0 < self.max_scale <= 1.0):
             raise ValueError(f"max_scale must lie in (0, 1], got {self.max_scale!r}")
         if not (isinstance(self.plane_margin, (int, float)) and 0.0 <= self.plane_margin < 0.5):
@@ -299,6 +309,13 @@ def _scene(elements: Elements, config: CropConfig, kept: tuple[int, ...] | None 
 _SIDES = ((2, 0), (0, 2), (3, 1), (1, 3))  # (rect edge set, box edge): left of, right of, above, below
 
 
+def _exclusion_weight(elements: Elements, config: CropConfig) -> float:
+    """ω_ex in normalised units (the frame's long side 1): ``ω_ex · (L / max(W, H))²``."""
+    s = max(elements.width, elements.height)
+    L = config.exclusion_scale or s
+    return float(config.exclusion) * (L / s) ** 2
+
+
 #: At most this many groups of objects are decided on (2^12 kept sets); the lightest
 #: groups beyond them are always kept.
 MAX_DECIDED_GROUPS = 12
@@ -368,7 +385,7 @@ def _leave_out_options(elements: Elements, config: CropConfig):
     sbar = np.array([o.saliency * o.area for o in objs], dtype=np.float64)
     share = sbar / sbar.sum() if sbar.sum() > 0 else np.full(n, 1.0 / n)
     bits = _kept_sets(boxes, share)
-    penalty = config.exclusion * ((1 - bits) * share).sum(1)
+    penalty = _exclusion_weight(elements, config) * ((1 - bits) * share).sum(1)
     # the kept objects' box of every set; a left-out box that overlaps it cannot be missed
     held_all = bits.astype(bool)
     k0 = np.where(held_all[..., None], boxes[None, :, :2], np.inf).min(1)
@@ -515,7 +532,7 @@ def crop_energies(elements: Elements, windows, *, config: CropConfig | None = No
     for pattern in np.unique(held, axis=0):
         rows = (held == pattern).all(1)
         kept = tuple(int(i) for i in np.flatnonzero(pattern))
-        penalty = 0.0 if config.exclusion is None else config.exclusion * float(share[~pattern].sum())
+        penalty = 0.0 if config.exclusion is None else _exclusion_weight(elements, config) * float(share[~pattern].sum())
         sc = _scene(elements, config, kept, penalty)
         terms = _energy_terms(sc, *(win[rows] / s).T)
         out[rows] = (sum(terms.values()) + penalty) * s * s

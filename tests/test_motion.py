@@ -363,8 +363,11 @@ def test_translate_elements_keeps_moments_and_energy():
         assert b.p0 == (ln.p0[0] + d[0], ln.p0[1] + d[1]) and b.p1 == (ln.p1[0] + d[0], ln.p1[1] + d[1])
         assert b.saliency == ln.saliency and b.kind == ln.kind
 
-    # E_cr depends on the geometry relative to the window only
-    for config in (None, CropConfig(aspect_wh=(4, 3)), CropConfig(aspect_wh=(16, 9))):
+    # E_cr depends on the geometry relative to the window only (and E_ex, once the
+    # length it is measured in is the same: by default it is the frame's long side)
+    pinned = dict(exclusion_scale=640.0)
+    for config in (CropConfig(**pinned), CropConfig(aspect_wh=(4, 3), **pinned),
+                   CropConfig(aspect_wh=(16, 9), **pinned), CropConfig(exclusion=None)):
         for win in ((0, 0, 640, 480), (60, 40, 400, 300), (200, 100, 320, 180), (10, 200, 256, 144)):
             moved = (win[0] + d[0], win[1] + d[1], win[2], win[3])
             assert crop_energy(big, moved, config=config) == pytest.approx(crop_energy(el, win, config=config),
