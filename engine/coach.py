@@ -308,7 +308,7 @@ class Coach:
         base = self.stream.crop or CropConfig()
         c = self.config
         self._crop_base = dict(top_k=2, distinct_iou=base.distinct_iou, weights=base.weights,
-                               size_peaks=base.size_peaks, shortcuts=base.shortcuts,
+                               size_peaks=base.size_peaks, shortcuts=base.shortcuts, exclusion=base.exclusion,
                                plane_margin=1.0 - math.sqrt(1.0 - c.area_doubt))
         self.solver = CropSolver(CropConfig(**self._crop_base))
         self.framing = Framing(self.stream.smoothing or SmoothingConfig(), hysteresis=self.stream.hysteresis,

@@ -15,7 +15,7 @@ animal, whose own subject a person would pick). The subject is the main one.
 ``--sheet DIR`` writes contact sheets of the first 24 hard and 12 pasted scenes with
 their truth boxes (main red, others yellow) to DIR/hard_scenes.png and
 DIR/pasted_scenes.png. ``--labels`` also measures the pictures of
-``sample_frames/labels.json`` (issue 11): the most salient object's and the kept set's
+``sample_frames/labels.json`` (issue 11): the most salient object's and the crop's kept set's
 box IoU with the marked subject, how often the crop takes 95 % or more of the frame, and
 how often it cuts a marked subject.
 """
@@ -232,23 +232,29 @@ def evaluate_labels(saliency: str = "gbvs", side: int = 640) -> dict:
         el = det.detect(small).elements
         truth = [tuple(v * k for v in b) for b in boxes]
         row = {"key": key, "objects": len(el.objects)}
+        crop = CropSolver().update(el)
+        win = crop.window
         if el.objects:
             top = max(el.objects, key=lambda o: o.weight)
             row["top_iou"] = max(box_iou(top.bbox, t) for t in truth)
-            row["set_iou"] = box_iou(_union([o.bbox for o in el.objects]), _union(truth))
-        win = CropSolver().update(el).window
+            kept = el.objects if crop.kept is None else [el.objects[i] for i in crop.kept]
+            row["set_iou"] = box_iou(_union([o.bbox for o in kept]), _union(truth))  # what the crop keeps
+            row["left_out"] = 0 if crop.left_out is None else len(crop.left_out)
         W, H = small.shape[1], small.shape[0]
         row["crop_share"] = win.w * win.h / (W * H)
         x0, y0, x1, y1 = win.x, win.y, win.x + win.w, win.y + win.h
         tol = 0.01 * max(W, H)
+        overlaps = [t[2] > x0 and t[0] < x1 and t[3] > y0 and t[1] < y1 for t in truth]
         row["cut"] = any(not (t[0] >= x0 - tol and t[1] >= y0 - tol and t[2] <= x1 + tol and t[3] <= y1 + tol)
-                         and (t[2] > x0 and t[0] < x1 and t[3] > y0 and t[1] < y1) for t in truth)
+                         and o for t, o in zip(truth, overlaps))
+        row["misses"] = not any(overlaps)  # the crop holds none of the marked subjects
         rows.append(row)
     n = len(rows)
     return dict(pictures=n, rows=rows,
                 top=sum(r.get("top_iou", 0) >= 0.6 for r in rows) / n,
                 kept=sum(max(r.get("top_iou", 0), r.get("set_iou", 0)) >= 0.6 for r in rows) / n,
-                full=sum(r["crop_share"] >= 0.95 for r in rows) / n, cut=sum(r["cut"] for r in rows) / n)
+                full=sum(r["crop_share"] >= 0.95 for r in rows) / n, cut=sum(r["cut"] for r in rows) / n,
+                misses=sum(r["misses"] for r in rows) / n)
 
 
 def _print_set(title: str, r: dict, saliency: str) -> None:
@@ -278,11 +284,14 @@ def main(argv=None) -> int:
         print(f"{r['pictures']} hand-marked pictures with a subject, saliency {a.saliency}:")
         for row in r["rows"]:
             print(f"  {row['key']:<40} objects {row['objects']:>2}  top IoU {row.get('top_iou', 0):.2f}  "
-                  f"set IoU {row.get('set_iou', 0):.2f}  crop {row['crop_share']:.0%}{'  CUTS the subject' if row['cut'] else ''}")
+                  f"kept-set IoU {row.get('set_iou', 0):.2f}  left out {row.get('left_out', 0)}  "
+                  f"crop {row['crop_share']:.0%}{'  CUTS the subject' if row['cut'] else ''}"
+                  f"{'  MISSES the subject' if row['misses'] else ''}")
         print(f"  most salient object IoU >= 0.6:            {r['top']:.1%}")
         print(f"  it or the kept set IoU >= 0.6:             {r['kept']:.1%}")
         print(f"  crop of 95 % of the frame or more:         {r['full']:.1%}")
         print(f"  crop cutting a marked subject:             {r['cut']:.1%}")
+        print(f"  crop holding none of the marked subjects:  {r['misses']:.1%}")
     if a.scenes > 0:
         r = evaluate(a.scenes, a.saliency, a.seed)
         print(f"{r['scenes']} generated scenes, saliency {a.saliency}:")
