@@ -578,6 +578,19 @@ def _warp_state(stats: dict):
     return (str(w) if w is not None else None), stats.get("warp_fallback")
 
 
+def cut_objects(elements, window, tol: float = 1.0) -> int:
+    """How many of the frame's objects the shown window cuts: overlaps by more than
+    ``tol`` px without holding whole."""
+    x0, y0, x1, y1 = window.x, window.y, window.x + window.w, window.y + window.h
+    n = 0
+    for o in elements.objects:
+        a0, b0, a1, b1 = o.bbox
+        overlaps = a1 > x0 + tol and a0 < x1 - tol and b1 > y0 + tol and b0 < y1 - tol
+        holds = a0 >= x0 - tol and b0 >= y0 - tol and a1 <= x1 + tol and b1 <= y1 + tol
+        n += overlaps and not holds
+    return n
+
+
 def run_clip(k: int, photo: str, n_frames: int, seed: int, jitter: float = 1.5) -> dict:
     """One hand-held pan through the stream engine in 'recompose' mode: its row."""
     from engine.stream import StreamConfig, StreamEngine
@@ -606,7 +619,7 @@ def run_clip(k: int, photo: str, n_frames: int, seed: int, jitter: float = 1.5) 
         state, fallback = _warp_state(stats)
         out = res.image
         rec.update(written=out is not None, warp=state, fallback=fallback, warp_failed=stats.get("warp_failed"),
-                   reset=res.reset)
+                   reset=res.reset, cuts=cut_objects(res.elements, res.crop))
         if out is not None:
             rec["size"] = [int(out.shape[1]), int(out.shape[0])]
             # the same frame's crop alone (the same window): what the crop's own motion does
@@ -620,6 +633,7 @@ def run_clip(k: int, photo: str, n_frames: int, seed: int, jitter: float = 1.5) 
         per.append(rec)
     ratios = [r.get("change") for r in per]
     row.update(frames_written=sum(bool(r.get("written")) for r in per),
+               frames_cutting=sum(bool(r.get("cuts")) for r in per),
                errors=sum("error" in r for r in per),
                warp_failed=sum(bool(r.get("warp_failed")) for r in per),
                fallbacks=sum(bool(r.get("fallback")) for r in per),
@@ -676,6 +690,8 @@ def acceptance(photos: list[dict], clips: list[dict]) -> list[tuple[str, str, bo
         n_in = sum(c.get("frames_in", 0) for c in clips)
         n_out = sum(c.get("frames_written", 0) for c in clips)
         out.append(("every frame written", f"{n_out}/{n_in}", n_out == n_in and n_in > 0))
+        n_cut = sum(c.get("frames_cutting", 0) for c in clips)
+        out.append(("frames whose shown window cuts an object (issue 11)", f"{n_cut}/{n_in}", n_cut == 0))
         allp = percentiles([f.get("change") for c in clips for f in c.get("frames", [])])
         out.append((f"change ratio p95 <= {LIMITS['change_p95']}", _fmt(allp["p95"]),
                     allp["p95"] is not None and allp["p95"] <= LIMITS["change_p95"]))
