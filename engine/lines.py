@@ -19,63 +19,91 @@ def merge_collinear(segs: np.ndarray, *, angle_tol_deg: float, dist_tol: float, 
     Longest first, each segment joins the first merged line it is parallel to (within
     ``angle_tol_deg``), near (both ends within ``dist_tol``) and close along
     (within ``gap_tol``), extending it; otherwise it starts a line of its own.
+
+    A merged line keeps the direction and offset of the segment that started it and only
+    grows along it, so the angle and the distance tests are fixed per pair of segments:
+    they are computed for all pairs at once, and the loop checks only the extent.
+
+    Examples
+    --------
+    >>> segs = np.array([[0, 0, 50, 0], [55, 0.5, 90, 0.5], [0, 20, 0, 60]], float)
+    >>> merge_collinear(segs, angle_tol_deg=2.5, dist_tol=2.0, gap_tol=10.0)
+    array([[ 0.,  0., 90.,  0.],
+           [ 0., 20.,  0., 60.]])
     """
     if len(segs) == 0:
-        return segs.reshape(0, 4)
+        return np.asarray(segs, dtype=np.float64).reshape(0, 4)
+    segs = np.asarray(segs, dtype=np.float64).reshape(-1, 4)
     lengths = np.hypot(segs[:, 2] - segs[:, 0], segs[:, 3] - segs[:, 1])
     order = np.argsort(-lengths)
-    cos_tol = math.cos(math.radians(angle_tol_deg))
-    lines = np.zeros((len(segs), 4))  # x0, y0, x1, y1 of the merged lines
-    n = 0
-    for i in order:
-        s = segs[i]
-        if n:
-            m = lines[:n]
-            d = m[:, 2:] - m[:, :2]
-            L = np.hypot(d[:, 0], d[:, 1])
-            d = d / L[:, None]
-            e = s[2:] - s[:2]
-            cosang = np.abs(d @ e) / lengths[i]
-            r0, r1 = s[:2] - m[:, :2], s[2:] - m[:, :2]
-            off = np.maximum(np.abs(r0[:, 0] * -d[:, 1] + r0[:, 1] * d[:, 0]),
-                             np.abs(r1[:, 0] * -d[:, 1] + r1[:, 1] * d[:, 0]))
-            t0, t1 = (r0 * d).sum(1), (r1 * d).sum(1)
-            lo, hi = np.minimum(t0, t1), np.maximum(t0, t1)
-            ok = (cosang >= cos_tol) & (off <= dist_tol) & (lo <= L + gap_tol) & (hi >= -gap_tol)
-            hit = np.flatnonzero(ok)
-            if len(hit):
-                k = hit[0]
-                a, b = min(0.0, lo[k]), max(L[k], hi[k])
-                p, dk = lines[k, :2].copy(), d[k]
-                lines[k] = [p[0] + a * dk[0], p[1] + a * dk[1], p[0] + b * dk[0], p[1] + b * dk[1]]
-                continue
-        lines[n] = s
-        n += 1
-    return lines[:n].copy()
+    s, ln = segs[order], lengths[order]
+    p0 = s[:, :2]
+    d = (s[:, 2:] - p0) / ln[:, None]  # unit direction of each segment as a line's seed
+    (x, y), (dx, dy) = p0.T, d.T
+    # [i, k]: segment i against the line started by segment k, in k's coordinates
+    dot = np.outer(dx, dx) + np.outer(dy, dy)
+    cross = np.outer(dy, dx) - np.outer(dx, dy)
+    t0 = np.outer(x, dx) + np.outer(y, dy) - (x * dx + y * dy)  # along k, from k's start
+    a0 = np.outer(y, dx) - np.outer(x, dy) - (y * dx - x * dy)  # across k
+    t1, a1 = t0 + ln[:, None] * dot, a0 + ln[:, None] * cross  # the same for i's end
+    cosang, off = np.abs(dot), np.maximum(np.abs(a0), np.abs(a1))
+    fits = (cosang >= math.cos(math.radians(angle_tol_deg))) & (off <= dist_tol)
+    # the pairs that can merge at all, an earlier (longer) segment k for each i, by i then k
+    ii, kk = np.nonzero(np.tril(fits, -1))
+    lo, hi = np.minimum(t0, t1)[ii, kk].tolist(), np.maximum(t0, t1)[ii, kk].tolist()
+    first = np.searchsorted(ii, np.arange(len(s) + 1)).tolist()
+    kk = kk.tolist()
+    seeds: list[int] = []
+    extent: dict[int, list[float]] = {}  # seed -> [start, end] along its direction
+    for i in range(len(s)):
+        for p in range(first[i], first[i + 1]):
+            ext = extent.get(kk[p])
+            if ext is not None and lo[p] <= ext[1] + gap_tol and hi[p] >= ext[0] - gap_tol:
+                ext[0], ext[1] = min(ext[0], lo[p]), max(ext[1], hi[p])
+                break
+        else:
+            seeds.append(i)
+            extent[i] = [0.0, float(ln[i])]
+    a = np.array([extent[k] for k in seeds])
+    base, dk = p0[seeds], d[seeds]
+    return np.hstack([base + a[:, :1] * dk, base + a[:, 1:] * dk])
+
+
+def _remap(img: np.ndarray, px: np.ndarray, py: np.ndarray) -> np.ndarray:
+    """Bilinear samples of ``img`` at (px, py), both (n, k), edges replicated."""
+    return cv2.remap(img, px.astype(np.float32), py.astype(np.float32), cv2.INTER_LINEAR,
+                     borderMode=cv2.BORDER_REPLICATE)
+
+
+def _edge_strengths(gray: np.ndarray, segs: np.ndarray, offset: float = 3.0, samples: int = 64) -> np.ndarray:
+    """:func:`edge_strength` of every segment (n, 4), all sampled in one remap."""
+    segs = np.asarray(segs, dtype=np.float64).reshape(-1, 4)
+    if len(segs) == 0:
+        return np.zeros(0)
+    t = np.linspace(0.05, 0.95, samples)[None, :]
+    x0, y0, x1, y1 = (segs[:, j:j + 1] for j in range(4))
+    px, py = x0 + t * (x1 - x0), y0 + t * (y1 - y0)
+    L = np.hypot(x1 - x0, y1 - y0)
+    nx, ny = -(y1 - y0) / L * offset, (x1 - x0) / L * offset
+    both = _remap(gray, np.vstack([px + nx, px - nx]), np.vstack([py + ny, py - ny])).astype(np.float32)
+    n = len(segs)
+    return np.abs(both[:n] - both[n:]).mean(axis=1) / 255.0
 
 
 def edge_strength(gray: np.ndarray, seg: np.ndarray, offset: float = 3.0, samples: int = 64) -> float:
     """Mean absolute contrast between the two sides of a segment, in [0, 1]."""
-    x0, y0, x1, y1 = seg
-    t = np.linspace(0.05, 0.95, samples)
-    px = x0 + t * (x1 - x0)
-    py = y0 + t * (y1 - y0)
-    L = math.hypot(x1 - x0, y1 - y0)
-    nx, ny = -(y1 - y0) / L, (x1 - x0) / L
-    h, w = gray.shape
-    a = cv2.remap(gray, (px + offset * nx).astype(np.float32)[None], (py + offset * ny).astype(np.float32)[None],
-                  cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    b = cv2.remap(gray, (px - offset * nx).astype(np.float32)[None], (py - offset * ny).astype(np.float32)[None],
-                  cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    return float(np.abs(a.astype(np.float32) - b.astype(np.float32)).mean() / 255.0)
+    return float(_edge_strengths(gray, np.asarray(seg, dtype=np.float64)[None], offset, samples)[0])
 
 
-def _sample_along(img: np.ndarray, seg: np.ndarray, samples: int = 64) -> float:
-    x0, y0, x1, y1 = seg
-    t = np.linspace(0.0, 1.0, samples)
-    px = (x0 + t * (x1 - x0)).astype(np.float32)[None]
-    py = (y0 + t * (y1 - y0)).astype(np.float32)[None]
-    return float(cv2.remap(img, px, py, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).mean())
+def _means_along(img: np.ndarray, segs: np.ndarray, samples: int = 64, scale_xy=(1.0, 1.0)) -> np.ndarray:
+    """Mean of ``img`` along every segment (n, 4); segment pixels times ``scale_xy`` are
+    ``img``'s pixels (pixel centres matched)."""
+    t = np.linspace(0.0, 1.0, samples)[None, :]
+    x0, y0, x1, y1 = (segs[:, j:j + 1] for j in range(4))
+    sx, sy = scale_xy
+    px = (x0 + t * (x1 - x0) + 0.5) * sx - 0.5
+    py = (y0 + t * (y1 - y0) + 0.5) * sy - 0.5
+    return _remap(img, px, py).mean(axis=1)
 
 
 def detect_lines(gray: np.ndarray, saliency: np.ndarray | None = None, *, min_length: float = 0.15,
@@ -119,13 +147,16 @@ def detect_lines(gray: np.ndarray, saliency: np.ndarray | None = None, *, min_le
                               gap_tol=0.06 * max(H, W))
     lengths = np.hypot(merged[:, 2] - merged[:, 0], merged[:, 3] - merged[:, 1])
     keep = merged[lengths >= min_length * max(H, W)]
-    out = []
-    sal = None if saliency is None else cv2.resize(saliency.astype(np.float32), (W, H), interpolation=cv2.INTER_AREA)
-    for seg in keep:
-        edge = min(1.0, edge_strength(gray, seg) / 0.2)
-        along = 0.0 if sal is None else _sample_along(sal, seg)
-        s = 1.0 - (1.0 - along) * (1.0 - edge)
-        out.append((seg, float(np.clip(s, 0.0, 1.0))))
+    if len(keep) == 0:
+        return []
+    edge = np.minimum(1.0, _edge_strengths(gray, keep) / 0.2)
+    if saliency is None:
+        along = np.zeros(len(keep))
+    else:
+        sal = np.asarray(saliency, dtype=np.float32)
+        along = _means_along(sal, keep, scale_xy=(sal.shape[1] / W, sal.shape[0] / H))
+    score = np.clip(1.0 - (1.0 - along) * (1.0 - edge), 0.0, 1.0)
+    out = [(seg, float(sc)) for seg, sc in zip(keep, score)]
     out.sort(key=lambda t: -t[1] * math.hypot(t[0][2] - t[0][0], t[0][3] - t[0][1]))
     return out[:max_lines]
 
