@@ -445,7 +445,9 @@ class ElementDetector:
             if self._fld is None or self._fld_side != max(lg.shape):
                 self._fld = line_detector(max(lg.shape), cfg.line_canny)
                 self._fld_side = max(lg.shape)
+            fine = gray if ls < 1.0 else None  # lines found on a smaller copy are placed on the frame's pixels
             lines = scene_lines(lg, sal, obj_masks, to_input=to_input, to_frame=1.0 / (ls * s), size_wh=(W0, H0),
+                                fine=fine, to_fine=1.0 / ls,
                                 min_length=cfg.min_line_length, max_lines=cfg.max_lines, detector=self._fld)
             for o, m in zip(objects, obj_masks):
                 if m.any():

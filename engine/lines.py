@@ -161,6 +161,56 @@ def detect_lines(gray: np.ndarray, saliency: np.ndarray | None = None, *, min_le
     return out[:max_lines]
 
 
+def refine_segments(gray: np.ndarray, segs: np.ndarray, *, radius: float = 3.0, samples: int = 48) -> np.ndarray:
+    """Segments (n, 4) moved onto the edge they follow in ``gray``, to a fraction of a
+    pixel: lines found on a coarser copy are placed on the finer one.
+
+    Along each segment, ``samples`` cross-sections of ``±radius`` px are taken (one
+    remap for all); at each the edge is where the grey level changes fastest (with a
+    parabola through the peak), and a straight line is fitted to those edge points by
+    least squares weighted by the step's size, twice, the second time without the
+    points more than a pixel off the first fit. The ends keep their place along the
+    line. A segment with too few edge points stays as it was.
+    """
+    segs = np.asarray(segs, dtype=np.float64).reshape(-1, 4)
+    if len(segs) == 0:
+        return segs
+    p0, p1 = segs[:, :2], segs[:, 2:]
+    d = p1 - p0
+    L = np.hypot(d[:, 0], d[:, 1])
+    ok = L > 1e-9
+    u = d / np.where(ok, L, 1.0)[:, None]
+    nrm = np.stack([-u[:, 1], u[:, 0]], 1)
+    t = np.linspace(0.05, 0.95, samples)
+    offs = np.arange(-radius, radius + 0.25, 0.5)
+    base = p0[:, None, :] + t[None, :, None] * d[:, None, :]  # (n, S, 2)
+    pts = base[:, :, None, :] + offs[None, None, :, None] * nrm[:, None, None, :]  # (n, S, D, 2)
+    n, S, D = pts.shape[:3]
+    prof = _remap(gray, pts[..., 0].reshape(n * S, D), pts[..., 1].reshape(n * S, D)).astype(np.float64)
+    g = np.abs(np.diff(prof, axis=1)).reshape(n, S, D - 1)  # the step between neighbouring offsets
+    k = np.clip(g.argmax(-1), 1, D - 3)
+    gm, g0, gp = (np.take_along_axis(g, (k + j)[..., None], -1)[..., 0] for j in (-1, 0, 1))
+    curv = gm - 2 * g0 + gp
+    sub = np.where(curv < -1e-9, 0.5 * (gm - gp) / np.where(curv < -1e-9, curv, -1.0), 0.0)
+    off = (offs[:-1] + 0.25)[k] + 0.5 * np.clip(sub, -0.5, 0.5)  # (n, S): the edge's offset
+    w = g0 * (g0 >= 8.0)
+    out = segs.copy()
+    T = np.stack([np.ones_like(t), t], 1)
+    for i in np.flatnonzero(ok):
+        wi = w[i].copy()
+        for _ in range(2):
+            if (wi > 0).sum() < max(6, samples // 4):
+                break
+            A = T * wi[:, None]
+            coef = np.linalg.lstsq(A.T @ T, A.T @ off[i], rcond=None)[0]
+            wi = np.where(np.abs(T @ coef - off[i]) <= 1.0, wi, 0.0)
+        else:
+            # the fitted offset at the ends (t = 0 and 1), applied along the normal
+            out[i, :2] = p0[i] + coef[0] * nrm[i]
+            out[i, 2:] = p1[i] + (coef[0] + coef[1]) * nrm[i]
+    return out
+
+
 def line_detector(side: int, canny: tuple[float, float] = (100.0, 200.0)):
     """OpenCV's FastLineDetector for a picture whose long side is ``side``.
 
@@ -172,7 +222,8 @@ def line_detector(side: int, canny: tuple[float, float] = (100.0, 200.0)):
 
 
 def scene_lines(gray: np.ndarray, saliency: np.ndarray, masks, *, to_input, to_frame: float, size_wh,
-                min_length: float, max_lines: int, detector=None) -> list[FeatureLine]:
+                min_length: float, max_lines: int, detector=None, fine: np.ndarray | None = None,
+                to_fine: float = 1.0) -> list[FeatureLine]:
     """The scene's feature lines in input pixels, leaving out the objects' own edges.
 
     Parameters
@@ -183,6 +234,9 @@ def scene_lines(gray: np.ndarray, saliency: np.ndarray, masks, *, to_input, to_f
         The objects' masks; ``to_input`` (2,) takes mask pixels to input pixels. A line
         lying mostly on an object (inside or along its outline, two cells out) is that
         object's own edge, not a line of the scene.
+    fine : ndarray (H, W), uint8, optional
+        A finer copy of the picture (``to_fine`` takes ``gray``'s pixels to its): the
+        lines found on ``gray`` are placed on it (:func:`refine_segments`).
     """
     W0, H0 = size_wh
     mh, mw = masks[0].shape if len(masks) else (1, 1)
@@ -192,7 +246,11 @@ def scene_lines(gray: np.ndarray, saliency: np.ndarray, masks, *, to_input, to_f
     union = cv2.dilate(union, np.ones((5, 5), np.uint8)).astype(bool)
     t = np.linspace(0.0, 1.0, 32)[:, None]
     lines: list[FeatureLine] = []
-    for seg, sl in detect_lines(gray, saliency, min_length=min_length, max_lines=max_lines + 2, detector=detector):
+    found = detect_lines(gray, saliency, min_length=min_length, max_lines=max_lines + 2, detector=detector)
+    if fine is not None and found:
+        segs = refine_segments(fine, np.array([f[0] for f in found]) * to_fine) / to_fine
+        found = [(seg, sl) for seg, (_, sl) in zip(segs, found)]
+    for seg, sl in found:
         p = np.clip(seg * to_frame, 0, [W0, H0, W0, H0])
         pts = (p[:2] + t * (p[2:] - p[:2])) / to_input
         inside = union[np.clip(pts[:, 1].astype(int), 0, mh - 1), np.clip(pts[:, 0].astype(int), 0, mw - 1)]

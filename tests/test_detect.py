@@ -143,3 +143,26 @@ def test_huge_frame_is_analysed_downscaled_and_reported_in_its_own_pixels(detect
 def test_detection_is_deterministic(detector):
     frame, _ = make_scene(np.random.RandomState(77))
     assert detector.detect(frame).elements.to_dict() == detector.detect(frame).elements.to_dict()
+
+
+def test_refine_segments_places_a_coarse_line_on_the_edge():
+    """A tilted edge drawn with sub-pixel accuracy (supersampled 8x): a segment put 1.5 px
+    off it and 1° askew (as a line found on a copy of half the size can be) is moved onto
+    it, to a fifth of a pixel at both ends; a segment on a flat picture stays put."""
+    from engine.lines import refine_segments
+
+    H, W, k = 240, 320, 8
+    yy, xx = np.mgrid[0:H * k, 0:W * k] / k
+    a, b = 0.12, 101.3  # the edge y = a·x + b
+    big = np.where(yy > a * xx + b, 200, 40).astype(np.float32)
+    img = cv2.resize(big, (W, H), interpolation=cv2.INTER_AREA).astype(np.uint8)
+    # pixel centres sit at +0.5: the edge in pixel-centre coordinates
+    def edge_y(x):
+        return a * (x + 0.5) + b - 0.5
+    x0, x1 = 20.0, 300.0
+    off = np.array([x0, edge_y(x0) + 1.5, x1, edge_y(x1) + 1.5 + np.tan(np.radians(1.0)) * 280 * 0.1])
+    (got,) = refine_segments(img, off[None])
+    for x, y in (got[:2], got[2:]):
+        assert abs(y - edge_y(x)) < 0.2, (x, y, edge_y(x))
+    flat = np.full((H, W), 90, np.uint8)
+    np.testing.assert_array_equal(refine_segments(flat, off[None])[0], off)
