@@ -55,8 +55,9 @@ def _engine(args, err, fps: float | None = None):
         err(f"--saliency {args.saliency}: {e}")
         return None
     smoothing = SmoothingConfig(fps=float(fps)) if fps else None
+    faces = {} if getattr(args, "faces", True) else {"face_every": 0}  # --no-faces: the face detector never runs
     return StreamEngine(StreamConfig(mode=args.mode, width_scale=getattr(args, "width_scale", None),
-                                     smoothing=smoothing), saliency=saliency)
+                                     smoothing=smoothing, **faces), saliency=saliency)
 
 
 def frame_record(res) -> dict:

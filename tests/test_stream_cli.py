@@ -356,3 +356,21 @@ def test_live_camera_stopped_by_ctrl_c_is_released(tmp_path, capsys, monkeypatch
     assert main(["live", "--out", str(out), "--jsonl", str(jl), "--saliency", "spectral"]) == 0
     assert cam.released and len(_frames(out)) == 3 == len(jl.read_text().splitlines())
     assert not [t for t in threading.enumerate() if t.name == "LatestFrame"]
+
+
+@pytest.mark.parametrize("command", ["video", "bench"])
+def test_no_faces_turns_the_face_detector_off(tmp_path, capsys, monkeypatch, command):
+    """--no-faces was accepted and ignored by video, live and bench (issue 12): the
+    stream's face detector must not run with it, and must run without it."""
+    import engine.stream as stream
+
+    calls = []
+    real = stream.detect_faces
+    monkeypatch.setattr(stream, "detect_faces", lambda *a, **k: calls.append(1) or real(*a, **k))
+    argv = [command, str(CLIP), "-o", str(tmp_path / "o.avi")] if command == "video" else [
+        command, "--source", str(CLIP), "--frames", "24", "--json", str(tmp_path / "r.json")]
+    assert main([*argv, "--saliency", "onnx", "--no-faces"]) == 0
+    assert calls == []
+    assert main([*argv, "--saliency", "onnx"]) == 0
+    assert len(calls) > 0
+    capsys.readouterr()
