@@ -5,7 +5,7 @@ Pure computation: arrays and dataclasses in, dataclasses out.
 
 from .crop import CropConfig, CropSolver, crop_energy, optimal_crop, parse_aspect
 from .elements import Elements, ElementsError, FeatureLine, LineKind, SalientObject, line_kind
-from .types import CropCandidate, CropResult, CropWindow, EngineWarning
+from .types import CropCandidate, CropResult, CropWindow
 from .detect import DetectConfig, DetectResult, ElementDetector, detect_elements
 from .mesh import Mesh, MeshConfig, MeshError, build_mesh
 from .pipeline import Recomposer, RecomposeResult
@@ -39,7 +39,6 @@ __all__ = [
     "CropWindow",
     "Elements",
     "ElementsError",
-    "EngineWarning",
     "FeatureLine",
     "LineKind",
     "SalientObject",

@@ -4,11 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-__all__ = ["CropWindow", "CropCandidate", "CropResult", "EngineWarning"]
-
-
-class EngineWarning(UserWarning):
-    """The one warning category the engine uses."""
+__all__ = ["CropWindow", "CropCandidate", "CropResult"]
 
 
 @dataclass(frozen=True)
