@@ -9,6 +9,7 @@ import cv2
 import numpy as np
 
 from engine import CropConfig, CropSolver
+from engine.pipeline import pixel_cover
 
 from .cli import EXIT_BAD_INPUT, EXIT_OK, crop_record, timed_crop
 from .draw import blank_canvas, draw_crop_overlay, draw_mesh
@@ -61,7 +62,7 @@ def _warp_pictures(stem: str, picture: np.ndarray, elements, out: Path, config: 
             _label_panel(draw_crop_overlay(picture, res.crop, elements, alternatives=0), "input and crop"),
             _label_panel(res.image, "crop only")))
         return f"warp: none ({res.reason}) -> {stem}_warp.png"
-    x0, y0, x1, y1 = (int(round(v)) for v in win.xyxy)
+    x0, y0, x1, y1 = pixel_cover(win, (picture.shape[1], picture.shape[0]))  # the pixels the engine cut out
     s_img = cv2.resize(picture[y0:y1, x0:x1], w.source_size_wh, interpolation=cv2.INTER_AREA)
     panels = [
         _label_panel(draw_crop_overlay(picture, res.crop, elements, alternatives=0), "input and crop"),
@@ -161,7 +162,7 @@ def run_demo(frames: Path, out: Path, *, config: CropConfig | None = None, salie
         result, ms = timed_crop(solver, elements)
         records.append(crop_record(str(path), elements, result, ms))
         overlay = draw_crop_overlay(picture, result, elements, alternatives=2)
-        x0, y0, x1, y1 = (int(round(v)) for v in result.window.xyxy)
+        x0, y0, x1, y1 = pixel_cover(result.window, (picture.shape[1], picture.shape[0]))
         cropped = cv2.resize(picture[y0:y1, x0:x1], (W, H), interpolation=cv2.INTER_CUBIC)
         target = out / f"{path.stem}_crop.png"
         write_image(target, _side_by_side(overlay, cropped))
