@@ -1,10 +1,12 @@
-"""The detector's figure/ground rule (DetectConfig.enclosed_*) and the filter that drops
-lines lying along an object's outline, on generated pictures with known truth: a sky
-over plain ground with a horizon, and a large subject of one strong colour.
+"""Plain subjects on plain backdrops, and the filter that drops lines lying along an
+object's outline, on generated pictures with known truth: a sky over plain ground with a
+horizon, and a large subject of one strong colour.
 
-GBVS lights such a subject along its outline only, so its inside is a low-saliency
-segment; with ``enclosed_grow`` that enclosed segment joins the salient outline (or
-seeds an object when its outline is salient)."""
+GBVS lights such a subject along its outline only; the colour saliency of
+:mod:`engine.objects` gives its inside the outline's saliency, so it is one object in
+every mode (the viewfinder's ``enclosed_grow`` rule that did this on segments is gone;
+the flag is still accepted). A scene with no subject gives no object: the sky and the
+ground run from one side of the frame to the other, and that is the backdrop."""
 
 from __future__ import annotations
 
@@ -39,12 +41,7 @@ def saliency():
 
 @pytest.fixture(scope="module")
 def detector(saliency):
-    return ElementDetector(saliency, DetectConfig(faces=False, enclosed_grow=True))
-
-
-@pytest.fixture(scope="module")
-def detector_without_rule(saliency):
-    return ElementDetector(saliency, DetectConfig(faces=False, enclosed_grow=False))
+    return ElementDetector(saliency, DetectConfig(faces=False))
 
 
 def _backdrop(horizon_y: float, rng: np.random.RandomState, *, noise: float = 2.0) -> np.ndarray:
@@ -85,23 +82,34 @@ def _top_iou(res, truth) -> float:
 # ----------------------------------------------------------------------------------
 # A large plain subject
 # ----------------------------------------------------------------------------------
-def test_large_plain_subject_is_found_and_the_rule_is_what_finds_it(detector, detector_without_rule):
+def test_large_plain_subject_is_one_object(detector):
     """30 seeded scenes (ellipses and rectangles, six colours, anywhere, 15–35% of the
-    frame): with enclosed_grow the most salient object's box has IoU >= 0.6 with the
-    subject's in at least 90% of them; without it most are missed or fragmentary."""
+    frame): the most salient object's box has IoU >= 0.6 with the subject's in at least
+    90% of them, and no second object overlaps the subject (IoU >= 0.1: a fragment)."""
     rng = np.random.RandomState(2376609660)
-    on, off, fracs = [], [], []
+    top, fragments, fracs = [], 0, []
     names = list(COLOURS)
     for i in range(30):
         frame, truth, frac = _subject_scene(rng, ("ellipse", "rectangle")[i % 2], names[(i // 2) % len(names)])
         fracs.append(frac)
-        on.append(_top_iou(detector.detect(frame), truth))
-        off.append(_top_iou(detector_without_rule.detect(frame), truth))
+        res = detector.detect(frame)
+        top.append(_top_iou(res, truth))
+        fragments += sum(box_iou(o.bbox, truth) >= 0.1 for o in res.elements.objects[1:])
     assert 0.14 <= min(fracs) and max(fracs) <= 0.36, (min(fracs), max(fracs))
-    on, off = np.array(on), np.array(off)
-    assert np.mean(on >= 0.6) >= 0.9, np.round(on, 2)
-    assert np.mean(off >= 0.6) <= 0.5, np.round(off, 2)  # the behaviour the rule fixes
-    assert np.sum((on >= 0.6) & (off < 0.6)) >= 15
+    top = np.array(top)
+    assert np.mean(top >= 0.6) >= 0.9, np.round(top, 2)
+    assert fragments == 0
+
+
+def test_enclosed_grow_is_accepted_and_changes_nothing(saliency):
+    """The stream still sets ``enclosed_grow`` in its 'hints' mode: the flag is accepted
+    and the elements are the same either way."""
+    rng = np.random.RandomState(7)
+    on = ElementDetector(saliency, DetectConfig(faces=False, enclosed_grow=True))
+    off = ElementDetector(saliency, DetectConfig(faces=False, enclosed_grow=False))
+    for i in range(3):
+        frame, _, _ = _subject_scene(rng, ("ellipse", "rectangle")[i % 2], "red")
+        assert on.detect(frame).elements.to_dict() == off.detect(frame).elements.to_dict()
 
 
 @pytest.mark.parametrize("colour", list(COLOURS))
@@ -121,21 +129,14 @@ def test_plain_subject_of_each_colour_at_the_centre_is_one_object(detector, colo
 # ----------------------------------------------------------------------------------
 # A subject cut by the frame's side
 # ----------------------------------------------------------------------------------
-_CUT_BUG = pytest.mark.xfail(strict=True, reason=(
-    "bug: a plain subject cut by the frame's side is missed. Its inside segment is enclosed "
-    "only if its outline's mean saliency reaches enclosed_cut_outline (0.25), which GBVS "
-    "gives these (0.20-0.24) only in some scenes, and only if the sides hold at most enclosed_side "
-    "(0.3) of its outline (a narrow subject has 0.34); a cut segment never seeds"))
-
-
 @pytest.mark.parametrize("right, top, bottom, colour", [
     (120, 260, 420, "red"),
     (120, 260, 420, "white"),
     (200, 60, 300, "black"),
-    pytest.param(200, 120, 400, "red", marks=_CUT_BUG),
-    pytest.param(280, 120, 400, "yellow", marks=_CUT_BUG),
-    pytest.param(200, 200, 440, "magenta", marks=_CUT_BUG),
-    pytest.param(120, 60, 300, "white", marks=_CUT_BUG),
+    (200, 120, 400, "red"),
+    (280, 120, 400, "yellow"),
+    (200, 200, 440, "magenta"),
+    (120, 60, 300, "white"),
 ])
 def test_subject_cut_by_the_left_side_is_one_object(detector, right, top, bottom, colour):
     """A rectangle running off the left edge (columns 0..right): one object holds it,
@@ -165,24 +166,17 @@ def _plain_scene(horizon_y: int, strip: str | None, noise: float, seed: int = 0)
     return np.clip(frame, 0, 255).astype(np.uint8)
 
 
-_PLAIN_BUG = pytest.mark.xfail(strict=True, reason=(
-    "bug (not of the enclosed rule: enclosed_grow=False gives the same): on a subject-less "
-    "scene the segment next to the horizon is a seed (the horizon's hot band covers >= "
-    "seed_fraction of it), so the sky, the ground or the strip along the horizon becomes an "
-    "object, and the horizon, lying along that object's outline, is then dropped as its edge"))
-
-
 @pytest.mark.parametrize("horizon_y, strip, noise", [
     (240, None, 0.0),
     (200, None, 0.0),
     (280, None, 0.0),
-    pytest.param(240, None, 3.0, marks=_PLAIN_BUG),  # the sky becomes an object
+    (240, None, 3.0),
     (240, "red", 3.0),
     (200, "red", 3.0),
     (280, "red", 3.0),
-    pytest.param(240, "red", 0.0, marks=_PLAIN_BUG),  # the strip becomes an object
-    pytest.param(140, None, 3.0, marks=_PLAIN_BUG),  # the sky becomes an object
-    pytest.param(340, None, 3.0, marks=_PLAIN_BUG),  # the ground becomes an object
+    (240, "red", 0.0),
+    (140, None, 3.0),
+    (340, None, 3.0),
 ])
 def test_scene_without_subject_gives_no_object_and_keeps_the_horizon(detector, horizon_y, strip, noise):
     res = detector.detect(_plain_scene(horizon_y, strip, noise))
@@ -192,19 +186,15 @@ def test_scene_without_subject_gives_no_object_and_keeps_the_horizon(detector, h
     assert horiz and abs(horiz[0].midpoint[1] - horizon_y) <= 4 and horiz[0].length > 0.9 * W
 
 
-def test_enclosed_rule_adds_no_object_on_scenes_without_subject(detector, detector_without_rule):
-    """Whatever the general rule makes of a subject-less scene, the enclosed rule adds
-    nothing: the sky and the ground touch the frame's sides, the strip runs from one
-    side to the other, and the rule leaves all three alone."""
-    checked = 0
+def test_no_object_on_any_subject_less_scene(detector):
+    """Sky over ground at five heights, bare or with a 6-px strip of a strong colour along
+    the horizon, without and with noise: never an object (the sky, the ground and the
+    strip all run from the left side to the right one)."""
     for horizon_y in (140, 200, 240, 280, 340):
         for strip in (None, "red", "white"):
             for noise in (0.0, 3.0):
-                frame = _plain_scene(horizon_y, strip, noise, seed=horizon_y)
-                a, b = detector.detect(frame).elements, detector_without_rule.detect(frame).elements
-                assert [o.bbox for o in a.objects] == [o.bbox for o in b.objects], (horizon_y, strip, noise)
-                checked += 1
-    assert checked == 30
+                res = detector.detect(_plain_scene(horizon_y, strip, noise, seed=horizon_y))
+                assert res.elements.objects == (), (horizon_y, strip, noise, [o.bbox for o in res.elements.objects])
 
 
 # ----------------------------------------------------------------------------------
@@ -234,8 +224,8 @@ def _rectangle_scene(rng: np.random.RandomState, colour: str):
 def test_lines_along_a_subjects_outline_are_not_feature_lines(detector):
     """24 rectangles over a horizon: the line detector itself finds the rectangle's
     edges in every scene, yet where the subject is found the reported lines do not
-    follow its outline (in at least 85% of the scenes; see the xfail below for the
-    rest), and the horizon is reported in every one."""
+    follow its outline (in at least 85% of the scenes), and the horizon is reported in
+    every one."""
     rng = np.random.RandomState(2376609660)
     names = ["red", "yellow", "magenta", "white"]
     found = clean = 0
@@ -256,14 +246,10 @@ def test_lines_along_a_subjects_outline_are_not_feature_lines(detector):
     assert clean >= 0.85 * found, (clean, found)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "bug: the object's mask can end 2-3 segment cells (9-13 px at 640x480) inside the "
-    "subject's outline (its boundary rows are thin segments of their own that do not join), "
-    "and the filter only grows the mask by two cells, so that edge is reported as a line"))
 def test_edge_of_a_found_subject_is_not_a_feature_line(detector):
     """A magenta rectangle (122, 147)-(407, 413) over a horizon at y = 224: the object is
-    found (IoU 0.89), but its box starts at y = 158, 11 px under the top edge, and that
-    edge (y = 146) is reported as a feature line."""
+    found and its mask reaches the rectangle's edges, so none of them (the top one at
+    y = 146 was reported when the mask ended 11 px inside it) is a feature line."""
     frame = _backdrop(224, np.random.RandomState(1))
     cv2.rectangle(frame, (122, 147), (406, 412), COLOURS["magenta"], -1)
     truth = (122.0, 147.0, 407.0, 413.0)

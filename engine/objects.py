@@ -1,0 +1,381 @@
+"""Salient objects as whole subjects (paper §4.2; issue 11, item 1).
+
+The saliency map says *where* to look; it is coarse (GBVS lights a plain subject along
+its outline, spreads a halo over the background around it and glows along a horizon), so
+it cannot say where a subject ends. Colour can: a subject is a patch of colours that the
+rest of the picture does not have. The rules below tie the two together, each as a person
+would put it. All of it runs on a copy whose long side is ``object_side`` (128) pixels.
+
+1. **Colour saliency.** A colour's saliency is the mean saliency of all the pixels of that
+   colour (a histogram in CIELAB, 8 × 10 × 10 bins, smoothed over neighbouring bins). The
+   inside of a plain subject takes its outline's colour saliency, so the whole subject
+   lights up; the halo around it does not, because its colour (the sky, the ground) is
+   everywhere else too, with low saliency. A small blur (0.8 px) keeps a stripe's edge
+   from breaking a subject in two.
+2. **The backdrop.** A colour that runs along both the left and the right side of the
+   frame is the sky, the ground, a wall: the backdrop, not a subject. Its colour saliency
+   is damped, to nothing once it holds ``backdrop_share`` (5 %) of both sides. This is
+   also what keeps a horizon's glow off the sky and the ground.
+3. **Candidates** are the connected regions of colour saliency above Otsu's threshold,
+   above ``levels - 1`` higher levels between it and the peak, and above half of it (a
+   second subject that the map lights less than the first), after an opening (thin
+   strips of glow are cut off) and with their holes filled. Two kinds are ground, never
+   objects: a band running from the left side of the frame to the right one (the sky, the
+   ground, a strip along the horizon), and a region that spans the whole frame (95 % of
+   its width and height, 60 % of its area): the picture itself.
+4. **Figure score.** How much a candidate stands out: its mean colour saliency minus that
+   of its surroundings (the rest of its box widened by a quarter of its size; where the
+   frame leaves too little of that, the rest of the frame), times its area to the 1/4 (a
+   large subject over a small spot of glare on it), times the square root of its
+   outline's sharpness (the gradient along its outline: a subject in focus has a crisp
+   outline; bokeh, clouds and glow do not). Of candidates that overlap (nested levels of
+   one subject), the best-scoring one stays, or the larger one when it scores at least
+   0.8 times as much (a whole subject over its most salient part: a cup with its
+   saucer, not the cup alone; and a choice that does not flip from frame to frame when
+   the two score about the same). Candidates under ``keep_ratio`` (a quarter) of the
+   best one's score are too weak to be subjects.
+5. **Whole subjects.** Parts of a subject less salient than its core (a person's head and
+   legs next to a bright shirt) join it when they touch it and stand out from what
+   surrounds it: colour saliency a quarter of the way from the surroundings' level to the
+   object's (hysteresis). Parts whose colour is not the backdrop's join it too, while they
+   at most double it. A part joins only within the object's reach (no farther from it
+   than its own width and height), and nothing joins that runs on into the ground. The
+   outline then lies where the colour saliency is half-way from the surroundings' level
+   to the object's (its edge pixels below that are mostly background).
+6. **No fragments.** An object lying within a larger object's outline (80 % of it inside
+   that object's convex hull: an eye in a face, a spot on a wing) is part of it, not an
+   object of its own.
+
+An object's saliency σ is how much it stands out: its colour-saliency contrast (rule 4)
+times the square root of its outline's sharpness, in [0, 1]. Objects come most salient
+first by σ·A (the paper's area-weighted saliency).
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+__all__ = ["colour_saliency", "find_objects", "working_size"]
+
+_BINS = (8, 10, 10)  # L, a, b
+_AB_WIDTH = 12  # a and b bins of 12 levels around the neutral 128: ±60 covers natural colours
+_EDGE_STRIP = 0.03  # the frame's left and right sides, as a share of its width
+_CS_BLUR = 0.8  # px at object_side
+_RING = 0.25  # a candidate's surroundings: its box widened by this share of the root of its area
+_OVERLAP = 0.3  # candidates sharing this share of the smaller one are one subject
+_SAME = 0.05  # regions whose area and box differ by at most this are the same candidate
+_WHOLE_BIAS = 0.8  # of two such, the larger stays unless the smaller scores 1/0.8 times more
+_HYSTERESIS = 0.25  # rule 5: from the surroundings' level towards the object's
+_NON_BACKDROP_GAIN = 2.0  # rule 5: non-backdrop parts may at most double an object
+_NON_BACKDROP_LEVEL = 0.05  # ... and must stand out a little from the surroundings
+_GROWTH_CAP = 4.0  # hysteresis may at most quadruple an object
+_REACH = 1.0  # ... and grows no farther from it than its own width and height
+_WITHIN = 0.8  # rule 6: an object with this share of it within a larger one's outline is part of it
+
+
+def _smooth_bins(h: np.ndarray) -> np.ndarray:
+    """Histograms over ``_BINS`` (the last axis, flat) smoothed by [1, 2, 1] / 4 along each
+    colour axis (zero outside)."""
+    h = np.asarray(h, np.float64)
+    lead = h.shape[:-1]
+    h = h.reshape(lead + _BINS)
+    for ax in range(len(lead), len(lead) + 3):
+        h = np.moveaxis(h, ax, 0)
+        out = 0.5 * h
+        out[1:] += 0.25 * h[:-1]
+        out[:-1] += 0.25 * h[1:]
+        h = np.moveaxis(out, 0, ax)
+    return h.reshape(lead + (-1,))
+
+
+def _reduce(img: np.ndarray, side: int) -> np.ndarray:
+    """``img`` with its long side brought to ``side`` (if longer): halved while it stays
+    twice as long, then scaled by the remaining factor (under 2), all by INTER_LINEAR. At
+    exactly half that is the 2 × 2 box average; INTER_AREA, for the same, costs several
+    times more (at 640 × 480: 0.3 ms against 0.1)."""
+    h, w = img.shape[:2]
+    while max(h, w) >= 2 * side:
+        h, w = max(1, h // 2), max(1, w // 2)
+        img = cv2.resize(img, (w, h), interpolation=cv2.INTER_LINEAR)
+    s = side / max(h, w)
+    if s < 1.0:
+        img = cv2.resize(img, (max(1, round(w * s)), max(1, round(h * s))), interpolation=cv2.INTER_LINEAR)
+    return img
+
+
+def working_size(shape, side: int) -> tuple[int, int]:
+    """(h, w) of the object stage's copy of a picture of ``shape`` (:func:`_reduce`)."""
+    h, w = shape[:2]
+    while max(h, w) >= 2 * side:
+        h, w = max(1, h // 2), max(1, w // 2)
+    s = side / max(h, w)
+    return (max(1, round(h * s)), max(1, round(w * s))) if s < 1.0 else (h, w)
+
+
+def _colour_index(small: np.ndarray) -> np.ndarray:
+    """Each pixel's colour bin (flat), from an (h, w, 3) uint8 BGR picture."""
+    lab = cv2.cvtColor(small, cv2.COLOR_BGR2LAB)
+    nl, na, nb = _BINS
+    L = (lab[..., 0].astype(np.int32) * nl) >> 8
+    lo = 128 - na * _AB_WIDTH // 2
+    a = np.clip((lab[..., 1].astype(np.int32) - lo) // _AB_WIDTH, 0, na - 1)
+    b = np.clip((lab[..., 2].astype(np.int32) - lo) // _AB_WIDTH, 0, nb - 1)
+    return ((L * na + a) * nb + b).ravel()
+
+
+def colour_saliency(small: np.ndarray, saliency: np.ndarray, *, backdrop_share: float = 0.05):
+    """Rules 1 and 2: each pixel's colour saliency, and whether its colour is the backdrop's.
+
+    Parameters
+    ----------
+    small : ndarray of shape (h, w, 3), uint8
+        BGR picture.
+    saliency : ndarray of shape (h, w), float
+        In [0, 1].
+    backdrop_share : float, optional
+        A colour holding this share of both the left and the right side is backdrop.
+
+    Returns
+    -------
+    cs : ndarray of shape (h, w), float32
+        Colour saliency, blurred, divided by its peak: in [0, 1].
+    backdrop : ndarray of shape (h, w), float32
+        1 where the colour is wholly the backdrop's, 0 where not at all.
+
+    Examples
+    --------
+    >>> small = np.zeros((40, 60, 3), np.uint8); small[:20] = (230, 180, 120); small[20:] = (40, 90, 50)
+    >>> small[10:30, 20:40] = (40, 40, 220)  # a red square over sky and ground
+    >>> sal = np.zeros((40, 60), np.float32); sal[10:30, 20] = sal[10:30, 39] = 1.0  # lit at its sides
+    >>> cs, backdrop = colour_saliency(small, sal)
+    >>> bool(cs[20, 30] > 0.9 and cs[5, 5] < 0.1 and backdrop[5, 5] == 1 and backdrop[20, 30] == 0)
+    True
+    """
+    h, w = saliency.shape
+    q = _colour_index(small)
+    n = int(np.prod(_BINS))
+    k = max(1, int(round(_EDGE_STRIP * w)))
+    qq = q.reshape(h, w)
+    num, den, left, right = _smooth_bins(np.stack([
+        np.bincount(q, saliency.ravel().astype(np.float64), n), np.bincount(q, minlength=n),
+        np.bincount(qq[:, :k].ravel(), minlength=n), np.bincount(qq[:, -k:].ravel(), minlength=n)]))
+    mean = num / np.maximum(den, 1e-9)
+    back = np.clip(np.minimum(left, right) / (h * k * backdrop_share), 0.0, 1.0)
+    cs = (mean * (1.0 - back))[q].reshape(h, w).astype(np.float32)
+    cs = cv2.GaussianBlur(cs, (0, 0), _CS_BLUR)
+    cs /= max(1e-6, float(cs.max()))
+    return cs, back[q].reshape(h, w).astype(np.float32)
+
+
+def _disk(r: float) -> np.ndarray:
+    r = max(1, int(round(r)))
+    return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+
+
+def _filled(part: np.ndarray) -> np.ndarray:
+    """A uint8 mask with its holes filled (its outer contours' inside)."""
+    contours, _ = cv2.findContours(part, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    out = np.zeros_like(part)
+    cv2.drawContours(out, contours, -1, 1, -1)
+    return out
+
+
+def _is_ground(box, area: float, h: int, w: int) -> bool:
+    """Rule 3's ground: a band from the left side to the right one along the top or the
+    bottom, or the whole frame. ``box`` is (x0, y0, x1, y1) in pixels, exclusive."""
+    x0, y0, x1, y1 = box
+    if x0 == 0 and x1 == w:
+        return True
+    return x1 - x0 >= 0.95 * w and y1 - y0 >= 0.95 * h and area >= 0.6 * h * w
+
+
+def _box(m: np.ndarray):
+    cols = np.flatnonzero(m.any(0))
+    rows = np.flatnonzero(m.any(1))
+    return int(cols[0]), int(rows[0]), int(cols[-1]) + 1, int(rows[-1]) + 1
+
+
+def _overlap(a: np.ndarray, box_a, b: np.ndarray, box_b) -> int:
+    """Pixels two full-frame masks share, counted over their boxes' intersection only."""
+    x0, y0 = max(box_a[0], box_b[0]), max(box_a[1], box_b[1])
+    x1, y1 = min(box_a[2], box_b[2]), min(box_a[3], box_b[3])
+    if x1 <= x0 or y1 <= y0:
+        return 0
+    return int(np.count_nonzero(a[y0:y1, x0:x1] & b[y0:y1, x0:x1]))
+
+
+def _grow(core: np.ndarray, allowed: np.ndarray, kernel, cap: float, connectivity: int):
+    """``core`` joined with the regions of ``allowed`` that touch it, as far as its reach
+    (its box widened by ``_REACH`` of its size on every side), opened and filled; None if
+    those regions are ground (however far they reach: what runs on into the backdrop is
+    the backdrop), or the result is more than ``cap`` times the core."""
+    h, w = core.shape
+    n_cc, cc, stats, _ = cv2.connectedComponentsWithStats((allowed | core).astype(np.uint8), connectivity=connectivity)
+    hit = np.zeros(n_cc, bool)
+    hit[cc[core]] = True
+    hit[0] = False
+    st = stats[hit]
+    if _is_ground((st[:, 0].min(), st[:, 1].min(), (st[:, 0] + st[:, 2]).max(), (st[:, 1] + st[:, 3]).max()),
+                  float(st[:, 4].sum()), h, w):
+        return None
+    x0, y0, x1, y1 = _box(core)
+    rx, ry = int(np.ceil(_REACH * (x1 - x0))), int(np.ceil(_REACH * (y1 - y0)))
+    X0, Y0, X1, Y1 = max(0, x0 - rx), max(0, y0 - ry), min(w, x1 + rx), min(h, y1 + ry)
+    c = core[Y0:Y1, X0:X1]
+    g = _filled(hit[cc[Y0:Y1, X0:X1]].astype(np.uint8))
+    g = (cv2.morphologyEx(g, cv2.MORPH_OPEN, kernel) > 0) | c
+    area = float(np.count_nonzero(g))
+    if area > cap * np.count_nonzero(c):
+        return None
+    out = np.zeros((h, w), bool)
+    out[Y0:Y1, X0:X1] = g
+    if _is_ground(_box(out), area, h, w):
+        return None
+    return out
+
+
+def find_objects(frame: np.ndarray, saliency: np.ndarray, *, config=None) -> list[tuple[np.ndarray, float]]:
+    """Salient objects as masks, whole subjects, by rules 1–6 of the module docstring.
+
+    Parameters
+    ----------
+    frame : ndarray of shape (H, W, 3), uint8
+        BGR picture.
+    saliency : ndarray of shape (H', W'), float
+        In [0, 1]; resized to the working size.
+    config : DetectConfig, optional
+
+    Returns
+    -------
+    objects : list of (mask, saliency)
+        Boolean masks at the working size (:func:`working_size`: the frame's long side
+        brought to ``config.object_side``) and σ in [0, 1], most salient (σ·A) first.
+
+    Examples
+    --------
+    >>> frame = np.full((120, 160, 3), (230, 190, 150), np.uint8); frame[70:] = (50, 100, 60)
+    >>> cv2.ellipse(frame, (80, 60), (30, 22), 0, 0, 360, (40, 40, 220), -1)  # doctest: +ELLIPSIS
+    array(...)
+    >>> sal = np.zeros((120, 160), np.float32)
+    >>> cv2.ellipse(sal, (80, 60), (30, 22), 0, 0, 360, 1.0, 3)  # lit along its outline  # doctest: +ELLIPSIS
+    array(...)
+    >>> objs = find_objects(frame, sal)
+    >>> len(objs), objs[0][0].shape
+    (1, (96, 128))
+    """
+    from .detect import DetectConfig
+
+    cfg = config or DetectConfig()
+    small = _reduce(frame, cfg.object_side)
+    h, w = small.shape[:2]
+    sal = np.asarray(saliency, np.float32)
+    if sal.shape != frame.shape[:2]:
+        sal = cv2.resize(sal, (frame.shape[1], frame.shape[0]), interpolation=cv2.INTER_LINEAR)
+    sal = _reduce(sal, cfg.object_side).copy()
+    peak = float(sal.max())
+    if not peak > 1e-6 or float(sal.min()) > 0.98 * peak:
+        return []
+    sal /= peak
+    cs, back = colour_saliency(small, sal, backdrop_share=cfg.backdrop_share)
+
+    gray = cv2.cvtColor(small, cv2.COLOR_BGR2GRAY).astype(np.float32)
+    grad = cv2.magnitude(cv2.Sobel(gray, cv2.CV_32F, 1, 0, ksize=3), cv2.Sobel(gray, cv2.CV_32F, 0, 1, ksize=3))
+    top = grad.ravel()
+    top = float(np.partition(top, int(0.99 * (len(top) - 1)))[int(0.99 * (len(top) - 1))])
+    grad = np.minimum(grad / max(1e-6, top), 1.0)
+    ii = cv2.integral(cs, sdepth=cv2.CV_64F)
+    total = float(ii[-1, -1])
+
+    u8 = (cs * 255).astype(np.uint8)
+    t0, _ = cv2.threshold(u8, 0, 255, cv2.THRESH_BINARY | cv2.THRESH_OTSU)
+    # half Otsu's threshold catches a second subject that the map lights less than the first
+    levels = [t0 / 2] + [t0 + k * (255 - t0) / (cfg.levels + 1) for k in range(cfg.levels)]
+    min_area = cfg.min_object_area * h * w
+    kernel = _disk(cfg.opening * min(h, w))
+    k3 = np.ones((3, 3), np.uint8)
+    cands = []  # (score, mask, inside, around, sharpness)
+    seen = []  # (box, area) of regions scored: one about the same as one of them is not again
+    for t in levels:
+        fig = cv2.morphologyEx((u8 > t).astype(np.uint8), cv2.MORPH_OPEN, kernel)
+        n_cc, cc, stats, _ = cv2.connectedComponentsWithStats(fig, connectivity=8)
+        for c in np.flatnonzero(stats[:, cv2.CC_STAT_AREA] >= min_area):
+            if c == 0:
+                continue
+            x, y, bw, bh, area0 = (int(v) for v in stats[c])
+            if any(abs(a - area0) <= _SAME * area0 and abs(bx - x) + abs(by - y) + abs(bx1 - x - bw) + abs(by1 - y - bh)
+                   <= _SAME * (bw + bh) for (bx, by, bx1, by1), a in seen):
+                continue
+            seen.append(((x, y, x + bw, y + bh), area0))
+            r = max(2, int(round(_RING * np.sqrt(area0))))
+            X0, Y0, X1, Y1 = max(0, x - r), max(0, y - r), min(w, x + bw + r), min(h, y + bh + r)
+            contours, _ = cv2.findContours((cc[Y0:Y1, X0:X1] == c).astype(np.uint8), cv2.RETR_EXTERNAL,
+                                           cv2.CHAIN_APPROX_NONE)
+            part = np.zeros((Y1 - Y0, X1 - X0), np.uint8)
+            cv2.drawContours(part, contours, -1, 1, -1)
+            m = part > 0
+            area = float(np.count_nonzero(m))
+            if _is_ground((x, y, x + bw, y + bh), area, h, w):
+                continue
+            inside_sum = float(cs[Y0:Y1, X0:X1][m].sum())
+            inside = inside_sum / area
+            # around: the rest of its box widened by r on every side (from the integral
+            # image); where the frame leaves too little of that, the rest of the frame
+            ring_n = (X1 - X0) * (Y1 - Y0) - area
+            if ring_n >= 0.5 * area:
+                around = (float(ii[Y1, X1] - ii[Y0, X1] - ii[Y1, X0] + ii[Y0, X0]) - inside_sum) / ring_n
+            else:
+                around = (total - inside_sum) / max(1.0, h * w - area)
+            # sharpness: the gradient on the outline (not on the frame's sides)
+            pts = np.concatenate([k.reshape(-1, 2) for k in contours]) + (X0, Y0)
+            pts = pts[(pts[:, 0] > 0) & (pts[:, 1] > 0) & (pts[:, 0] < w - 1) & (pts[:, 1] < h - 1)]
+            g = grad[pts[:, 1], pts[:, 0]]
+            sharp = float(np.sqrt(np.partition(g, (3 * len(g)) // 4)[(3 * len(g)) // 4])) if len(g) else 1.0
+            score = (inside - around) * (area / (h * w)) ** 0.25 * sharp
+            if score > 0:
+                full = np.zeros((h, w), bool)
+                full[Y0:Y1, X0:X1] = m
+                cands.append((score, full, inside, around, sharp, (x, y, x + bw, y + bh), area))
+    if not cands:
+        return []
+    cands.sort(key=lambda c: -c[0])
+    best = cands[0][0]
+    taken = []  # (mask, inside, around, sharpness, score, box, area)
+    for cand in cands:
+        score, m, _, _, _, box, area = cand
+        if score < cfg.keep_ratio * best:
+            break
+        hit = [i for i, t in enumerate(taken) if _overlap(m, box, t[1], t[5]) > _OVERLAP * min(area, t[6])]
+        if not hit:
+            taken.append(cand)
+        elif len(hit) == 1 and area > taken[hit[0]][6] and score >= _WHOLE_BIAS * taken[hit[0]][0]:
+            taken[hit[0]] = cand  # the whole subject, not its most salient part
+
+    figure = cv2.medianBlur(((1.0 - back) * 255).astype(np.uint8), 3) >= 128
+    out = []
+    for _, m, inside, around, sharp, _, _ in taken:
+        g = _grow(m, cs >= around + _HYSTERESIS * (inside - around), kernel, _GROWTH_CAP, 8)
+        if g is not None:
+            m = g
+        g = _grow(m, figure & (cs >= around + _NON_BACKDROP_LEVEL * (inside - around)), kernel, _NON_BACKDROP_GAIN, 4)
+        if g is not None:
+            m = g
+        # the outline lies where the colour saliency is half-way from the surroundings' to
+        # the object's: pixels on the mask's edge below that are mostly background
+        edge = m & ~(cv2.erode(m.astype(np.uint8), k3) > 0)
+        m = m & ~(edge & (cs < around + 0.5 * (inside - around)))
+        out.append((m, float(np.clip(inside - around, 0.0, 1.0) * sharp)))
+
+    # rule 6: an object lying within a larger one's outline (its convex hull) is part of it
+    boxes = [_box(m) for m, _ in out]
+    areas = [int(np.count_nonzero(m)) for m, _ in out]
+    hulls = []
+    for m, _ in out:
+        hull = np.zeros((h, w), np.uint8)
+        cv2.fillConvexPoly(hull, cv2.convexHull(cv2.findNonZero(m.astype(np.uint8))), 1)
+        hulls.append(hull > 0)
+    keep = [(m, s) for i, (m, s) in enumerate(out)
+            if not any(j != i and areas[j] > areas[i] and _overlap(m, boxes[i], hulls[j], boxes[j]) >= _WITHIN * areas[i]
+                       for j in range(len(out)))]
+    keep.sort(key=lambda t: -t[1] * t[0].sum())
+    return keep
