@@ -143,7 +143,14 @@ def test_follow_and_rest_speed_are_checked(kwargs):
 # ----------------------------------------------------------------------------------
 # The engine, on generated hand-held clips: a pan, then the camera stops
 # ----------------------------------------------------------------------------------
-CLIPS = {"rocket": ((10, 10, 400), (180, 60, 340)), "coffee": ((20, 20, 400), (180, 100, 330))}
+# (start, end) camera windows (x, y, w) in photo pixels. On rocket and ladybird the
+# subject ends in view with room around it. On coffee the cup and saucer run off the
+# view (a close-up at any framing of that photo): the only window that keeps the subject
+# whole is the frame itself, which hand-shake moves with the frame, so "settles" cannot
+# apply there; what applies is that the window never cuts the subject.
+CLIPS = {"rocket": ((10, 10, 400), (180, 60, 340)), "coffee": ((20, 20, 400), (180, 100, 330)),
+         "ladybird": ((60, 20, 600), (340, 110, 380))}
+FITS = ("ladybird", "rocket")
 PAN, HOLD, SETTLE = 30, 30, 10
 _PLAYED: dict = {}
 
@@ -152,7 +159,7 @@ def _played(name: str):
     """The clip (a pan eased to a stop, then hand-shake only), its true camera windows
     and the recompose engine's results, computed once."""
     if name not in _PLAYED:
-        photo = cv2.imread(str(SAMPLES / f"{name}.png"))
+        photo = cv2.imread(str(next(SAMPLES.glob(f"{name}.*g"))))
         start, end = CLIPS[name]
         f1, w1 = camera_clip(photo, start, end, n=PAN, seed=1)
         f2, w2 = camera_clip(photo, end, end, n=HOLD, seed=2)
@@ -174,7 +181,7 @@ def _motions(windows, results) -> np.ndarray:
     return np.array(out)
 
 
-@pytest.mark.parametrize("name", sorted(CLIPS))
+@pytest.mark.parametrize("name", FITS)
 def test_recompose_window_settles_when_the_camera_stops(name):
     frames, windows, results = _played(name)
     m = _motions(windows, results)[PAN - 1 + SETTLE:]  # from SETTLE frames after the stop
@@ -206,3 +213,25 @@ def test_recompose_crop_changes_no_more_than_the_input(name):
     outs = [crop_alone(f, r.crop, size) for f, r in zip(frames, results)]
     ratios = [_mad(outs[k], outs[k - 1]) / _mad(frames[k], frames[k - 1]) for k in range(1, len(frames))]
     assert np.percentile(ratios, 95) <= 1.5
+
+
+@pytest.mark.parametrize("name", sorted(CLIPS))
+def test_recompose_window_never_cuts_what_it_keeps(name):
+    """Every object the engine keeps lies wholly inside the window it shows (issue 11):
+    on the close-up (coffee) that makes it the whole frame, on the others a crop."""
+    frames, windows, results = _played(name)
+    # px: the shown window glides (scene-locked, at most the camera's motion per frame)
+    # while detections follow the frame, so during a pan an edge may lag an object's by
+    # a few pixels; 4 px at 640 is under what a person sees, a cut subject is tens
+    e = 4.0
+    widths = []
+    for r in results:
+        win = r.crop
+        for o in r.elements.objects:
+            x0, y0, x1, y1 = o.bbox
+            inside = x0 >= win.x - e and y0 >= win.y - e and x1 <= win.x + win.w + e and y1 <= win.y + win.h + e
+            outside = x1 <= win.x + e or x0 >= win.x + win.w - e or y1 <= win.y + e or y0 >= win.y + win.h - e
+            assert inside or outside, f"{name}: an object {o.bbox} is cut by {win}"
+        widths.append(win.w)
+    if name in FITS:
+        assert np.median(widths[PAN:]) <= 0.95 * W  # a composition, not the frame (issue 11's measure)
