@@ -242,6 +242,12 @@ def evaluate_labels(saliency: str = "gbvs", side: int = 640) -> dict:
             row["left_out"] = 0 if crop.left_out is None else len(crop.left_out)
         W, H = small.shape[1], small.shape[0]
         row["crop_share"] = win.w * win.h / (W * H)
+        # the least window of the crop's aspect that holds every marked subject: a
+        # subject that fills the frame (a close-up) leaves no smaller composition
+        u = _union(truth)
+        r_ = win.h / win.w
+        need = min(W, max(u[2] - u[0], (u[3] - u[1]) / r_))
+        row["needs_full"] = need * min(H, r_ * need) / (W * H) >= 0.95
         x0, y0, x1, y1 = win.x, win.y, win.x + win.w, win.y + win.h
         tol = 0.01 * max(W, H)
         overlaps = [t[2] > x0 and t[0] < x1 and t[3] > y0 and t[1] < y1 for t in truth]
@@ -254,6 +260,9 @@ def evaluate_labels(saliency: str = "gbvs", side: int = 640) -> dict:
                 top=sum(r.get("top_iou", 0) >= 0.6 for r in rows) / n,
                 kept=sum(max(r.get("top_iou", 0), r.get("set_iou", 0)) >= 0.6 for r in rows) / n,
                 full=sum(r["crop_share"] >= 0.95 for r in rows) / n, cut=sum(r["cut"] for r in rows) / n,
+                need_full=sum(r["needs_full"] for r in rows),
+                full_needless=sum(r["crop_share"] >= 0.95 and not r["needs_full"] for r in rows)
+                / max(1, sum(not r["needs_full"] for r in rows)),
                 misses=sum(r["misses"] for r in rows) / n)
 
 
@@ -285,11 +294,13 @@ def main(argv=None) -> int:
         for row in r["rows"]:
             print(f"  {row['key']:<40} objects {row['objects']:>2}  top IoU {row.get('top_iou', 0):.2f}  "
                   f"kept-set IoU {row.get('set_iou', 0):.2f}  left out {row.get('left_out', 0)}  "
-                  f"crop {row['crop_share']:.0%}{'  CUTS the subject' if row['cut'] else ''}"
+                  f"crop {row['crop_share']:.0%}{' (needs it)' if row['needs_full'] else ''}{'  CUTS the subject' if row['cut'] else ''}"
                   f"{'  MISSES the subject' if row['misses'] else ''}")
         print(f"  most salient object IoU >= 0.6:            {r['top']:.1%}")
         print(f"  it or the kept set IoU >= 0.6:             {r['kept']:.1%}")
         print(f"  crop of 95 % of the frame or more:         {r['full']:.1%}")
+        print(f"  ... where the marked subjects fit in less:  {r['full_needless']:.1%} "
+              f"(the other {r['need_full']} need 95 % or more)")
         print(f"  crop cutting a marked subject:             {r['cut']:.1%}")
         print(f"  crop holding none of the marked subjects:  {r['misses']:.1%}")
     if a.scenes > 0:
