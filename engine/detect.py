@@ -186,17 +186,27 @@ def _mask_to_object(mask: np.ndarray, saliency: float, inv_scale, extra: dict | 
 def _elongated_line(mask: np.ndarray, saliency: float, inv_scale, ratio: float,
                     size_wh: tuple[float, float]) -> FeatureLine | None:
     """The line fitted along an object whose principal axes differ by ``ratio`` or more
-    (its end points the mask's extremes along the long axis), else None."""
-    ys, xs = np.nonzero(mask)
-    if len(xs) < 10:
+    (its end points the mask's extremes along the long axis), else None.
+
+    The mean and covariance of the mask's pixel centres come from its image moments,
+    and the extremes along the axis from the vertices of its outer outlines (a linear
+    function is largest on a set's outline, and along a straight run of the outline at
+    one of its ends): the same numbers as from every pixel, without listing them."""
+    m = mask.view(np.uint8) if mask.dtype == bool else mask.astype(np.uint8)
+    mom = cv2.moments(m, binaryImage=True)
+    n = mom["m00"]
+    if n < 10:
         return None
-    pts = (np.stack([xs, ys], 1).astype(np.float64) + 0.5) * inv_scale
-    mu = pts.mean(0)
-    cov = np.cov((pts - mu).T)
+    sx, sy = float(inv_scale[0]), float(inv_scale[1])
+    mu = np.array([(mom["m10"] / n + 0.5) * sx, (mom["m01"] / n + 0.5) * sy])
+    cov = np.array([[mom["mu20"] * sx * sx, mom["mu11"] * sx * sy],
+                    [mom["mu11"] * sx * sy, mom["mu02"] * sy * sy]]) / (n - 1)
     evals, evecs = np.linalg.eigh(cov)
     if evals[0] <= 1e-9 or math.sqrt(evals[1] / evals[0]) < ratio:
         return None
     d = evecs[:, 1]
+    contours, _ = cv2.findContours(m, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    pts = (np.concatenate(contours).reshape(-1, 2).astype(np.float64) + 0.5) * [sx, sy]
     proj = (pts - mu) @ d
     a, b = mu + proj.min() * d, mu + proj.max() * d
     W, H = size_wh
@@ -354,7 +364,10 @@ class ElementDetector:
                 raise ValueError(f"saliency_map must be a finite (h, w) array, got shape {sal.shape}")
         if sal.shape != (h, w):
             sal = cv2.resize(sal, (w, h), interpolation=cv2.INTER_LINEAR)
-        sal = np.clip(sal, 0.0, 1.0)
+        # a backend's own new map that is in range already needs no clipped copy
+        lo, hi = cv2.minMaxLoc(sal)[:2] if saliency_map is None and sal.ndim == 2 and sal.size else (-1.0, 2.0)
+        if lo < 0.0 or hi > 1.0:
+            sal = np.clip(sal, 0.0, 1.0)
         timings["saliency"] = (time.perf_counter() - t0) * 1e3
 
         t0 = time.perf_counter()

@@ -518,8 +518,12 @@ def _orientation_maps(inten: np.ndarray, spectra: np.ndarray, out: np.ndarray) -
     r = _GABOR_HALF
     padded = cv2.copyMakeBorder(inten, r, r, r, r, cv2.BORDER_REPLICATE)
     spec = scipy.fft.rfft2(padded, s=(fh, fw))
-    resp = scipy.fft.irfft2(spec[None] * spectra, s=(fh, fw))
-    resp = np.abs(resp[:, :h, :w])
+    # The inverse transform one axis at a time (what irfft2 does), keeping
+    # only the first h rows between the two: the last pass then transforms
+    # h rows instead of fh.
+    part = scipy.fft.ifft(spec[None] * spectra, axis=1, overwrite_x=True)[:, :h]
+    resp = scipy.fft.irfft(part, n=fw, axis=2)[:, :, :w]
+    np.abs(resp, out=resp)
     np.add(resp[0::2], resp[1::2], out=out)
 
 
@@ -631,13 +635,20 @@ def _imresize_matrix(n_in: int, n_out: int, *, antialias: bool = True) -> np.nda
     return mat
 
 
-def _mat2gray(a: np.ndarray) -> np.ndarray:
-    """Min-max rescale to [0, 1]; a constant array becomes all zeros."""
+def _mat2gray(a: np.ndarray, *, in_place: bool = False) -> np.ndarray:
+    """Min-max rescale to [0, 1]; a constant array becomes all zeros.
+
+    ``in_place`` rescales ``a`` itself (a temporary the caller drops).
+    """
     lo = float(a.min())
     hi = float(a.max())
     if not hi > lo:
         return np.zeros_like(a)
-    out = a - a.dtype.type(lo)
+    if in_place:
+        out = a
+        out -= a.dtype.type(lo)
+    else:
+        out = a - a.dtype.type(lo)
     out /= out.dtype.type(hi - lo)
     # Round-off can land a hair outside [0, 1] in float32.
     return np.clip(out, 0.0, 1.0, out=out)
@@ -736,7 +747,12 @@ def _decimate(img: np.ndarray, scale: float = 1.0) -> np.ndarray:
     full = cv2.sepFilter2D(
         img, cv2.CV_32F, k, _LP6, anchor=(2, 2), borderType=cv2.BORDER_CONSTANT
     )
-    t = full[0 : 2 * hh : 2, 0 : 2 * wh : 2].copy()
+    # Every other row and column: nearest-neighbour resizing by exactly 1/2
+    # picks pixel (2j, 2i), the same samples as full[::2, ::2].copy() but
+    # a few times faster than numpy's strided copy of a 3-channel image.
+    t = cv2.resize(full[: 2 * hh, : 2 * wh], (wh, hh), interpolation=cv2.INTER_NEAREST)
+    if t.ndim < full.ndim:  # cv2 drops a trailing channel axis of size 1
+        t = t.reshape(hh, wh, *full.shape[2:])
     first = np.float32(32.0 / 26.0)
     t[0] *= first
     t[-1] *= np.float32(32.0 / (26.0 if h % 2 == 0 else 31.0))
@@ -1427,7 +1443,7 @@ class GBVS:
         ry = self._get_resize(size_hw[0], in_h)
         rx_t = self._get_resize_t(size_hw[1], in_w)
         big = _matmul_rows(_matmul_rows(ry, small), rx_t)
-        return small, _mat2gray(big)
+        return small, _mat2gray(big, in_place=True)
 
     # -- public ------------------------------------------------------------
     def compute(self, frame: np.ndarray) -> GBVSMaps:
