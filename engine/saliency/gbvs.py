@@ -496,10 +496,10 @@ def _gabor_spectra(h: int, w: int) -> np.ndarray:
     pad = 2 * _GABOR_HALF
     fh = scipy.fft.next_fast_len(h + pad, real=True)
     fw = scipy.fft.next_fast_len(w + pad, real=True)
-    ksz = _GABOR_KERNELS.shape[1]
-    z = np.zeros((len(_GABOR_KERNELS), fh, fw), dtype=np.float32)
-    z[:, :ksz, :ksz] = _GABOR_KERNELS
-    return np.conj(scipy.fft.rfft2(z))
+    # rfft2 of the kernels zero-padded to (fh, fw), one axis at a time: the
+    # first pass transforms only the kernels' own 27 rows (the rest are zero).
+    rows = scipy.fft.rfft(_GABOR_KERNELS.astype(np.float32), n=fw, axis=2)
+    return np.conj(scipy.fft.fft(rows, n=fh, axis=1, overwrite_x=True))
 
 
 def _orientation_maps(inten: np.ndarray, spectra: np.ndarray, out: np.ndarray) -> None:
@@ -630,9 +630,10 @@ def _imresize_matrix(n_in: int, n_out: int, *, antialias: bool = True) -> np.nda
     wts /= wts.sum(axis=1, keepdims=True)
     mirror = np.concatenate([np.arange(n_in), np.arange(n_in)[::-1]])
     idx0 = mirror[np.mod(idx.astype(np.int64) - 1, 2 * n_in)]
-    mat = np.zeros((n_out, n_in), dtype=np.float64)
-    np.add.at(mat, (np.repeat(np.arange(n_out), taps), idx0.ravel()), wts.ravel())
-    return mat
+    # the taps that mirror onto one input add up (np.add.at's sums, in the same
+    # order, from bincount: several times faster)
+    flat = (np.repeat(np.arange(n_out), taps) * n_in + idx0.ravel()).astype(np.intp)
+    return np.bincount(flat, weights=wts.ravel(), minlength=n_out * n_in).reshape(n_out, n_in)
 
 
 def _mat2gray(a: np.ndarray, *, in_place: bool = False) -> np.ndarray:

@@ -359,7 +359,8 @@ class OnnxSaliency:
             sal = 0.5 * (np.tanh(0.5 * sal) + 1.0)
         if sal.shape != (H, W):
             sal = cv2.resize(sal, (W, H), interpolation=cv2.INTER_LINEAR)
-        return _rescale(sal)
+        # sal is this call's own array (the session's output or a resized copy of it)
+        return _rescale(sal, in_place=True)
 
     def _prepare(self, frame: np.ndarray) -> np.ndarray:
         """Frame -> the model's input tensor (resize, channel order, normalise, layout)."""
@@ -498,13 +499,19 @@ def _as_map(raw: np.ndarray, name: str, path: str) -> np.ndarray:
     return np.ascontiguousarray(m, dtype=np.float32)
 
 
-def _rescale(sal: np.ndarray) -> np.ndarray:
-    """Min-max to [0, 1] of a finite map; a constant map becomes zeros."""
+def _rescale(sal: np.ndarray, *, in_place: bool = False) -> np.ndarray:
+    """Min-max to [0, 1] of a finite map; a constant map becomes zeros.
+
+    ``in_place`` rescales ``sal`` itself (float32, a map of the caller's own)."""
     lo, hi = float(sal.min()), float(sal.max())
     # a span at float32 round-off of the values is no contrast; stretching it would draw noise
     if hi - lo <= 1e-6 * max(1.0, abs(lo), abs(hi)):
         return np.zeros(sal.shape, np.float32)
-    out = sal - np.float32(lo)
+    if in_place and sal.dtype == np.float32 and sal.flags.writeable:
+        out = sal
+        out -= np.float32(lo)
+    else:
+        out = sal - np.float32(lo)
     out /= np.float32(hi - lo)  # a division, so the maximum comes out exactly 1
     np.clip(out, 0.0, 1.0, out=out)
     return out
