@@ -827,7 +827,7 @@ def _band_degrees(
     factors: tuple[np.ndarray, np.ndarray],
     *,
     bands: int = _BANDS,
-    chunk: int = 2,
+    chunk: int = 4,
 ) -> np.ndarray:
     """Weighted degrees of the activation graphs through ``bands`` ramps.
 
@@ -842,7 +842,12 @@ def _band_degrees(
 
     where ``F v`` is the falloff applied separably (:func:`_falloff_factors`):
     K + 1 blurs of an (h, w) image per map, O(K N (h + w)) work instead of
-    O(N^2). ``d(x, y)`` is ``|x - y|`` exactly for values in different
+    O(N^2). The sum is taken through the cumulative ramps
+    ``u_j = sum_{k<j} v_k = min(K x, j)``: at a node c with ``K a_c = f + t``
+    (f whole, 0 <= t < 1), ``v_k(a_c)`` is 1 below f, t at f and 0 above, so
+    ``sum_k (F v_k)(c) v_k(a_c) = (1 - t) (F u_f)(c) + t (F u_{f+1})(c)``:
+    the blurs of the u_j, read at two of them per node, instead of a product
+    and a sum over all K. ``d(x, y)`` is ``|x - y|`` exactly for values in different
     bands; within one band it is ``|x - y| + (2 / K) (min(s, t) - s t)``
     (s, t the positions in the band), larger by at most ``1 / (2 K)``, and
     still symmetric, so the chain keeps its closed-form equilibrium.
@@ -900,25 +905,35 @@ def _band_degrees(
     # F a + a F1 with F = Kron - I: the two -a terms.
     deg = blur_a + a * one_blur
     deg -= dt(2.0) * a
-    knots = np.arange(bands, dtype=maps.dtype)[None, None, :, None]
+    # u_j = min(K a, j) for j = 1 .. K (u_0 = 0: a >= 0)
+    knots = np.arange(1, bands + 1, dtype=maps.dtype)[None, None, :, None]
+    whole = np.floor(ak)
+    frac = ak - whole
+    # each node's f (kept under K: at K a = K, (1 - t) u_{K-1} + t u_K with
+    # t = 1 is the same u_K) and its t
+    f = np.minimum(whole, dt(bands - 1)).astype(np.intp)
+    t = ak - f.astype(maps.dtype)
     size = h * min(chunk, m_all) * bands * w
-    bufs = np.empty((3, size), dtype=maps.dtype)
+    bufs = np.empty((2, size), dtype=maps.dtype)
     cross = np.empty_like(a)
     for m0 in range(0, m_all, chunk):
         m1 = min(m_all, m0 + chunk)
         shape = (h, m1 - m0, bands, w)
         # contiguous, so that the reshapes below are views
-        v, y, z = (b[: math.prod(shape)].reshape(shape) for b in bufs)
-        np.subtract(ak[:, m0:m1, None, :], knots, out=v)
-        np.clip(v, 0.0, 1.0, out=v)
-        _matmul_into(v.reshape(-1, w), gx, y.reshape(-1, w))
-        _matmul_into(gy, y.reshape(h, -1), z.reshape(h, -1))
-        np.multiply(z, v, out=z)
-        np.sum(z, axis=2, out=cross[:, m0:m1])
+        u, y = (b[: math.prod(shape)].reshape(shape) for b in bufs)
+        np.minimum(ak[:, m0:m1, None, :], knots, out=u)
+        _matmul_into(u.reshape(-1, w), gx, y.reshape(-1, w))
+        _matmul_into(gy, y.reshape(h, -1), u.reshape(h, -1))  # u[:, :, j - 1] = Kron u_j
+        # flat positions of (row, map, f, col) in u: at u_{f+1}, and w before it at u_f
+        fc = f[:, m0:m1]
+        at = (np.arange(h * (m1 - m0)).reshape(h, m1 - m0, 1) * bands + fc) * w + np.arange(w)
+        flat = u.reshape(-1)
+        upper = flat.take(at)
+        lower = flat.take(np.maximum(at - w, 0))
+        lower *= fc > 0  # u_0 = 0
+        cross[:, m0:m1] = lower + t[:, m0:m1] * (upper - lower)
     # sum_k v_k^2 = floor(K a) + frac^2 (the full ramps, then the partial
     # one): the diagonal of the Kronecker product, which the falloff lacks.
-    whole = np.floor(ak)
-    frac = ak - whole
     cross -= whole
     cross -= frac * frac
     deg -= dt(2.0 / bands) * cross
