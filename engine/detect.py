@@ -77,6 +77,14 @@ class DetectConfig:
         also spans ``line_object_span`` of the frame's long side, it is a line only.
     faces : bool
         Run the face detector.
+    face_side : int
+        Long side of the grey copy the face detector sees.
+    line_side : int
+        Long side of the grey copy the line detector sees (320). A line found on a
+        smaller copy than the frame is placed on the frame's own pixels
+        (:func:`engine.lines.refine_segments`), so its position is the frame's to a
+        fraction of a pixel; 320 costs a quarter of 640's FastLineDetector time (about
+        1.2 against 4.6 ms) with the same closed-loop coach figures (``tools/eval_coach.py``).
     min_line_length : float
         Lines shorter than this fraction of the frame's long side are dropped.
     """
@@ -95,7 +103,7 @@ class DetectConfig:
     faces: bool = True
     face_side: int = 320
     lines: bool = True
-    line_side: int = 640
+    line_side: int = 320
     line_canny: tuple[float, float] = (100.0, 200.0)
     min_line_length: float = 0.15
     max_lines: int = 3

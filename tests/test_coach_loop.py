@@ -200,10 +200,9 @@ def test_following_the_hints_converges_to_a_better_framing(engine_runs):
     assert not failed, "; ".join(failed)
 
 
-@pytest.mark.xfail(strict=True, reason="issue 9, open: on pictures a target chosen from afar is not the "
-                                       "target seen up close (the detector outlines a subject differently at "
-                                       "another zoom, issue 11): 80-88% of 100 scenes, 3 of these 6 fail; with "
-                                       "exact elements it holds (tests/test_coach.py)")
+# These 6 scenes hold since objects are whole subjects (engine/objects.py) and lines are
+# found at 320 px; on 100 scenes (`python tools/eval_coach.py --scenes 100`) 93 of 100
+# checks hear "good" within 5 frames, so issue 9's acceptance (all of them) is still short.
 def test_a_camera_at_the_target_hears_good_within_5_frames(engine_runs):
     _, s = engine_runs
     assert s["target_checks"] == SCENES, "the hint has no state and target"
