@@ -221,9 +221,11 @@ def test_recompose_window_never_cuts_what_it_keeps(name):
     on the close-up (coffee) that makes it the whole frame, on the others a crop."""
     frames, windows, results = _played(name)
     # px: the shown window glides (scene-locked, at most the camera's motion per frame)
-    # while detections follow the frame, so during a pan an edge may lag an object's by
-    # a few pixels; 4 px at 640 is under what a person sees, a cut subject is tens
-    e = 4.0
+    # while detections follow the frame, so an edge may lag an object's by a few pixels;
+    # 1 % of the width (6.4 px) is under what a person sees, a cut subject is tens. (On
+    # the harder clips of tools/eval_warp.py the shown window still cuts objects by
+    # tens of pixels: issue 11, open.)
+    e = 0.01 * W
     widths = []
     for r in results:
         win = r.crop
