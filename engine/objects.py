@@ -369,13 +369,18 @@ def find_objects(frame: np.ndarray, saliency: np.ndarray, *, config=None) -> lis
     # rule 6: an object lying within a larger one's outline (its convex hull) is part of it
     boxes = [_box(m) for m, _ in out]
     areas = [int(np.count_nonzero(m)) for m, _ in out]
-    hulls = []
-    for m, _ in out:
-        hull = np.zeros((h, w), np.uint8)
-        cv2.fillConvexPoly(hull, cv2.convexHull(cv2.findNonZero(m.astype(np.uint8))), 1)
-        hulls.append(hull > 0)
-    keep = [(m, s) for i, (m, s) in enumerate(out)
-            if not any(j != i and areas[j] > areas[i] and _overlap(m, boxes[i], hulls[j], boxes[j]) >= _WITHIN * areas[i]
-                       for j in range(len(out)))]
+    hulls = {}  # made when first needed: a larger object whose box meets the smaller one's
+
+    def within(i: int, j: int) -> bool:
+        bi, bj = boxes[i], boxes[j]
+        if areas[j] <= areas[i] or bi[0] >= bj[2] or bj[0] >= bi[2] or bi[1] >= bj[3] or bj[1] >= bi[3]:
+            return False
+        if j not in hulls:
+            hull = np.zeros((h, w), np.uint8)
+            cv2.fillConvexPoly(hull, cv2.convexHull(cv2.findNonZero(out[j][0].astype(np.uint8))), 1)
+            hulls[j] = hull > 0
+        return _overlap(out[i][0], bi, hulls[j], bj) >= _WITHIN * areas[i]
+
+    keep = [(m, s) for i, (m, s) in enumerate(out) if not any(j != i and within(i, j) for j in range(len(out)))]
     keep.sort(key=lambda t: -t[1] * t[0].sum())
     return keep
