@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
+import threading
 from contextlib import nullcontext
 from pathlib import Path
 
@@ -12,6 +14,7 @@ import pytest
 
 from engine.saliency import GBVS, GBVSMaps, compute_gbvs
 from engine.saliency import gbvs as gb
+from engine.saliency.pool import BlockJob, shared_pool, usable_cores
 
 REF_DIR = Path(__file__).parent / "data" / "gbvs_reference"
 MANIFEST = json.loads((REF_DIR / "manifest.json").read_text())
@@ -105,7 +108,7 @@ def test_float32_threaded_path_matches_float64():
     f64 = gb._falloff_matrix(h, w)
     maps = gb._rescale_maps(rng.rand(24, h * w))
     ref = gb._equilibrium(maps, f64)
-    pool = gb._shared_pool(2)
+    pool = shared_pool(2)
     got = gb._equilibrium(
         maps.astype(np.float32), f64.astype(np.float32), executor=pool, n_workers=2
     )
@@ -149,10 +152,58 @@ def test_weighted_degrees_do_not_wait_for_unscheduled_workers():
         maps, falloff, block=7, executor=_DroppingExecutor(), n_workers=3
     )
     shared = gb._weighted_degrees(
-        maps, falloff, block=7, executor=gb._shared_pool(2), n_workers=2
+        maps, falloff, block=7, executor=shared_pool(2), n_workers=2
     )
     np.testing.assert_array_equal(dropped, alone)
     np.testing.assert_array_equal(shared, alone)
+
+
+def test_block_job_runs_every_block_once_on_its_own():
+    counts = [0] * 23
+    lock = threading.Lock()
+    workers = []
+
+    def make_worker():
+        workers.append(threading.get_ident())
+
+        def run(i):
+            with lock:
+                counts[i] += 1
+
+        return run
+
+    BlockJob(23, make_worker).run(shared_pool(3), n_workers=3)
+    assert counts == [1] * 23
+    assert 1 <= len(workers) <= 3  # who ran what is up to the scheduler
+    workers.clear()
+    BlockJob(23, make_worker).run(_DroppingExecutor(), n_workers=3)
+    assert counts == [2] * 23
+    assert workers == [threading.get_ident()]  # the caller did every block
+    BlockJob(0, make_worker).run(shared_pool(2), n_workers=2)  # nothing to do
+    assert counts == [2] * 23
+
+
+def test_block_job_hands_a_worker_error_to_the_caller():
+    def make_worker():
+        def run(i):
+            if i == 2:
+                raise ArithmeticError(f"block {i}")
+
+        return run
+
+    with pytest.raises(ArithmeticError, match="block 2"):
+        BlockJob(5, make_worker).run(shared_pool(2), n_workers=2)
+    with pytest.raises(ArithmeticError, match="block 2"):
+        BlockJob(5, make_worker).run(_DroppingExecutor(), n_workers=2)
+
+
+def test_shared_pool_grows_and_is_shared():
+    assert usable_cores() >= 1
+    small = shared_pool(2)
+    assert shared_pool(1) is small
+    big = shared_pool(4)
+    assert shared_pool(3) is big and shared_pool(4) is big
+    assert big.submit(sum, [1, 2, 3]).result() == 6
 
 
 def test_constant_map_falls_back_to_uniform():
@@ -277,9 +328,30 @@ def test_dkl_matches_rgb2dkl_formula():
 
 
 def test_dkl_table_is_monotone_and_complete():
-    assert gb._DKL_LUT.shape == (256, 3)
-    assert np.all(np.diff(gb._DKL_LUT, axis=0) > 0)
-    np.testing.assert_array_equal(gb._DKL_LUT[-1], [1.0, 1.0, 1.0])
+    lut = gb._dkl_lut()
+    assert lut.shape == (256, 3)
+    assert np.all(np.diff(lut, axis=0) > 0)
+    np.testing.assert_array_equal(lut[-1], [1.0, 1.0, 1.0])
+
+
+def test_dkl_table_file_loads_the_same_numbers():
+    # sha256 of the table as it stood in gbvs.py's source (float64, little-endian)
+    lut = gb._dkl_lut()
+    assert gb._DKL_LUT_PATH.is_file()
+    assert lut.dtype == np.float64 and not lut.flags.writeable
+    digest = hashlib.sha256(lut.astype("<f8").tobytes()).hexdigest()
+    assert digest == "00be592dce79b1d351a36e4755f0f8b8623170dce777186735ff36d10a9d2e85"
+    assert gb._dkl_lut() is lut  # read once
+    np.testing.assert_array_equal(gb._dkl_lut_flat32(), lut.T.ravel().astype(np.float32))
+
+
+def test_dkl_table_missing_or_malformed_fails_clearly(tmp_path):
+    with pytest.raises(FileNotFoundError, match="colour table .* is missing"):
+        gb._load_dkl_lut(tmp_path / "dkl_lut.txt")
+    short = tmp_path / "short.txt"
+    short.write_text("# header\n0.1 0.2 0.3\n0.4 0.5 0.6\n")
+    with pytest.raises(ValueError, match=r"256 rows of 3 numbers, got \(2, 3\)"):
+        gb._load_dkl_lut(short)
 
 
 def test_gabor_kernels_are_27px_zero_mean_unit_norm():
