@@ -7,9 +7,11 @@ and refuse an output that cannot be written before any work, with exit code 2.
 
 from __future__ import annotations
 
+import argparse
 import os
 import stat
 import sys
+import time
 from pathlib import Path
 from typing import Iterable
 
@@ -24,6 +26,17 @@ __all__ = [
     "check_output_file",
     "check_output_dir",
     "check_outputs",
+    "timed_crop",
+    "number",
+    "min_scale",
+    "aspect",
+    "top_k",
+    "width_scale",
+    "size_wh",
+    "int_at_least",
+    "add_crop_options",
+    "add_detect_options",
+    "crop_config",
 ]
 
 EXIT_OK, EXIT_INTERNAL, EXIT_BAD_INPUT = 0, 1, 2
@@ -37,8 +50,18 @@ class UsageError(Exception):
 
 
 def err(message: str) -> None:
-    """One line on stderr, prefixed with the program's name."""
-    print(f"{PROG}: {message}", file=sys.stderr, flush=True)
+    """One line on stderr, prefixed with the program's name.
+
+    A closed or missing stderr must not stop a run that is writing files (nor turn
+    into a second error), so a failed write is dropped.
+    """
+    stream = sys.stderr
+    if stream is None:  # pythonw, or a daemon that closed it: print(file=None) would go to stdout
+        return
+    try:
+        print(f"{PROG}: {message}", file=stream, flush=True)
+    except (OSError, ValueError):  # EPIPE/EBADF, or "I/O operation on closed file"
+        pass
 
 
 def _key(path: str | os.PathLike) -> str:
@@ -173,3 +196,129 @@ def check_outputs(inputs: Iterable[str | os.PathLike], outputs: Iterable[tuple[s
                 raise UsageError(f"{what(option, path)}: is also written by {what(other_option, other)}; "
                                  "two outputs cannot share a path")
         seen.append((option, path))
+
+
+def timed_crop(solver, elements):
+    """Crop one frame's elements, in milliseconds; the inputs of a batch are unrelated,
+    so the solver is reset after each (no warm start).
+
+    Returns
+    -------
+    (CropResult, float)
+    """
+    t0 = time.perf_counter()
+    result = solver.update(elements)
+    ms = (time.perf_counter() - t0) * 1e3
+    solver.reset()
+    return result, ms
+
+
+# ----------------------------------------------------------------------------------
+# argument types: argparse turns their ArgumentTypeError into one usage line and exit 2
+# ----------------------------------------------------------------------------------
+def number(text: str) -> float:
+    """A float, or a usage error naming what arrived.
+
+    Examples
+    --------
+    >>> number("0.5")
+    0.5
+    """
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+
+
+def min_scale(text: str) -> float:
+    v = number(text)
+    if not 0.0 < v <= 1.0:
+        raise argparse.ArgumentTypeError(f"must lie in (0, 1], got {text}")
+    return v
+
+
+def aspect(text: str) -> tuple[float, float]:
+    from engine import parse_aspect
+
+    try:
+        return parse_aspect(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+
+
+def top_k(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if not 0 <= v <= 20:
+        raise argparse.ArgumentTypeError(f"must lie in [0, 20], got {text}")
+    return v
+
+
+def width_scale(text: str) -> float:
+    v = number(text)
+    if not 0.2 <= v <= 5.0:
+        raise argparse.ArgumentTypeError(f"must lie in [0.2, 5], got {text}")
+    return v
+
+
+def size_wh(text: str) -> tuple[int, int]:
+    """``WxH`` in pixels.
+
+    Examples
+    --------
+    >>> size_wh("800x600")
+    (800, 600)
+    """
+    parts = text.lower().split("x")
+    try:
+        w, h = (int(v) for v in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must look like 800x600, got {text!r}") from None
+    if len(parts) != 2 or w < 1 or h < 1 or w > 20000 or h > 20000:
+        raise argparse.ArgumentTypeError(f"must be two positive integers up to 20000 like 800x600, got {text!r}")
+    return (w, h)
+
+
+def int_at_least(lo: int, what: str):
+    """An argparse type: a whole number >= ``lo``, else a one-line usage error."""
+
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+        if v < lo:
+            raise argparse.ArgumentTypeError(f"expected {what}, got {v}")
+        return v
+
+    parse.__name__ = what  # argparse names the type in some messages
+    return parse
+
+
+# ----------------------------------------------------------------------------------
+# option groups shared by several commands
+# ----------------------------------------------------------------------------------
+def add_crop_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--min-scale", type=min_scale, default=None, metavar="S",
+                   help="smallest window width as a fraction of the widest window that fits "
+                        "(overrides the file's min_scale; default 0.5)")
+    p.add_argument("--aspect", type=aspect, default=None, metavar="A:B",
+                   help="target aspect ratio of the window, e.g. 1:1, 4:5, 16:9 (default: the frame's)")
+    p.add_argument("--top-k", type=top_k, default=2, metavar="K",
+                   help="number of alternative framings to report (default 2)")
+
+
+def add_detect_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--saliency", default="gbvs", metavar="gbvs|spectral|finegrained|onnx[:PATH]",
+                   help="saliency backend (default gbvs; onnx alone is the model shipped with recompose)")
+    p.add_argument("--faces", action=argparse.BooleanOptionalAction, default=True,
+                   help="detect faces and count them as salient objects (default on)")
+
+
+def crop_config(args):
+    """The CropConfig of the options :func:`add_crop_options` adds."""
+    from engine import CropConfig
+
+    return CropConfig(min_scale=args.min_scale, aspect_wh=args.aspect, top_k=args.top_k)

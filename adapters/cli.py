@@ -26,107 +26,22 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-import time
 from pathlib import Path
 
 from functools import partial
 
-from engine import CropConfig, CropResult, CropSolver, Elements, parse_aspect
+from engine import CropSolver
 
-from ._common import (EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK, PROG, UsageError, check_output_dir,
-                      check_output_file, check_outputs, same_path)
-from ._common import err as _err
+from ._common import (EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK, PROG, UsageError, add_crop_options,
+                      add_detect_options, check_output_dir, check_output_file, check_outputs, crop_config, err,
+                      same_path, size_wh, timed_crop, width_scale)
+from .demo import run_demo
 from .files import IMAGE_WRITE_SUFFIXES, InputError, Inputs, json_line, read_elements, read_image, write_image
-
-SCHEMA = 1
-_PROG = PROG
+from .records import SCHEMA, crop_record
+from .stream_cli import add_parsers as add_stream_parsers
 
 #: Pictures are read with a note on stderr when only part of the file is used.
-_read_picture = partial(read_image, note=lambda m: _err(f"note: {m}"))
-
-
-# ----------------------------------------------------------------------------------
-# argument types: argparse turns their ValueError into "invalid ... value" and exit 2
-# ----------------------------------------------------------------------------------
-def _number(text: str) -> float:
-    try:
-        return float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-
-
-def _min_scale(text: str) -> float:
-    v = _number(text)
-    if not 0.0 < v <= 1.0:
-        raise argparse.ArgumentTypeError(f"must lie in (0, 1], got {text}")
-    return v
-
-
-def _aspect(text: str) -> tuple[float, float]:
-    try:
-        return parse_aspect(text)
-    except ValueError as e:
-        raise argparse.ArgumentTypeError(str(e)) from None
-
-
-def _top_k(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if not 0 <= v <= 20:
-        raise argparse.ArgumentTypeError(f"must lie in [0, 20], got {text}")
-    return v
-
-
-def _crop_config(args) -> CropConfig:
-    return CropConfig(min_scale=args.min_scale, aspect_wh=args.aspect, top_k=args.top_k)
-
-
-def _add_crop_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--min-scale", type=_min_scale, default=None, metavar="S",
-                   help="smallest window width as a fraction of the widest window that fits "
-                        "(overrides the file's min_scale; default 0.5)")
-    p.add_argument("--aspect", type=_aspect, default=None, metavar="A:B",
-                   help="target aspect ratio of the window, e.g. 1:1, 4:5, 16:9 (default: the frame's)")
-    p.add_argument("--top-k", type=_top_k, default=2, metavar="K",
-                   help="number of alternative framings to report (default 2)")
-
-
-def _add_detect_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--saliency", default="gbvs", metavar="gbvs|spectral|finegrained|onnx[:PATH]",
-                   help="saliency backend (default gbvs; onnx alone is the model shipped with recompose)")
-    p.add_argument("--faces", action=argparse.BooleanOptionalAction, default=True,
-                   help="detect faces and count them as salient objects (default on)")
-
-
-def crop_record(source: str, elements: Elements, result: CropResult, crop_ms: float) -> dict:
-    """The crop JSON object of one input (the ``recompose crop`` contract)."""
-    rec = {
-        "schema": SCHEMA,
-        "source": source,
-        "input": {"width": elements.width, "height": elements.height},
-        "crop": result.to_dict(),
-        "alternatives": [a.to_dict() for a in result.alternatives],
-        "timings_ms": {"crop": crop_ms},
-        "ok": result.ok,
-        "reason": result.reason,
-        "region": None if result.region is None else {"index": list(result.region), **result.assignment},
-        "terms": result.terms,
-        # which objects (indices into the elements' objects) the window holds whole, and
-        # which it leaves wholly out; null for a fallback window
-        "objects": None if result.kept is None else {"kept": list(result.kept), "left_out": list(result.left_out)},
-    }
-    return rec
-
-
-def timed_crop(solver: CropSolver, elements: Elements) -> tuple[CropResult, float]:
-    """Crop one frame's elements; the inputs of a batch are unrelated, so no warm start."""
-    t0 = time.perf_counter()
-    result = solver.update(elements)
-    ms = (time.perf_counter() - t0) * 1e3
-    solver.reset()
-    return result, ms
+_read_picture = partial(read_image, note=lambda m: err(f"note: {m}"))
 
 
 # ----------------------------------------------------------------------------------
@@ -140,7 +55,7 @@ def _detector(args):
     try:
         backend = make_saliency(args.saliency)
     except (ValueError, OSError) as e:
-        _err(f"--saliency {args.saliency}: {e}")
+        err(f"--saliency {args.saliency}: {e}")
         return None
     return ElementDetector(backend, DetectConfig(faces=args.faces))
 
@@ -212,7 +127,7 @@ def cmd_elements(args) -> int:
     detector = _detector(args)
     if detector is None:
         return EXIT_BAD_INPUT
-    inputs = Inputs(args.images, _read_picture, _err)
+    inputs = Inputs(args.images, _read_picture, err)
     for path, det in _detections(detector, args, inputs):
         _print(json_line(elements_record(str(path), det)))
     return inputs.status
@@ -220,14 +135,14 @@ def cmd_elements(args) -> int:
 
 def cmd_crop(args) -> int:
     if bool(args.elements) == bool(args.image):
-        _err("crop: give either --elements FILE.json [...] or --image IMAGE [...]")
+        err("crop: give either --elements FILE.json [...] or --image IMAGE [...]")
         return EXIT_BAD_INPUT
-    solver = CropSolver(_crop_config(args))
+    solver = CropSolver(crop_config(args))
     if args.image:
         detector = _detector(args)
         if detector is None:
             return EXIT_BAD_INPUT
-        inputs = Inputs(args.image, _read_picture, _err)
+        inputs = Inputs(args.image, _read_picture, err)
         for path, det in _detections(detector, args, inputs):
             result, ms = timed_crop(solver, det.elements)
             rec = crop_record(str(path), det.elements, result, ms)
@@ -237,7 +152,7 @@ def cmd_crop(args) -> int:
                 rec["reason"] = det.reason
             _print(json_line(rec))
         return inputs.status
-    inputs = Inputs(args.elements, read_elements, _err)
+    inputs = Inputs(args.elements, read_elements, err)
     for path, elements in inputs:
         result, ms = timed_crop(solver, elements)
         _print(json_line(crop_record(str(path), elements, result, ms)))
@@ -252,34 +167,14 @@ def _default_frames_dir() -> Path:
 
 
 def cmd_demo(args) -> int:
-    from .demo import run_demo
-
     frames = Path(args.frames) if args.frames else _default_frames_dir()
     if not frames.is_dir():
-        _err(f"demo: {frames}: no such folder of sample frames")
+        err(f"demo: {frames}: no such folder of sample frames")
         return EXIT_BAD_INPUT
     check_output_dir(args.out, "--out")
     if same_path(args.out, frames):
         raise UsageError(f"--out {args.out}: is the folder of sample frames; the pictures go elsewhere")
-    return run_demo(frames, Path(args.out), config=_crop_config(args), log=print, err=_err)
-
-
-def _size(text: str) -> tuple[int, int]:
-    parts = text.lower().split("x")
-    try:
-        w, h = (int(v) for v in parts)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must look like 800x600, got {text!r}") from None
-    if len(parts) != 2 or w < 1 or h < 1 or w > 20000 or h > 20000:
-        raise argparse.ArgumentTypeError(f"must be two positive integers up to 20000 like 800x600, got {text!r}")
-    return (w, h)
-
-
-def _width_scale(text: str) -> float:
-    v = _number(text)
-    if not 0.2 <= v <= 5.0:
-        raise argparse.ArgumentTypeError(f"must lie in [0.2, 5], got {text}")
-    return v
+    return run_demo(frames, Path(args.out), config=crop_config(args), log=print, err=err)
 
 
 def _warp_record(rec) -> dict | None:
@@ -372,22 +267,22 @@ def cmd_image(args) -> int:
         try:
             given = read_elements(args.elements)
         except InputError as e:
-            _err(str(e))
+            err(str(e))
             return EXIT_BAD_INPUT
     detector = None if given else _detector(args)
     if detector is None and not given:
         return EXIT_BAD_INPUT
-    rec = Recomposer(detector=detector, crop_config=_crop_config(args))
+    rec = Recomposer(detector=detector, crop_config=crop_config(args))
     json_out = None
     if args.json != "-":
         try:
             Path(args.json).parent.mkdir(parents=True, exist_ok=True)
             json_out = open(args.json, "w", encoding="utf-8")
         except OSError as e:
-            _err(f"--json {args.json}: cannot write ({e.strerror or e})")
+            err(f"--json {args.json}: cannot write ({e.strerror or e})")
             return EXIT_BAD_INPUT
     target_of = dict(zip(args.inputs, (t for _, t in _image_outputs(args))))  # -o goes with one input
-    inputs = Inputs(args.inputs, _read_picture, _err)
+    inputs = Inputs(args.inputs, _read_picture, err)
     try:
         for path, frame in inputs:
             try:
@@ -438,7 +333,7 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
-        prog=_PROG,
+        prog=PROG,
         description="Aesthetic photo composition by optimal crop-and-warp: crop proposals, "
                     "composition hints and recomposition.")
     parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
@@ -451,8 +346,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="elements files: {width, height, min_scale?, objects: [...], lines: [...]}")
     p.add_argument("--image", nargs="+", metavar="IMAGE", default=None,
                    help="pictures: detect their elements first, then crop")
-    _add_crop_options(p)
-    _add_detect_options(p)
+    add_crop_options(p)
+    add_detect_options(p)
     p.set_defaults(func=cmd_crop)
 
     p = sub.add_parser("elements", help="visual elements (objects, faces, lines) of pictures",
@@ -460,7 +355,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "§4.2). Prints one JSON object per picture, one per line, in the schema "
                                    "`recompose crop --elements` reads.")
     p.add_argument("images", nargs="+", metavar="IMAGE")
-    _add_detect_options(p)
+    add_detect_options(p)
     p.add_argument("--save-saliency", metavar="DIR", default=None,
                    help="write each saliency map to DIR/<image stem>.png (8-bit grey, input size)")
     p.set_defaults(func=cmd_elements)
@@ -476,21 +371,19 @@ def build_parser() -> argparse.ArgumentParser:
                        help="folder for <name>_recomposed.png (default out/)")
     p.add_argument("--json", metavar="PATH|-", default="-", help="where the JSON lines go (default - : stdout)")
     size = p.add_mutually_exclusive_group()
-    size.add_argument("--width-scale", type=_width_scale, default=None, metavar="S",
+    size.add_argument("--width-scale", type=width_scale, default=None, metavar="S",
                       help="retarget: output width = S x the width (0.2 to 5; the paper shows 0.8 to 1.2)")
-    size.add_argument("--size", type=_size, default=None, metavar="WxH", help="output size in pixels")
+    size.add_argument("--size", type=size_wh, default=None, metavar="WxH", help="output size in pixels")
     p.add_argument("--no-warp", action="store_true", help="crop only: the crop resampled to the output size")
     p.add_argument("--elements", metavar="FILE", default=None,
                    help="use these elements (an elements JSON file) instead of detecting them")
     p.add_argument("--mesh-out", metavar="PATH", default=None,
                    help="write the two meshes as JSON (a folder when there are several inputs)")
-    _add_crop_options(p)
-    _add_detect_options(p)
+    add_crop_options(p)
+    add_detect_options(p)
     p.set_defaults(func=cmd_image)
 
-    from .stream_cli import add_parsers
-
-    add_parsers(sub, _add_detect_options, _width_scale)
+    add_stream_parsers(sub, add_detect_options, width_scale)
 
     p = sub.add_parser("demo", help="run the main job on sample_frames/ and write pictures to out/",
                        description="Crop every elements file in the sample folder and draw the frame, "
@@ -498,7 +391,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "alternatives.")
     p.add_argument("--frames", default=None, metavar="DIR", help="folder of samples (default: sample_frames/)")
     p.add_argument("--out", default="out", metavar="DIR", help="where the pictures go (default: out/)")
-    _add_crop_options(p)
+    add_crop_options(p)
     p.set_defaults(func=cmd_demo)
     return parser
 
@@ -521,13 +414,13 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return args.func(args)
     except UsageError as e:
-        _err(str(e))
+        err(str(e))
         return EXIT_BAD_INPUT
     except _OutputFailed as e:
-        _err(f"{e}; stopped")
+        err(f"{e}; stopped")
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
-        _err("interrupted")
+        err("interrupted")
         return EXIT_INTERRUPTED
     except BrokenPipeError:
         # the reader went away (e.g. `| head`): stop quietly
@@ -539,7 +432,7 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as e:  # a bug of ours, not the user's: one line, traceback on request
         if os.environ.get("RECOMPOSE_DEBUG"):
             raise
-        _err(f"internal error: {e.__class__.__name__}: {e} (set RECOMPOSE_DEBUG=1 for the traceback)")
+        err(f"internal error: {e.__class__.__name__}: {e} (set RECOMPOSE_DEBUG=1 for the traceback)")
         return EXIT_INTERNAL
 
 

@@ -11,10 +11,11 @@ import numpy as np
 from engine import CropConfig, CropSolver
 from engine.pipeline import pixel_cover
 
-from .cli import EXIT_BAD_INPUT, EXIT_OK, crop_record, timed_crop
+from ._common import EXIT_BAD_INPUT, EXIT_OK, timed_crop
 from .draw import blank_canvas, draw_crop_overlay, draw_mesh
 from .files import (IMAGE_SUFFIXES, InputError, Inputs, elements_files, json_line, read_elements, read_image,
                     write_image)
+from .records import crop_record
 
 
 def _picture_for(elements_path: Path, width: int, height: int) -> tuple[np.ndarray, str]:
