@@ -9,25 +9,19 @@ from __future__ import annotations
 
 import math
 from contextlib import nullcontext
-from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
 
+from conftest import GivenElements
+from conftest import sample_photo as _photo
 from engine import CropConfig, CropSolver, CropWindow, Elements, FeatureLine, SalientObject
 from engine.synthetic import camera_clip
 from engine.stream import CameraHint, SmoothingConfig, StreamConfig, StreamEngine, camera_hint
 
-SAMPLES = Path(__file__).resolve().parents[1] / "sample_frames"
 FRAME_WH = (640, 480)
 FPS = 30
-
-
-def _photo(name: str) -> np.ndarray:
-    img = cv2.imread(str(SAMPLES / f"{name}.png"))
-    assert img is not None, name
-    return img
 
 
 CLIPS = {
@@ -135,17 +129,56 @@ def test_shown_region_changes_at_most_once_a_second_on_a_steady_scene(name):
     assert changes <= len(frames) / FPS, f"{name}: {changes} region changes in {len(frames) / FPS:.0f} s"
 
 
+def _rivals(n: int, seed: int = 5) -> list:
+    """Two equal subjects at the frame's far left and right whose saliencies jitter
+    (σ = 0.8 ± 0.03, independently per frame): with windows at most half the frame wide
+    (``max_scale=0.5``) no window holds both, so the optimum is one of two rival
+    framings, and which one wins flips at random from frame to frame."""
+    W, H = FRAME_WH
+    rng = np.random.RandomState(seed)
+    return [Elements(W, H, objects=(SalientObject.from_bbox((60, 180, 160, 300), a),
+                                    SalientObject.from_bbox((480, 180, 580, 300), b)))
+            for a, b in 0.8 + 0.03 * rng.randn(n, 2)]
+
+
+def _rival_run(sets, hysteresis: float) -> list:
+    # a still picture (no camera motion), the elements given frame by frame
+    frame = cv2.GaussianBlur(np.random.RandomState(1).randint(0, 256, (480, 640, 3)).astype(np.uint8), (0, 0), 2)
+    cfg = StreamConfig(hysteresis=hysteresis, detect_reuse=0.0, crop=CropConfig(top_k=2, max_scale=0.5))
+    engine = StreamEngine(cfg, detector=GivenElements(sets))
+    return [engine.update(frame) for _ in sets]
+
+
 def test_a_framing_switch_needs_the_hysteresis_margin():
     """Two framings nearly equal in energy: with no margin the shown region follows
-    every flip of the optimum, with the margin it holds."""
-    frames, windows = camera_clip(_photo("astronaut"), (80, 80, 360), (80, 80, 360), n=60)
-    flips = []
-    for h in (0.0, 0.5):
-        engine = StreamEngine(StreamConfig(hysteresis=h, detect_every=1, saliency_every=1))
-        regions = [engine.update(f).region for f in frames]
-        flips.append(int(np.sum(np.diff(regions) != 0)))
-    assert flips[1] <= flips[0]
-    assert flips[1] <= 2
+    every flip of the optimum, with the margin it holds; a rival that wins by more than
+    the margin still takes over."""
+    W = FRAME_WH[0]
+    sets = _rivals(40)
+    loose = _rival_run(sets, 0.0)
+    # the scene does flip: the raw optimum changes side often (independent of Framing)
+    side = [r.raw.window.center[0] > W / 2 for r in loose]
+    side_flips = int(np.sum(np.diff(side) != 0))
+    assert side_flips >= 10
+    assert all(len(r.raw.alternatives) >= 1 for r in loose)
+    # no margin: one new region per flip of the optimum
+    assert int(np.sum(np.diff([r.region for r in loose]) != 0)) == side_flips
+    # a margin larger than the rivals' energy gap (a few %): the first framing holds
+    gaps = [abs(r.raw.alternatives[0].energy - r.raw.energy) / r.raw.energy for r in loose]
+    assert max(gaps) < 0.15
+    for h in (0.15, 0.5):
+        held = _rival_run(sets, h)
+        assert len({r.region for r in held}) == 1, h
+        first_left = held[0].raw.window.center[0] < W / 2
+        assert all((r.crop.center[0] < W / 2) == first_left for r in held), h
+    # the rival wins by far (its subject 9x as salient): it replaces the shown framing
+    loser = 0 if first_left else 1  # the shown subject fades
+    boxes = [(60, 180, 160, 300), (480, 180, 580, 300)]
+    far = Elements(W, FRAME_WH[1], objects=tuple(SalientObject.from_bbox(b, 0.1 if i == loser else 0.9)
+                                                  for i, b in enumerate(boxes)))
+    switched = _rival_run(sets[:10] + [far] * 10, 0.5)
+    regions = [r.region for r in switched]
+    assert len(set(regions[:10])) == 1 and len(set(regions[10:])) == 1 and regions[10] != regions[9]
 
 
 # ----------------------------------------------------------------------------------
@@ -204,15 +237,34 @@ def test_hint_points_at_a_target_left_of_centre():
     assert h.pan_deg[0] < 0
     assert h.zoom == pytest.approx(W / h.target.w)
     assert "move left" in h.text
-    if h.zoom >= 1.08:
-        assert f"zoom in {h.zoom:.1f}x" in h.text
-    elif h.zoom <= 1 / 1.08:
-        assert f"zoom out {1 / h.zoom:.1f}x" in h.text
+    # the subject (80 x 100 px) is small in the frame: the best window is narrower than
+    # the frame by more than the zoom dead zone, so the hint must ask to zoom in
+    assert h.zoom >= StreamConfig().zoom_deadzone
+    assert f"zoom in {h.zoom:.1f}x" in h.text and "zoom out" not in h.text
     # the subject lies inside the target, and the target scores at least the frame
     o = res.elements.objects[0]
     x0, y0, x1, y1 = h.target.xyxy
     assert x0 <= o.bbox[0] and o.bbox[2] <= x1 and y0 <= o.bbox[1] and o.bbox[3] <= y1
     assert 0 <= h.score < 100
+
+
+def test_hint_steps_back_from_a_subject_the_frame_cuts():
+    """The subject runs off the frame's left edge: only a window wider than the frame
+    holds it whole, so the hint asks to step back by the ratio of the widths."""
+    frame = np.full((480, 640, 3), 50, np.uint8)
+    rng = np.random.RandomState(2376609660)
+    frame = np.clip(frame + rng.normal(0, 3, frame.shape), 0, 255).astype(np.uint8)
+    cv2.rectangle(frame, (0, 150), (90, 330), (40, 40, 230), -1)
+    engine = StreamEngine()
+    for _ in range(5):
+        res = engine.update(frame)
+    h = res.hint
+    assert h.state == "adjust" and h.target is not None
+    assert h.target.w > FRAME_WH[0] and h.target.x < 0  # reaches out past the cut edge
+    assert h.zoom == pytest.approx(FRAME_WH[0] / h.target.w)
+    assert h.zoom <= 1 / StreamConfig().zoom_deadzone
+    assert f"step back / zoom out {1 / h.zoom:.1f}x" in h.text and "zoom in" not in h.text
+    assert "move left" in h.text
 
 
 @pytest.mark.parametrize("angle, words", [(3.0, "level the horizon 3° clockwise"),

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import sys
-from pathlib import Path
 
 import cv2
 import numpy as np
@@ -12,16 +10,15 @@ import pytest
 
 from adapters.cli import main
 from adapters.files import elements_files, read_elements
+from conftest import SAMPLES, load_tool, sample_photo
 from engine import CropSolver, Elements, FeatureLine, SalientObject
 from engine.mesh import MeshConfig, build_mesh, locate, mesh_edges, triangle_areas
 from engine.pipeline import Recomposer
-from engine.synthetic import make_scene, random_elements
+from engine.render import render_warp
+from engine.synthetic import camera_clip, make_scene, random_elements
 from engine.warp import WarpConfig, WarpSolver, elements_in_window
 
-REPO = Path(__file__).resolve().parents[1]
-SAMPLES = REPO / "sample_frames"
-sys.path.insert(0, str(REPO / "tools"))
-from eval_warp import measure  # noqa: E402
+measure = load_tool("eval_warp").measure
 
 
 # ----------------------------------------------------------------------------------
@@ -99,12 +96,62 @@ def test_no_result_ever_folds_over(warps):
         assert (triangle_areas(r.target_vertices, r.triangles) > 0).all()
 
 
+def _boundary_sides(r) -> list:
+    """Per side of I_S (left, right, top, bottom): which vertices of M_S lie on it, read
+    from the source coordinates (not from the mesh's flags)."""
+    Vs = r.source_vertices
+    W_S, H_S = r.source_size_wh
+    return [Vs[:, 0] == 0, Vs[:, 0] == W_S, Vs[:, 1] == 0, Vs[:, 1] == H_S]
+
+
 def test_boundary_vertices_lie_exactly_on_the_output_frame(warps):
+    """The result snaps the boundary onto the output frame (an exact 0 of eval_warp's
+    measure). Checked here too: each side's vertices keep their order along it (the
+    boundary is not folded back on itself), and the corners go to the corners."""
+    checked = 0
     for _, _, size, r, m in warps:
         assert m["boundary_off"] == 0.0
         W_U, H_U = size
-        assert r.target_vertices[:, 0].min() >= 0 and r.target_vertices[:, 0].max() <= W_U
-        assert r.target_vertices[:, 1].min() >= 0 and r.target_vertices[:, 1].max() <= H_U
+        Vu = r.target_vertices
+        assert Vu[:, 0].min() >= 0 and Vu[:, 0].max() <= W_U
+        assert Vu[:, 1].min() >= 0 and Vu[:, 1].max() <= H_U
+        left, right, top, bottom = _boundary_sides(r)
+        for on, along in ((left, 1), (right, 1), (top, 0), (bottom, 0)):
+            order = np.argsort(r.source_vertices[on, along])
+            assert (np.diff(Vu[on, along][order]) > 0).all()
+        for a, b, corner in ((left, top, (0, 0)), (right, top, (W_U, 0)), (right, bottom, (W_U, H_U)),
+                             (left, bottom, (0, H_U))):
+            assert (a & b).sum() == 1 and Vu[a & b][0].tolist() == list(corner)
+        checked += r.fallback is None
+    assert checked >= 10
+
+
+@pytest.mark.parametrize("out_wh", [(576, 480), (640, 480), (768, 480), (320, 240)])
+def test_the_solved_boundary_is_on_the_frame_before_the_snap(out_wh):
+    """The solver keeps boundary vertices on their side of the output frame by itself
+    (a change of variables: they are not unknowns); the result's snap only removes
+    rounding. The solve's own iterate, read from the kept warm state, already has every
+    boundary vertex within 1e-9 px of its side, and the snapped result differs from
+    it by no more than that."""
+    el = Elements(640, 480, objects=(SalientObject.from_bbox((150, 120, 230, 220), 0.9),
+                                     SalientObject.from_polygon([(420, 260), (560, 280), (500, 400)], 0.6)),
+                  lines=(FeatureLine.from_points((0, 330), (640, 322), 0.7),))
+    ws = WarpSolver()
+    r = ws.update(el, out_wh, warm=True)
+    assert r.fallback is None and ws.warm is not None
+    system = ws.warm.system
+    inside, _ = system.toward(ws.warm.x)  # what the result is built from (engine.warp.solve)
+    V = system.vertices(system.z(inside))
+    W_U, H_U = out_wh
+    left, right, top, bottom = _boundary_sides(r)
+    assert left.sum() > 3 and right.sum() > 3 and top.sum() > 3 and bottom.sum() > 3
+    for on, axis, value in ((left, 0, 0.0), (right, 0, W_U), (top, 1, 0.0), (bottom, 1, H_U)):
+        assert np.abs(V[on, axis] - value).max() <= 1e-9
+    assert np.abs(V - r.target_vertices).max() <= 1e-9
+    # and the interior is free: it moved away from the uniform scaling
+    uniform = r.source_vertices * [W_U / 640, H_U / 480]
+    interior = ~(left | right | top | bottom)
+    assert np.abs(V[interior] - uniform[interior]).max() > 1.0
 
 
 def test_feature_lines_stay_straight(warps):
@@ -149,8 +196,24 @@ def test_every_warp_stays_within_the_distortion_limits(warps):
 
 
 def test_retargeting_gives_the_exact_size(warps):
-    for _, _, size, r, _ in warps:
-        assert r.size_wh == size
+    """The output mesh spans exactly the requested size (its extremes are the frame's
+    edges, its triangles tile it) and the rendered picture has that shape."""
+    rendered = 0
+    for _, el_s, size, r, _ in warps:
+        W_U, H_U = size
+        Vu = r.target_vertices
+        assert Vu[:, 0].min() == 0 and Vu[:, 0].max() == W_U and Vu[:, 1].min() == 0 and Vu[:, 1].max() == H_U
+        assert triangle_areas(Vu, r.triangles).sum() == pytest.approx(W_U * H_U, rel=1e-9)
+        left, right, top, bottom = _boundary_sides(r)
+        assert (Vu[left, 0] == 0).all() and (Vu[right, 0] == W_U).all()
+        assert (Vu[top, 1] == 0).all() and (Vu[bottom, 1] == H_U).all()
+        if rendered < 3 and r.fallback is None:
+            src = np.zeros((int(el_s.height), int(el_s.width), 3), np.uint8)
+            out = render_warp(src, r.source_vertices, Vu, r.triangles, size)
+            assert out.shape == (H_U, W_U, 3)
+            rendered += 1
+    assert rendered == 3
+    assert sum(size[0] != el_s.width for _, el_s, size, _, _ in warps) >= 10  # retargeted, not only kept
 
 
 def test_a_shown_warp_brings_the_elements_closer(warps):
@@ -268,7 +331,7 @@ def test_a_frame_with_room_for_one_triangle():
 
 
 def test_whole_frame_crop_recomposes(tmp_path):
-    frame = cv2.imread(str(SAMPLES / "synthetic_road.png"))
+    frame = sample_photo("synthetic_road")
     el = Elements(640, 480, objects=(SalientObject.from_bbox((0, 0, 640, 480)),))
     res = Recomposer().run(frame, elements=el)
     assert (res.crop.window.w, res.crop.window.h) == pytest.approx((640, 480))
@@ -351,16 +414,15 @@ def test_stream_keeps_the_mesh_and_qp_and_agrees_with_a_fresh_solve():
 def test_a_stream_keeps_its_warps_within_the_limits():
     """On a hand-held clip the warp is reused, re-solved warm or solved anew, and every
     frame's mesh is within the distortion limits, never folded."""
-    sys.path.insert(0, str(REPO / "benchmarks"))
-    from bench_stream import _clip
-
     from engine.stream import StreamConfig, StreamEngine
 
+    frames, _ = camera_clip(sample_photo("astronaut"), (20.0, 60.0, 360.0), (150.0, 120.0, 300.0), n=60)
     eng = StreamEngine(StreamConfig(mode="recompose"), saliency="onnx")
     kinds = set()
-    for f in _clip(n=60):
+    for f in frames + frames[::-1]:  # there and back, as benchmarks/bench_stream.py plays it
         r = eng.update(f)
-        w = eng._warp[0]
+        w = r.warp  # the warp rendered into the frame's picture (a blend while one runs)
+        assert w is not None and r.image is not None
         assert w.foldovers == 0 and (triangle_areas(w.target_vertices, w.triangles) > 0).all()
         assert w.distortion.max_anisotropy <= WarpConfig().max_anisotropy + 1e-6
         kinds.add(r.stats["warp"])
