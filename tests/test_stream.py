@@ -160,12 +160,15 @@ def test_a_framing_switch_needs_the_hysteresis_margin():
     side = [r.raw.window.center[0] > W / 2 for r in loose]
     side_flips = int(np.sum(np.diff(side) != 0))
     assert side_flips >= 10
-    assert all(len(r.raw.alternatives) >= 1 for r in loose)
     # no margin: one new region per flip of the optimum
     assert int(np.sum(np.diff([r.region for r in loose]) != 0)) == side_flips
     # a margin larger than the rivals' energy gap (a few %): the first framing holds
-    gaps = [abs(r.raw.alternatives[0].energy - r.raw.energy) / r.raw.energy for r in loose]
-    assert max(gaps) < 0.15
+    gaps = []
+    for r, right in zip(loose, side):
+        rival = [c.energy for c in r.raw.alternatives if (c.window.center[0] > W / 2) != right]
+        assert rival, "the other side's framing is among the alternatives"
+        gaps.append(min(rival) / r.raw.energy - 1)
+    assert 0 <= min(gaps) and max(gaps) < 0.15
     for h in (0.15, 0.5):
         held = _rival_run(sets, h)
         assert len({r.region for r in held}) == 1, h
