@@ -383,7 +383,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_detect_options(p)
     p.set_defaults(func=cmd_image)
 
-    add_stream_parsers(sub, add_detect_options, width_scale)
+    add_stream_parsers(sub)
 
     p = sub.add_parser("demo", help="run the main job on sample_frames/ and write pictures to out/",
                        description="Crop every elements file in the sample folder and draw the frame, "

@@ -31,7 +31,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ._common import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_OK, check_output_file, check_outputs, err
+from ._common import (EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_OK, add_detect_options, check_output_file, check_outputs,
+                      err, int_at_least, width_scale)
 from .draw import draw_hint_overlay
 from .files import InputError, read_image
 from .video import (FOURCC_BY_SUFFIX, NO_AUDIO_MESSAGE, JsonlSink, OutputError, Progress, VideoSink, _temp_beside,
@@ -561,10 +562,10 @@ def cmd_bench(args, err) -> int:
         frames = _bench_frames(args.source, args.frames)
     except InputError as e:
         err(str(e))
-        return 2
+        return EXIT_BAD_INPUT
     engine = _engine(args, err)
     if engine is None:
-        return 2
+        return EXIT_BAD_INPUT
     warmup = min(5, len(frames) // 4)
     times: dict[str, list[float]] = {}
     fallbacks = 0
@@ -613,7 +614,7 @@ def cmd_bench(args, err) -> int:
             err(f"--json {args.json}: cannot write ({getattr(e, 'strerror', None) or e})")
             return EXIT_BAD_INPUT
         print(f"  report -> {args.json}")
-    return 0
+    return EXIT_OK
 
 
 def _write_atomic(path: Path, text: str) -> None:
@@ -633,28 +634,12 @@ def _write_atomic(path: Path, text: str) -> None:
         raise
 
 
-def _int_at_least(lo: int, what: str):
-    """An argparse type: a whole number >= ``lo``, else a one-line usage error."""
-
-    def parse(text: str) -> int:
-        try:
-            v = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
-        if v < lo:
-            raise argparse.ArgumentTypeError(f"expected {what}, got {v}")
-        return v
-
-    parse.__name__ = what  # argparse names the type in some messages
-    return parse
+_frame_count = int_at_least(1, "a number of frames >= 1")
+_frame_limit = int_at_least(0, "a number of frames >= 0 (0: run on)")
+_camera_index = int_at_least(0, "a camera index >= 0")
 
 
-_frame_count = _int_at_least(1, "a number of frames >= 1")
-_frame_limit = _int_at_least(0, "a number of frames >= 0 (0: run on)")
-_camera_index = _int_at_least(0, "a camera index >= 0")
-
-
-def add_parsers(sub, add_detect_options, width_scale_type) -> None:
+def add_parsers(sub) -> None:
     """Register the three commands on the main parser's subparsers."""
     p = sub.add_parser("video", help="recompose a clip, or write its viewfinder overlay",
                        description="Run the streaming engine over a video: write the overlay video (hints mode) "
@@ -668,10 +653,10 @@ def add_parsers(sub, add_detect_options, width_scale_type) -> None:
                    help=f"the output video ({', '.join(VIDEO_SUFFIXES)})")
     p.add_argument("--mode", choices=("hints", "recompose"), default="hints")
     p.add_argument("--jsonl", metavar="PATH", default=None, help="one JSON object per frame (- for stdout)")
-    p.add_argument("--width-scale", type=width_scale_type, default=None, metavar="S",
+    p.add_argument("--width-scale", type=width_scale, default=None, metavar="S",
                    help="recompose mode: output width = S x the width")
     add_detect_options(p)
-    p.set_defaults(func=lambda a: cmd_video(a, _err))
+    p.set_defaults(func=lambda a: cmd_video(a, err))
 
     p = sub.add_parser("live", help="the viewfinder loop on a camera or a video",
                        description="Viewfinder: the newest frame wins (stale frames are dropped and counted); "
@@ -688,7 +673,7 @@ def add_parsers(sub, add_detect_options, width_scale_type) -> None:
     p.add_argument("--frames", type=_frame_limit, default=0, metavar="N",
                    help="stop after N frames (default 0: run on until Ctrl-C, a normal stop)")
     add_detect_options(p)
-    p.set_defaults(func=lambda a: cmd_live(a, _err))
+    p.set_defaults(func=lambda a: cmd_live(a, err))
 
     p = sub.add_parser("bench", help="per-stage latency percentiles and fps on this device",
                        description="Time the streaming engine frame by frame: p50/p95/p99 per stage and the fps, "
@@ -699,12 +684,5 @@ def add_parsers(sub, add_detect_options, width_scale_type) -> None:
     p.add_argument("--frames", type=_frame_count, default=120, metavar="N", help="frames to time (default 120)")
     p.add_argument("--json", metavar="PATH", default=None, help="write the report here")
     add_detect_options(p)
-    p.set_defaults(func=lambda a: cmd_bench(a, _err))
+    p.set_defaults(func=lambda a: cmd_bench(a, err))
 
-
-def _err(message: str) -> None:
-    """One line on stderr; a closed stderr must not stop a run that is writing files."""
-    try:
-        err(message)
-    except (OSError, ValueError, AttributeError):
-        pass
