@@ -13,11 +13,10 @@ import numpy as np
 import pytest
 from reference_energy import reference_energy
 
+from conftest import REPO, SAMPLES
 from adapters.cli import main
 from engine import Elements
 
-REPO = Path(__file__).resolve().parents[1]
-SAMPLES = REPO / "sample_frames"
 
 GOOD = {"width": 640, "height": 480, "min_scale": 0.5,
         "objects": [{"bbox": [300, 200, 360, 260], "saliency": 0.9},

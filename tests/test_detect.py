@@ -3,26 +3,24 @@
 from __future__ import annotations
 
 import math
-import sys
-from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
 
+from conftest import load_tool, sample_photo
 from engine import LineKind
 from engine.detect import DetectConfig, ElementDetector, _merge_collinear, detect_lines
 from engine.saliency.registry import make_saliency
 from engine.synthetic import make_scene
 
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "tools"))
-from eval_elements import box_iou, horizon_error  # noqa: E402
+_ev = load_tool("eval_elements")
+box_iou, horizon_error = _ev.box_iou, _ev.horizon_error
 
 
 @pytest.fixture(scope="module")
-def detector():
-    return ElementDetector(make_saliency("gbvs"))
+def detector(gbvs):
+    return ElementDetector(gbvs)
 
 
 def test_generated_scenes_meet_the_accuracy_targets(detector):
@@ -83,7 +81,7 @@ def test_elongated_object_gives_a_line():
 
 
 def test_face_boosts_the_object_that_holds_it(detector):
-    frame = cv2.imread(str(REPO / "sample_frames" / "astronaut.png"))
+    frame = sample_photo("astronaut")
     res = detector.detect(frame)
     assert res.faces >= 1
     face_box = (160, 20, 300, 190)  # Eileen Collins's head in the 512 x 512 portrait

@@ -11,20 +11,16 @@ ground run from one side of the frame to the other, and that is the backdrop."""
 from __future__ import annotations
 
 import math
-import sys
-from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
 
+from conftest import load_tool
 from engine import LineKind
 from engine.detect import DetectConfig, ElementDetector, detect_lines
-from engine.saliency.registry import make_saliency
 
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "tools"))
-from eval_elements import box_iou  # noqa: E402
+box_iou = load_tool("eval_elements").box_iou
 
 W, H = 640, 480
 COLOURS = {  # BGR, strong against both the sky and the ground
@@ -35,13 +31,8 @@ GROUND = np.array([45.0, 95.0, 60.0])
 
 
 @pytest.fixture(scope="module")
-def saliency():
-    return make_saliency("gbvs")
-
-
-@pytest.fixture(scope="module")
-def detector(saliency):
-    return ElementDetector(saliency, DetectConfig(faces=False))
+def detector(gbvs):
+    return ElementDetector(gbvs, DetectConfig(faces=False))
 
 
 def _backdrop(horizon_y: float, rng: np.random.RandomState, *, noise: float = 2.0) -> np.ndarray:
@@ -101,12 +92,12 @@ def test_large_plain_subject_is_one_object(detector):
     assert fragments == 0
 
 
-def test_enclosed_grow_is_accepted_and_changes_nothing(saliency):
+def test_enclosed_grow_is_accepted_and_changes_nothing(gbvs):
     """The stream still sets ``enclosed_grow`` in its 'hints' mode: the flag is accepted
     and the elements are the same either way."""
     rng = np.random.RandomState(7)
-    on = ElementDetector(saliency, DetectConfig(faces=False, enclosed_grow=True))
-    off = ElementDetector(saliency, DetectConfig(faces=False, enclosed_grow=False))
+    on = ElementDetector(gbvs, DetectConfig(faces=False, enclosed_grow=True))
+    off = ElementDetector(gbvs, DetectConfig(faces=False, enclosed_grow=False))
     for i in range(3):
         frame, _, _ = _subject_scene(rng, ("ellipse", "rectangle")[i % 2], "red")
         assert on.detect(frame).elements.to_dict() == off.detect(frame).elements.to_dict()

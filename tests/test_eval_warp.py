@@ -1,19 +1,16 @@
 """The measurements of tools/eval_warp.py on cases whose answers are known exactly."""
 
-import sys
-from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
+from conftest import load_tool
 from engine.distortion import distortion
 from engine.elements import Elements, FeatureLine, SalientObject
 from engine.types import CropWindow
 
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "tools"))
-import eval_warp as ev  # noqa: E402
+ev = load_tool("eval_warp")
 
 
 def _fan_mesh(W, H, centre_to):

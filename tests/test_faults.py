@@ -21,10 +21,10 @@ import cv2
 import numpy as np
 import pytest
 
+from conftest import REPO
 from engine.elements import MAX_LINES, MAX_MASK_PIXELS, MAX_OBJECTS
 from engine.synthetic import broken_saliency_model, png_declaring
 
-REPO = Path(__file__).resolve().parents[1]
 GOOD = {"width": 640, "height": 480,
         "objects": [{"bbox": [300, 200, 360, 260], "saliency": 0.9}],
         "lines": [{"p0": [0, 300], "p1": [640, 310], "saliency": 0.7}]}

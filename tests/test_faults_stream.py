@@ -20,8 +20,9 @@ import cv2
 import numpy as np
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
-PAN = REPO / "sample_frames" / "clips" / "pan.avi"
+from conftest import REPO, SAMPLES
+
+PAN = SAMPLES / "clips" / "pan.avi"
 N_LONG = 240
 FAST = ["--saliency", "spectral"]
 

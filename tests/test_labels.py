@@ -11,8 +11,9 @@ from pathlib import Path
 import cv2
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
-LABELS = REPO / "sample_frames" / "labels.json"
+from conftest import REPO, SAMPLES
+
+LABELS = SAMPLES / "labels.json"
 BASES = {"sample_frames": REPO, "shared": REPO.parent}
 FOLDERS = ("sample_frames", "shared/photos")
 EXTS = {".png", ".jpg", ".jpeg"}

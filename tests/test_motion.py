@@ -9,12 +9,12 @@ photo by a virtual camera whose windows are known.
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
 
+from conftest import sample_photo as _photo
 from engine import CropConfig, CropWindow, Elements, FeatureLine, SalientObject
 from engine.crop import crop_energy
 from engine.synthetic import camera_clip
@@ -22,7 +22,6 @@ from engine.motion import Framing, Motion, estimate_similarity, shift_elements, 
 from engine.stream import SmoothingConfig, StreamEngine
 from engine.types import CropResult
 
-SAMPLES = Path(__file__).resolve().parents[1] / "sample_frames"
 THUMB_WH = (160, 120)  # the size StreamEngine measures motion at (long side 160 px)
 SEED = 2376609660
 
@@ -44,12 +43,6 @@ def _texture(rng: np.random.RandomState, size_wh, sigma: float = 2.0) -> np.ndar
     w, h = size_wh
     img = cv2.GaussianBlur(rng.rand(h, w).astype(np.float32), (0, 0), sigma)
     return cv2.normalize(img, None, 0, 255, cv2.NORM_MINMAX)
-
-
-def _photo(name: str) -> np.ndarray:
-    img = cv2.imread(str(SAMPLES / f"{name}.png"))
-    assert img is not None, name
-    return img
 
 
 def _grey_photo(name: str) -> np.ndarray:

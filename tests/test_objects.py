@@ -6,29 +6,21 @@ close-up portrait cut from the astronaut picture."""
 from __future__ import annotations
 
 import math
-import sys
 from contextlib import nullcontext
-from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
 
+from conftest import SAMPLES, load_tool, sample_photo
 from engine.detect import DetectConfig, ElementDetector
 from engine.objects import colour_saliency, find_objects, working_size
 from engine.saliency.registry import make_saliency
 
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "tools"))
-from eval_elements import box_iou  # noqa: E402
+box_iou = load_tool("eval_elements").box_iou
 
 STRONG = {"red": (40, 40, 220), "yellow": (30, 200, 240), "magenta": (200, 60, 200), "blue": (200, 110, 20),
           "orange": (20, 120, 240), "white": (235, 235, 235)}
-
-
-@pytest.fixture(scope="module")
-def gbvs():
-    return make_saliency("gbvs")
 
 
 @pytest.fixture(scope="module")
@@ -185,7 +177,7 @@ def test_several_subjects_are_several_objects_none_inside_another(gbvs):
     assert matched >= 0.7 * total, (matched, total)
     assert pairs >= 12  # several objects were there to compare
     det = ElementDetector(gbvs)
-    for path in sorted((REPO / "sample_frames").glob("*.png")):
+    for path in sorted(SAMPLES.glob("*.png")):
         objs = det.detect(cv2.imread(str(path))).elements.objects
         for a in objs:
             for b in objs:
@@ -196,7 +188,7 @@ def test_a_close_up_portrait_is_one_object():
     """The astronaut's head cut out and enlarged to 640 x 480 (a face filling most of the
     frame): one object, marked as a face, holding the face's box; no eyes, mouth or ear
     as objects of their own."""
-    img = cv2.imread(str(REPO / "sample_frames" / "astronaut.png"))
+    img = sample_photo("astronaut")
     frame = cv2.resize(img[0:250, 110:350], (640, 667))[93:573]
     res = ElementDetector(make_saliency("gbvs")).detect(frame)
     assert res.faces >= 1
@@ -210,7 +202,7 @@ def test_a_close_up_portrait_is_one_object():
 def test_a_face_joins_the_person_around_it(gbvs):
     """In the astronaut picture the face and the orange suit below it are one object
     (the person), which reaches from the hair to the bottom of the frame."""
-    frame = cv2.imread(str(REPO / "sample_frames" / "astronaut.png"))
+    frame = sample_photo("astronaut")
     objs = ElementDetector(gbvs).detect(frame).elements.objects
     faces = [o for o in objs if o.extra.get("face")]
     assert len(faces) == 1
@@ -244,7 +236,7 @@ def test_backdrop_colours_are_damped_and_a_subjects_colour_fills_it():
 def test_a_road_across_the_frame_is_a_line_not_an_object(gbvs):
     """A grey road from corner to corner and a small tree: the road gives a feature line
     along it and no object, and the tree is the object."""
-    frame = cv2.imread(str(REPO / "sample_frames" / "synthetic_road.png"))
+    frame = sample_photo("synthetic_road")
     res = ElementDetector(gbvs, DetectConfig(faces=False)).detect(frame)
     objs = res.elements.objects
     assert objs and box_iou(objs[0].bbox, (431, 104, 484, 191)) >= 0.5  # labels.json's tree

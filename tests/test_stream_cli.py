@@ -16,9 +16,9 @@ import pytest
 import adapters.stream_cli as stream_cli
 from adapters.cli import main
 from adapters.video import VideoSink
+from conftest import SAMPLES
 
-REPO = Path(__file__).resolve().parents[1]
-CLIP = REPO / "sample_frames" / "clips" / "pan.avi"
+CLIP = SAMPLES / "clips" / "pan.avi"
 
 
 def _frames(path: Path) -> list[np.ndarray]:
@@ -38,7 +38,7 @@ def test_video_hints_writes_overlay_and_json_lines(tmp_path, capsys):
     err = capsys.readouterr().err
     assert code == 0 and "sound" in err
     frames = _frames(out)
-    truth = json.loads((REPO / "sample_frames" / "clips" / "pan.truth.json").read_text())
+    truth = json.loads((SAMPLES / "clips" / "pan.truth.json").read_text())
     n = len(truth["windows"]) if "windows" in truth else len(truth["frames"])
     assert len(frames) == n and frames[0].shape[:2] == (360, 480)
     recs = [json.loads(s) for s in jl.read_text().splitlines()]

@@ -19,8 +19,8 @@ import pytest
 
 import adapters.stream_cli as stream_cli
 from adapters.cli import main
+from conftest import GivenElements
 from engine import CropConfig, Elements, SalientObject
-from engine.detect import DetectResult
 from engine.mesh import locate
 from engine.pipeline import crop_alone, output_size, source_size
 from engine.render import WarpRenderer
@@ -30,18 +30,6 @@ from engine.warp import WarpSolver
 W, H = 320, 240
 WARP_KEYS = {"fallback", "state", "max_anisotropy", "stretched_share", "blend"}
 STATES = {"computed", "warm", "reused", "blend", "failed"}
-
-
-class GivenElements:
-    """A detector that returns the given element sets, one per call (the last one after)."""
-
-    def __init__(self, sets) -> None:
-        self.sets, self.calls = list(sets), 0
-
-    def detect(self, frame, *, saliency_map=None) -> DetectResult:
-        el = self.sets[min(self.calls, len(self.sets) - 1)]
-        self.calls += 1
-        return DetectResult(el, None, 1.0)
 
 
 def _frame() -> np.ndarray:

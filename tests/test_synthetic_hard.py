@@ -8,21 +8,19 @@ The traits the generator claims are measured on the pictures, not taken from it.
 from __future__ import annotations
 
 import math
-import sys
 from contextlib import nullcontext
-from pathlib import Path
 from types import SimpleNamespace
 
 import cv2
 import numpy as np
 import pytest
 
+from conftest import PHOTOS_DIR, load_tool
 from engine.synthetic import HARD_FRAME_SIZES, SceneTruth, make_hard_scene, make_scene, paste_subjects
 
-REPO = Path(__file__).resolve().parents[1]
-PHOTOS = sorted((REPO.parent / "shared" / "photos").glob("*.jpg"))
-sys.path.insert(0, str(REPO / "tools"))
-from eval_elements import _measure, evaluate_pasted, horizon_error  # noqa: E402
+PHOTOS = sorted(PHOTOS_DIR.glob("*.jpg"))
+_ev = load_tool("eval_elements")
+_measure, evaluate_pasted, horizon_error = _ev._measure, _ev.evaluate_pasted, _ev.horizon_error
 
 SEEDS = range(40)
 SIZE_WH = (320, 240)

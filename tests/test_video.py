@@ -14,6 +14,7 @@ import cv2
 import numpy as np
 import pytest
 
+from conftest import REPO
 from adapters.camera import CameraError, CameraStream, LatestFrame, iter_camera
 from adapters.files import InputError
 from adapters.video import (
@@ -27,7 +28,6 @@ from adapters.video import (
     track,
 )
 
-REPO = Path(__file__).resolve().parents[1]
 CLIPS = REPO / "sample_frames" / "clips"
 
 

@@ -11,6 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from conftest import SAMPLES
 from engine.distortion import distortion, singular_values, triangle_jacobians
 from engine.elements import Elements, FeatureLine, SalientObject
 from engine.mesh import locate
@@ -187,14 +188,12 @@ def test_retargeting_with_no_warp_crops_again_at_the_output_aspect():
     """The cup of coffee.png fills most of the crop: at 80 % width no bounded warp keeps
     it a similarity. The crop alone squeezed to 80 % would make it oval; the window is
     chosen again at the output's aspect and scaled uniformly instead."""
-    from pathlib import Path
-
+    
     from adapters.files import read_elements
     from engine.pipeline import Recomposer, crop_alone
 
-    samples = Path(__file__).resolve().parents[1] / "sample_frames"
-    img = cv2.imread(str(samples / "coffee.png"))
-    res = Recomposer().run(img, elements=read_elements(samples / "coffee.json"), width_scale=0.8)
+    img = cv2.imread(str(SAMPLES / "coffee.png"))
+    res = Recomposer().run(img, elements=read_elements(SAMPLES / "coffee.json"), width_scale=0.8)
     H_U, W_U = res.image.shape[:2]
     first = res.first_crop.window
     assert (W_U, H_U) == (round(0.8 * img.shape[1]), round(img.shape[1] * first.h / first.w))
