@@ -12,10 +12,8 @@
 from __future__ import annotations
 
 import math
-from pathlib import Path
 from types import SimpleNamespace
 
-import cv2
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -23,15 +21,15 @@ from hypothesis import strategies as st
 from test_mesh_robust import Child, hostile_lines
 
 import engine.warp as warp_module
+from conftest import sample_photo
 from engine.crop import CropConfig
 from engine.detect import resize_long
 from engine.elements import Elements, FeatureLine, SalientObject
 from engine.pipeline import Recomposer, crop_alone, output_size, source_size
 from engine.stream import StreamConfig, StreamEngine
-from engine.synthetic import make_scene
+from engine.synthetic import camera_clip, make_scene
 from engine.warp import WarpSolver
 
-SAMPLES = Path(__file__).resolve().parents[1] / "sample_frames"
 
 
 @pytest.fixture(scope="module")
@@ -71,18 +69,16 @@ def pole_frames(n: int, *, step: int, x0: int):
         yield f
 
 
-def pan_frames(photo: np.ndarray, n: int, *, size_wh=(640, 480), seed: int = 0):
-    """A hand-held pan from left to right over ``photo``, resampled to ``size_wh``."""
+def pan_frames(photo: np.ndarray, n: int, *, size_wh=(640, 480), seed: int = 0) -> list:
+    """A hand-held pan from left to right over ``photo`` (engine.synthetic.camera_clip):
+    a window of 1/1.3 of the photo's fitting size, at mid-height, from the left edge to
+    80 % of the way right, resampled to ``size_wh``."""
     H, W = photo.shape[:2]
-    rng = np.random.RandomState(seed)
     w, h = size_wh
-    scale = min(W / (w * 1.3), H / (h * 1.3))
-    cw, ch = int(w * scale), int(h * scale)
-    for i in range(n):
-        x = int((W - cw) * i / max(1, n - 1) * 0.8 + rng.uniform(0, 3))
-        y = int((H - ch) / 2 + rng.uniform(-3, 3))
-        x, y = min(max(x, 0), W - cw), min(max(y, 0), H - ch)
-        yield cv2.resize(photo[y:y + ch, x:x + cw], size_wh, interpolation=cv2.INTER_AREA)
+    cw = w * min(W / (w * 1.3), H / (h * 1.3))
+    y = (H - cw * h / w) / 2
+    frames, _ = camera_clip(photo, (0.0, y, cw), (0.8 * (W - cw), y, cw), n=n, frame_wh=size_wh, seed=seed)
+    return frames
 
 
 # ----------------------------------------------------------------------------------
@@ -154,7 +150,7 @@ def _stream_pole(n: int, step: int, x0: int) -> list:
 
 
 def _stream_pan(name: str, n: int) -> list:
-    return _stream_summary(pan_frames(cv2.imread(str(SAMPLES / name)), n))
+    return _stream_summary(pan_frames(sample_photo(name), n))
 
 
 # ----------------------------------------------------------------------------------
@@ -415,7 +411,7 @@ def test_other_errors_are_not_swallowed(monkeypatch, exc):
 
 
 def test_a_failed_frame_does_not_end_the_stream(monkeypatch):
-    frames = list(pan_frames(cv2.imread(str(SAMPLES / "synthetic_seascape.png")), 8, size_wh=(320, 240)))
+    frames = list(pan_frames(sample_photo("synthetic_seascape"), 8, size_wh=(320, 240)))
     real = warp_module.solve
     calls = {"n": 0}
 
@@ -443,7 +439,7 @@ def test_a_failed_frame_does_not_end_the_stream(monkeypatch):
 def test_a_warm_frame_that_fails_is_solved_cold_next(monkeypatch):
     """A kept QP that goes bad costs that frame's warp (the crop alone, said) and the
     state; the next frame is solved cold, not warm from the bad state."""
-    frames = list(pan_frames(cv2.imread(str(SAMPLES / "synthetic_seascape.png")), 4, size_wh=(320, 240)))
+    frames = list(pan_frames(sample_photo("synthetic_seascape"), 4, size_wh=(320, 240)))
     engine = StreamEngine(StreamConfig(mode="recompose", warp_reuse=0.0))
     assert engine.update(frames[0]).stats["warp"] == "computed"
     real = warp_module.solve
