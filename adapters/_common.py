@@ -11,6 +11,7 @@ import argparse
 import os
 import stat
 import sys
+import tempfile
 import time
 from pathlib import Path
 from typing import Iterable
@@ -22,6 +23,7 @@ __all__ = [
     "EXIT_INTERRUPTED",
     "UsageError",
     "err",
+    "QuietStderr",
     "same_path",
     "check_output_file",
     "check_output_dir",
@@ -62,6 +64,39 @@ def err(message: str) -> None:
         print(f"{PROG}: {message}", file=stream, flush=True)
     except (OSError, ValueError):  # EPIPE/EBADF, or "I/O operation on closed file"
         pass
+
+
+class QuietStderr:
+    """Catch what C libraries (libpng, libjpeg, OpenCV's capture backends) print on
+    file descriptor 2 while they work; ``text`` holds it afterwards.
+
+    Examples
+    --------
+    >>> with QuietStderr() as quiet:
+    ...     _ = os.write(2, b"libpng warning: hidden\\n")
+    >>> quiet.text
+    'libpng warning: hidden'
+    """
+
+    def __enter__(self) -> "QuietStderr":
+        self.text = ""
+        try:
+            sys.stderr.flush()
+            self._saved = os.dup(2)
+            self._tmp = tempfile.TemporaryFile()
+            os.dup2(self._tmp.fileno(), 2)
+        except (OSError, AttributeError, ValueError):
+            self._saved = None
+        return self
+
+    def __exit__(self, *exc) -> bool:
+        if self._saved is not None:
+            os.dup2(self._saved, 2)
+            os.close(self._saved)
+            self._tmp.seek(0)
+            self.text = self._tmp.read().decode("utf-8", "replace").strip()
+            self._tmp.close()
+        return False
 
 
 def _key(path: str | os.PathLike) -> str:

@@ -14,7 +14,8 @@ from typing import Iterable, Iterator
 import cv2
 import numpy as np
 
-from .files import InputError, _QuietStderr
+from ._common import QuietStderr
+from .files import InputError
 
 __all__ = ["CameraError", "CameraStream", "iter_camera", "LatestFrame"]
 
@@ -59,7 +60,7 @@ class CameraStream:
             if source < 0:
                 raise ValueError(f"source must be a camera index >= 0, got {source}")
             self.index = source
-            with _QuietStderr():  # OpenCV warns per backend it tries
+            with QuietStderr():  # OpenCV warns per backend it tries
                 cap = cv2.VideoCapture(source)
             if not cap.isOpened():
                 cap.release()

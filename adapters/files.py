@@ -6,7 +6,6 @@ import json
 import math
 import os
 import stat
-import sys
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -17,6 +16,7 @@ import numpy as np
 from engine import Elements, ElementsError
 
 from . import MAX_IMAGE_PIXELS
+from ._common import QuietStderr
 
 __all__ = ["InputError", "Inputs", "regular_file", "read_elements", "read_image", "write_image", "json_line",
            "MAX_ELEMENTS_BYTES", "MAX_IMAGE_BYTES", "MAX_IMAGE_PIXELS", "IMAGE_SUFFIXES", "IMAGE_WRITE_SUFFIXES"]
@@ -148,30 +148,6 @@ def read_elements(path: str | os.PathLike) -> Elements:
         raise InputError(p, "is nested too deeply to be an elements file") from None
 
 
-class _QuietStderr:
-    """Catch what C libraries (libpng, libjpeg) print on fd 2 while decoding."""
-
-    def __enter__(self):
-        self.text = ""
-        try:
-            sys.stderr.flush()
-            self._saved = os.dup(2)
-            self._tmp = tempfile.TemporaryFile()
-            os.dup2(self._tmp.fileno(), 2)
-        except OSError:
-            self._saved = None
-        return self
-
-    def __exit__(self, *exc):
-        if self._saved is not None:
-            os.dup2(self._saved, 2)
-            os.close(self._saved)
-            self._tmp.seek(0)
-            self.text = self._tmp.read().decode("utf-8", "replace").strip()
-            self._tmp.close()
-        return False
-
-
 _SIGNATURES = (b"\x89PNG", b"\xff\xd8", b"GIF8", b"BM", b"II*\x00", b"MM\x00*", b"RIFF", b"P1", b"P2", b"P3",
                b"P4", b"P5", b"P6", b"\x00\x00\x00\x0cjP")
 
@@ -232,7 +208,7 @@ def read_image(path: str | os.PathLike, *, note=None) -> np.ndarray:
     # ANYDEPTH keeps 16 bits; COLOR makes 3 channels and applies the EXIF orientation;
     # UNCHANGED then reads what COLOR cannot convert (a one-channel float TIFF)
     for flags in (cv2.IMREAD_COLOR | cv2.IMREAD_ANYDEPTH, cv2.IMREAD_UNCHANGED):
-        with _QuietStderr() as quiet:
+        with QuietStderr() as quiet:
             try:
                 img = cv2.imdecode(buf, flags)
             except cv2.error as e:
@@ -250,7 +226,7 @@ def read_image(path: str | os.PathLike, *, note=None) -> np.ndarray:
         raise InputError(p, f"is truncated or corrupt ({quiet.text.splitlines()[-1]})")
     if note is not None:
         try:
-            with _QuietStderr():
+            with QuietStderr():
                 pages = cv2.imcount(str(p))
         except cv2.error:
             pages = 1

@@ -35,8 +35,8 @@ from ._common import (EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_OK, add_detect_opti
                       err, int_at_least, width_scale)
 from .draw import draw_hint_overlay
 from .files import InputError, read_image
-from .video import (FOURCC_BY_SUFFIX, NO_AUDIO_MESSAGE, JsonlSink, OutputError, Progress, VideoSink, _temp_beside,
-                    read_frames)
+from .video import (FOURCC_BY_SUFFIX, NO_AUDIO_MESSAGE, JsonlSink, OutputError, Progress, VideoSink, read_frames,
+                    write_text_atomic)
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
 VIDEO_SUFFIXES = tuple(FOURCC_BY_SUFFIX)
@@ -609,29 +609,12 @@ def cmd_bench(args, err) -> int:
         print(f"  {_fallback_text(args.mode, fallbacks)} (of {len(frames)})")
     if args.json:
         try:
-            _write_atomic(Path(args.json), json.dumps(report, indent=1) + "\n")
+            write_text_atomic(args.json, json.dumps(report, indent=1) + "\n")
         except OSError as e:
             err(f"--json {args.json}: cannot write ({getattr(e, 'strerror', None) or e})")
             return EXIT_BAD_INPUT
         print(f"  report -> {args.json}")
     return EXIT_OK
-
-
-def _write_atomic(path: Path, text: str) -> None:
-    """Write a text file through a hidden temporary file, renamed into place; a
-    character device (``/dev/null``, ``/dev/full``) is written directly, never replaced."""
-    if path.is_char_device():
-        with open(path, "w", encoding="utf-8") as f:
-            f.write(text)
-        return
-    tmp = _temp_beside(path, "a report")
-    try:
-        with open(tmp, "w", encoding="utf-8") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 _frame_count = int_at_least(1, "a number of frames >= 1")

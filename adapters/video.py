@@ -27,7 +27,8 @@ from typing import IO, Iterable, Iterator
 import cv2
 import numpy as np
 
-from .files import InputError, _QuietStderr, json_line, regular_file
+from ._common import QuietStderr
+from .files import InputError, json_line, regular_file
 
 __all__ = [
     "NO_AUDIO_MESSAGE",
@@ -41,6 +42,7 @@ __all__ = [
     "JsonlSink",
     "Progress",
     "track",
+    "write_text_atomic",
 ]
 
 NO_AUDIO_MESSAGE = "note: the sound track is not carried over (OpenCV reads and writes pictures only)"
@@ -119,7 +121,7 @@ def _open_capture(path: str | os.PathLike):
             f.read(1)
     except OSError as e:
         raise InputError(p, f"cannot be read ({e.strerror or e})") from None
-    with _QuietStderr() as quiet:
+    with QuietStderr() as quiet:
         cap = cv2.VideoCapture(str(p), cv2.CAP_FFMPEG)
         opened = cap.isOpened()
         info = _info_of(cap) if opened else None
@@ -394,6 +396,33 @@ def _temp_beside(p: Path, kind: str) -> str:
     os.umask(mask)
     os.chmod(tmp, 0o666 & ~mask)
     return tmp
+
+
+def write_text_atomic(path: str | os.PathLike, text: str, *, kind: str = "a report") -> None:
+    """Write a text file through a hidden temporary file beside it, renamed into place,
+    so a half-written file never takes the name; a character device (``/dev/null``,
+    ``/dev/full``) is written directly, never replaced.
+
+    Raises
+    ------
+    OutputError
+        When the place cannot take a file (one line, naming ``kind``).
+    OSError
+        When the write itself fails; no temporary file is left.
+    """
+    p = Path(path)
+    if p.is_char_device():
+        with open(p, "w", encoding="utf-8") as f:
+            f.write(text)
+        return
+    tmp = _temp_beside(p, kind)
+    try:
+        with open(tmp, "w", encoding="utf-8") as f:
+            f.write(text)
+        os.replace(tmp, p)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
 
 
 def _as_bgr(frame: np.ndarray) -> np.ndarray:
