@@ -1,0 +1,124 @@
+"""engine/pipeline.py: the pixel cover of a window, the crop alone, the output sizes and
+the Recomposer's fallbacks, each against an independent numpy computation."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from engine import CropWindow, Elements, SalientObject
+from engine.pipeline import Recomposer, crop_alone, output_size, pixel_cover, source_size
+
+
+def _picture(W=160, H=120, seed=0):
+    return np.random.RandomState(seed).randint(0, 256, (H, W, 3)).astype(np.uint8)
+
+
+def _covered(lo: float, hi: float, n: int) -> tuple[int, int]:
+    """Brute force: the first and one past the last pixel [i, i+1) of 0..n-1 that the
+    interval [lo, hi) overlaps by a positive length (at least one pixel)."""
+    hit = [i for i in range(n) if min(i + 1, hi) - max(i, lo) > 0]
+    if not hit:
+        i = min(max(int(np.floor(lo)), 0), n - 1)
+        return i, i + 1
+    return hit[0], hit[-1] + 1
+
+
+def test_pixel_cover_is_every_pixel_the_window_overlaps():
+    rng = np.random.RandomState(11)
+    W, H = 97, 61
+    for _ in range(300):
+        w, h = rng.uniform(0.3, W), rng.uniform(0.3, H)
+        x, y = rng.uniform(-0.4, W - w), rng.uniform(-0.4, H - h)
+        x0, y0, x1, y1 = pixel_cover(CropWindow(x, y, w, h), (W, H))
+        assert (x0, x1) == _covered(x, x + w, W), (x, w)
+        assert (y0, y1) == _covered(y, y + h, H), (y, h)
+
+
+def test_pixel_cover_of_a_window_a_rounding_error_above_the_frame():
+    # y = -3e-14 must not wrap round to the last row
+    assert pixel_cover(CropWindow(0.0, -3e-14, 64.0, 48.0), (64, 48)) == (0, 0, 64, 48)
+    assert pixel_cover(CropWindow(63.99, 47.99, 1e-6, 1e-6), (64, 48)) == (63, 47, 64, 48)
+
+
+def test_crop_alone_at_the_window_size_is_the_numpy_slice():
+    img = _picture()
+    out = crop_alone(img, CropWindow(30, 20, 64, 48), (64, 48))
+    np.testing.assert_array_equal(out, img[20:68, 30:94])
+
+
+def test_crop_alone_halved_is_the_mean_of_each_2x2_block():
+    img = _picture()
+    out = crop_alone(img, CropWindow(10, 6, 80, 60), (40, 30))
+    block = img[6:66, 10:90].astype(np.float64).reshape(30, 2, 40, 2, 3).mean((1, 3))
+    assert out.shape == (30, 40, 3) and out.dtype == np.uint8
+    assert np.abs(out - block).max() <= 0.5 + 1e-9  # rounded to the nearest level
+
+
+def test_output_and_source_sizes():
+    assert output_size((640, 480)) == (640, 480)
+    assert output_size((640, 480), width_scale=0.8) == (512, 480)
+    assert output_size((640, 480), size_wh=(300, 200)) == (300, 200)
+    assert output_size((3, 480), width_scale=0.1) == (1, 480)  # never under a pixel
+    for bad in ({"width_scale": 0.0}, {"width_scale": float("nan")}, {"size_wh": (0, 10)},
+                {"width_scale": 0.5, "size_wh": (10, 10)}):
+        with pytest.raises(ValueError):
+            output_size((640, 480), **bad)
+    # I_S keeps the window's aspect at the input's width
+    assert source_size((640, 480), CropWindow(100, 50, 320, 180)) == (640, 360)
+    assert source_size((640, 480), CropWindow(0, 0, 400, 400)) == (640, 640)
+
+
+def _one_object(W=160, H=120):
+    return Elements(W, H, objects=(SalientObject.from_bbox((40, 30, 80, 70), 0.9),))
+
+
+def test_without_the_warp_the_picture_is_the_window_resampled():
+    img = _picture()
+    res = Recomposer().run(img, elements=_one_object(), warp=False)
+    win = res.crop.window
+    x0, y0, x1, y1 = pixel_cover(win, (160, 120))
+    size = (160, max(1, int(round(160 * win.h / win.w))))
+    assert res.warp is None and res.source_size_wh == size
+    expect = cv2.resize(img[y0:y1, x0:x1], size, interpolation=cv2.INTER_LINEAR if size[0] >= x1 - x0
+                        else cv2.INTER_AREA)
+    np.testing.assert_array_equal(res.image, expect)
+
+
+class _BrokenRenderer:
+    def render(self, *args, **kwargs):
+        raise FloatingPointError("injected")
+
+    def reset(self):
+        self.was_reset = True
+
+
+def test_a_failed_render_keeps_the_picture_as_the_crop_alone():
+    """The render fails on this frame: the result is the crop alone (the same pixels as
+    without the warp) and says why; nothing is raised."""
+    img = _picture()
+    rec = Recomposer()
+    rec.renderer = _BrokenRenderer()
+    res = rec.run(img, elements=_one_object())
+    plain = Recomposer().run(img, elements=_one_object(), warp=False)
+    assert res.warp is None and res.warp_failed is not None and "FloatingPointError" in res.warp_failed
+    assert res.warp_failed in res.reason
+    assert rec.renderer.was_reset
+    np.testing.assert_array_equal(res.image, plain.image)
+
+
+def test_a_warp_not_worth_showing_is_the_crop_alone():
+    """An object filling the frame: the crop is the whole frame and the warp gains
+    nothing, so the picture is the input itself, and the result says why."""
+    img = _picture()
+    res = Recomposer().run(img, elements=Elements(160, 120, objects=(SalientObject.from_bbox((0, 0, 160, 120)),)))
+    assert (res.crop.window.w, res.crop.window.h) == pytest.approx((160, 120))
+    assert res.warp.fallback is not None and "crop is shown alone" in res.warp.fallback
+    assert res.warp.fallback in res.reason and len(res.warp.triangles) == 2
+    np.testing.assert_array_equal(res.image, img)
+
+
+def test_elements_of_another_size_are_refused():
+    with pytest.raises(ValueError, match="160x120"):
+        Recomposer().run(_picture(), elements=Elements(320, 240))
