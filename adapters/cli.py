@@ -1,7 +1,8 @@
 """The ``recompose`` command line.
 
 Contracts (names and JSON fields are stable; fields may be added, ``"schema"`` is
-bumped only for a breaking change):
+bumped only for a breaking change). Every JSON record is built in adapters/records.py
+and described in docs/schema.md:
 
 ``recompose crop --elements FILE.json [FILE.json ...] [--min-scale S] [--aspect A:B] [--top-k K]``
 ``recompose crop --image IMAGE [IMAGE ...] [--saliency ...] [...]``
@@ -37,7 +38,7 @@ from ._common import (EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK, 
                       same_path, size_wh, timed_crop, width_scale)
 from .demo import run_demo
 from .files import IMAGE_WRITE_SUFFIXES, InputError, Inputs, json_line, read_elements, read_image, write_image
-from .records import SCHEMA, crop_record
+from .records import crop_image_record, crop_record, elements_record, image_record, mesh_record
 from .stream_cli import add_parsers as add_stream_parsers
 
 #: Pictures are read with a note on stderr when only part of the file is used.
@@ -58,15 +59,6 @@ def _detector(args):
         err(f"--saliency {args.saliency}: {e}")
         return None
     return ElementDetector(backend, DetectConfig(faces=args.faces))
-
-
-def elements_record(source: str, det) -> dict:
-    """The ``recompose elements`` object: the elements schema plus what found them."""
-    rec = {"schema": SCHEMA, "source": source, **det.elements.to_dict()}
-    rec["reason"] = det.reason
-    rec["faces"] = det.faces
-    rec["timings_ms"] = det.timings_ms
-    return rec
 
 
 def _save_saliency(directory: str, source: str, det, size_wh) -> None:
@@ -145,12 +137,7 @@ def cmd_crop(args) -> int:
         inputs = Inputs(args.image, _read_picture, err)
         for path, det in _detections(detector, args, inputs):
             result, ms = timed_crop(solver, det.elements)
-            rec = crop_record(str(path), det.elements, result, ms)
-            rec["elements"] = det.elements.to_dict()
-            rec["timings_ms"] = {**det.timings_ms, "crop": ms}
-            if det.reason and not result.reason:
-                rec["reason"] = det.reason
-            _print(json_line(rec))
+            _print(json_line(crop_image_record(str(path), det, result, ms)))
         return inputs.status
     inputs = Inputs(args.elements, read_elements, err)
     for path, elements in inputs:
@@ -175,47 +162,6 @@ def cmd_demo(args) -> int:
     if same_path(args.out, frames):
         raise UsageError(f"--out {args.out}: is the folder of sample frames; the pictures go elsewhere")
     return run_demo(frames, Path(args.out), config=crop_config(args), log=print, err=err)
-
-
-def _warp_record(rec) -> dict | None:
-    """The ``"warp"`` object: the mesh and its distortion; when the warp failed on this
-    picture, the crop alone (no distortion) and why, in ``fallback``; None without --warp."""
-    if rec.warp is not None:
-        return rec.warp.to_dict()
-    if rec.warp_failed is None:
-        return None
-    return {"fallback": rec.warp_failed, "max_anisotropy": 1.0, "stretched_share": 0.0, "foldovers": 0,
-            "ok": False, "reason": rec.warp_failed}
-
-
-def image_record(source: str, out_path: str | None, rec) -> dict:
-    """The ``recompose image`` object of one input (the contract of the warp issue)."""
-    el = rec.elements
-    kept = rec.crop.kept
-    out = {
-        "schema": SCHEMA,
-        "source": source,
-        "output": out_path,
-        "input": {"width": el.width, "height": el.height},
-        "elements": {
-            # "kept": the crop holds the object whole (false: leaves it wholly out; null:
-            # a fallback window, which decided nothing)
-            "objects": [{"centroid": list(o.centroid), "bbox": list(o.bbox), "area": o.area, "saliency": o.saliency,
-                         "kept": None if kept is None else i in kept}
-                        for i, o in enumerate(el.objects)],
-            "lines": [{"p0": list(ln.p0), "p1": list(ln.p1), "saliency": ln.saliency, "kind": ln.kind.value}
-                      for ln in el.lines],
-        },
-        "crop": rec.crop.to_dict(),
-        "warp": _warp_record(rec),
-        "timings_ms": rec.timings_ms,
-        "reason": rec.reason,
-        # set when the warp (or its render) failed numerically: the output is the crop alone
-        "warp_failed": rec.warp_failed,
-    }
-    if rec.warp is None:
-        out["output_size"] = {"width": rec.image.shape[1], "height": rec.image.shape[0]}
-    return out
 
 
 def _image_outputs(args) -> list[tuple[str, Path]]:
@@ -297,16 +243,16 @@ def cmd_image(args) -> int:
             except OSError as e:
                 inputs.fail(f"{target}: cannot write ({e.strerror or e})")
                 continue
-            record = image_record(str(path), str(target), res)
+            mesh_file = None
             if args.mesh_out and res.warp is not None:
                 mesh_path = _mesh_path(args, path)
                 try:
                     mesh_path.parent.mkdir(parents=True, exist_ok=True)
-                    mesh_path.write_text(_json.dumps(res.warp.mesh_dict()), encoding="utf-8")
-                    record["mesh_file"] = str(mesh_path)
+                    mesh_path.write_text(_json.dumps(mesh_record(res.warp)), encoding="utf-8")
+                    mesh_file = str(mesh_path)
                 except OSError as e:
                     inputs.fail(f"--mesh-out {mesh_path}: cannot write ({e.strerror or e})")
-            line = json_line(record)
+            line = json_line(image_record(str(path), str(target), res, mesh_file=mesh_file))
             if json_out is None:
                 _print(line)
                 continue

@@ -15,7 +15,7 @@ from ._common import EXIT_BAD_INPUT, EXIT_OK, timed_crop
 from .draw import blank_canvas, draw_crop_overlay, draw_mesh
 from .files import (IMAGE_SUFFIXES, InputError, Inputs, elements_files, json_line, read_elements, read_image,
                     write_image)
-from .records import crop_record
+from .records import crop_record, frame_record
 
 
 def _picture_for(elements_path: Path, width: int, height: int) -> tuple[np.ndarray, str]:
@@ -120,7 +120,7 @@ def _overlay_clip(clip: Path, out: Path, log, err) -> int:
             res = engine.update(frame)
             ms.append(res.timings_ms.get("total", 0.0))
             sink.write(draw_hint_overlay(frame, res))
-            jl.write({"frame": i, "crop": res.crop.to_dict(), "region": res.region, "hint": res.hint.to_dict()})
+            jl.write(frame_record(res, frame=i))
     log(f"  {clip.name:<28} {reader.frames_read} frames through the streaming engine, median "
         f"{np.median(ms):.1f} ms a frame -> {target}")
     return EXIT_OK

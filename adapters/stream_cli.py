@@ -35,11 +35,14 @@ from ._common import (EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_OK, add_detect_opti
                       err, int_at_least, width_scale)
 from .draw import draw_hint_overlay
 from .files import InputError, read_image
+from .records import bench_report, frame_record, live_record
 from .video import (FOURCC_BY_SUFFIX, NO_AUDIO_MESSAGE, JsonlSink, OutputError, Progress, VideoSink, read_frames,
                     write_text_atomic)
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
 VIDEO_SUFFIXES = tuple(FOURCC_BY_SUFFIX)
+#: The frame budget of a 30 fps viewfinder, in milliseconds; bench reports against it.
+BUDGET_MS = 1000.0 / 30.0
 #: Engine failures on single frames listed one by one; the rest are counted.
 _LISTED_BAD_FRAMES = 5
 
@@ -59,37 +62,6 @@ def _engine(args, err, fps: float | None = None):
     faces = {} if getattr(args, "faces", True) else {"face_every": 0}  # --no-faces: the face detector never runs
     return StreamEngine(StreamConfig(mode=args.mode, width_scale=getattr(args, "width_scale", None),
                                      smoothing=smoothing, **faces), saliency=saliency)
-
-
-def frame_record(res) -> dict:
-    """The JSON line of one streamed frame (the ``recompose video`` contract).
-
-    ``warp`` (``'recompose'`` mode; null in ``'hints'`` mode): ``fallback``, why the
-    frame's warp is the crop alone (null when warped); ``state``, ``computed``,
-    ``warm`` (solved on the kept mesh), ``reused`` (the last warp, still valid for the
-    frame's content), ``blend`` (a new warp being blended in from the last picture) or
-    ``failed`` (the crop alone, ``warp_failed`` says why); ``max_anisotropy`` and
-    ``stretched_share`` of the mesh rendered (see ``engine.distortion``); ``blend``,
-    the blend's α in (0, 1] (null when not blending).
-    """
-    return {"frame": res.index, "crop": res.crop.to_dict(), "region": res.region, "hint": res.hint.to_dict(),
-            "reset": res.reset, "objects": len(res.elements.objects), "lines": len(res.elements.lines),
-            # the objects (indices into this frame's) that the exact optimum leaves wholly out
-            "left_out": None if res.raw.left_out is None else list(res.raw.left_out),
-            "timings_ms": res.timings_ms, "reason": res.reason, "warp_failed": res.stats.get("warp_failed"),
-            "warp": _warp_record(res.stats)}
-
-
-def _warp_record(stats: dict) -> dict | None:
-    state = stats.get("warp")
-    if state is None:  # 'hints' mode
-        return None
-    alpha = stats.get("warp_blend")
-    d = stats.get("warp_distortion") or {}
-    if alpha is not None and state != "failed":
-        state = "blend"
-    return {"fallback": stats.get("warp_fallback"), "state": state, "max_anisotropy": d.get("max_anisotropy"),
-            "stretched_share": d.get("stretched_share"), "blend": None if alpha is None else float(alpha)}
 
 
 def _fallback_text(mode: str, n: int) -> str:
@@ -254,9 +226,7 @@ class _BadFrames:
             picture = _picture(res, frame, mode) if draw else None
             if picture is not None:
                 _check_picture(picture)
-            rec = frame_record(res)
-            rec["frame"] = index  # the source's number, gaps and all
-            return picture, rec
+            return picture, frame_record(res, frame=index)  # the source's number, gaps and all
         except (ValueError, ArithmeticError) as e:
             self.frames.append(index)
             n = len(self.frames)
@@ -462,8 +432,7 @@ def _live(args, err) -> int:
                     if done is None:
                         continue
                     picture, rec = done
-                    rec["dropped"] = latest.dropped  # the newest frame wins; the stale ones are counted
-                    out.write(picture, rec)
+                    out.write(picture, live_record(rec, latest.dropped))  # the newest frame wins
                     if out.stdout_gone or (args.frames and out.frames >= args.frames):
                         break
             except _ForcedStop:
@@ -588,18 +557,16 @@ def cmd_bench(args, err) -> int:
                          "p99": float(np.percentile(v, 99)), "mean": float(v.mean())}
     fps = 1e3 / stages["frame"]["p50"] if "frame" in stages else None
     h, w = frames[0].shape[:2]
-    report = {
-        "schema": 1,
-        "machine": {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
-                    "cpus": os.cpu_count()},
-        "versions": _versions(),
-        "settings": {"mode": args.mode, "saliency": args.saliency, "frames": len(frames), "warmup": warmup,
-                     "size": [w, h], "source": args.source or "generated pan"},
-        "stages_ms": stages,
-        "fps": fps,
+    report = bench_report(
+        machine={"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
+                 "cpus": os.cpu_count()},
+        versions=_versions(),
+        settings={"mode": args.mode, "saliency": args.saliency, "frames": len(frames), "warmup": warmup,
+                  "size": [w, h], "source": args.source or "generated pan"},
+        stages_ms=stages, fps=fps,
         # frames (all, warm-up included) whose warp fell back to the crop alone; null in hints mode
-        "warp_fallbacks": fallbacks if args.mode == "recompose" else None,
-    }
+        warp_fallbacks=fallbacks if args.mode == "recompose" else None,
+        budget_ms=BUDGET_MS)
     print(f"recompose bench: {len(frames) - warmup} frames of {w}x{h}, mode {args.mode}, saliency {args.saliency}")
     print(f"  {'stage':<10} {'p50 ms':>8} {'p95 ms':>8} {'p99 ms':>8}")
     for stage, s in stages.items():
