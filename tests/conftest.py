@@ -56,12 +56,6 @@ def sample_photo(name: str) -> np.ndarray:
     return img
 
 
-@pytest.fixture(scope="session")
-def samples() -> Path:
-    """The sample frames folder."""
-    return SAMPLES
-
-
 class GivenElements:
     """A detector for :class:`~engine.stream.StreamEngine` that hands out the given
     element sets, one per ``detect`` call (the last one after), with no saliency map."""
@@ -83,3 +77,18 @@ def gbvs():
     from engine.saliency import make_saliency
 
     return make_saliency("gbvs")
+
+
+#: Slow tests in files whose owners have not marked them yet (their node ids start so):
+#: marked here so that ``pytest -m "not slow"`` stays quick. Move the marks into those
+#: files (``@pytest.mark.slow``) and drop the entries.
+_SLOW_ELSEWHERE = (
+    "tests/test_stream_steady.py::",
+    "tests/test_gbvs.py::test_closed_form_equilibrium_matches_power_iteration",
+)
+
+
+def pytest_collection_modifyitems(config, items) -> None:
+    for item in items:
+        if item.nodeid.startswith(_SLOW_ELSEWHERE):
+            item.add_marker(pytest.mark.slow)

@@ -17,6 +17,8 @@ from conftest import REPO, SAMPLES
 from adapters.cli import main
 from engine import Elements
 
+pytestmark = pytest.mark.slow  # the whole module (pytest -m "not slow" leaves it out): it runs the command line
+
 
 GOOD = {"width": 640, "height": 480, "min_scale": 0.5,
         "objects": [{"bbox": [300, 200, 360, 260], "saliency": 0.9},

@@ -27,6 +27,8 @@ from engine.coach import CameraHint, Coach, CoachConfig, _at_least_a_dead_zone, 
 from engine.motion import Motion
 from engine.stream import StreamConfig
 
+pytestmark = pytest.mark.slow  # the whole module (pytest -m "not slow" leaves it out)
+
 VIEW = (640, 480)
 R = 0.75
 

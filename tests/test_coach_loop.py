@@ -21,6 +21,8 @@ import pytest
 
 from engine import StreamConfig
 
+pytestmark = pytest.mark.slow  # the whole module (pytest -m "not slow" leaves it out)
+
 
 def _load_coach():
     path = Path(__file__).resolve().parents[1] / "tools" / "eval_coach.py"

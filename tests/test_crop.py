@@ -91,6 +91,7 @@ def _check_case(el: Elements, config: CropConfig, ms: float, gaps: list):
     assert energies == sorted(energies)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("shape_group", ["landscape", "portrait", "square"])
 def test_operator_never_beaten_by_brute_force(shape_group):
     """300 seeded random element sets (100 per frame shape): 1–4 objects as boxes and
@@ -114,6 +115,7 @@ def test_operator_never_beaten_by_brute_force(shape_group):
     assert np.mean(np.array(gaps) < 1e-2) > 0.9, np.quantile(gaps, [0.5, 0.9])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("aspect", [(1, 1), (4, 5), (16, 9)])
 def test_target_aspect_never_beaten_by_brute_force(aspect):
     rng = np.random.RandomState(101 + aspect[0])
@@ -251,6 +253,7 @@ def test_mirroring_the_frame_mirrors_the_optimum():
         assert crop_energy(_mirror(el), mw, config=CropConfig(exclusion=None)) == pytest.approx(a.energy, rel=1e-6, abs=1e-9)
 
 
+@pytest.mark.slow
 def test_warm_stream_matches_fresh_solver():
     """A stream of element sets, each moved a few pixels: the reused solver (warm starts,
     last region first, pruning, reused active sets) returns the same optimum as a fresh
@@ -313,6 +316,7 @@ def test_energy_rejects_bad_windows():
 # ----------------------------------------------------------------------------------
 # Partition logic (eq. 6), property-based
 # ----------------------------------------------------------------------------------
+@pytest.mark.slow
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 2**31 - 1), t=st.tuples(*[st.floats(0, 1)] * 3),
        aspect=st.sampled_from([None, (1, 1), (4, 5), (16, 9)]))
@@ -363,6 +367,7 @@ def test_axis_assignment_matches_the_nearest_rule(vals, c):
             assert after[i, e] == (v[e] > c)
 
 
+@pytest.mark.slow
 def test_warm_solver_does_not_reuse_an_equality_that_no_longer_holds():
     """An object that fills the frame and touches one of its edges makes a bound of the
     window an equality (e.g. ``y + h`` both at least the object's bottom and at most the

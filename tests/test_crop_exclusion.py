@@ -85,6 +85,7 @@ def _scattered(rng: np.random.RandomState) -> Elements:
     return Elements(el.width, el.height, objects=(main, *weak), lines=el.lines, min_scale=el.min_scale)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("group", range(3))
 def test_never_beaten_by_brute_force_with_exclusion(group):
     """90 seeded scenes, ω_ex from 1e-4 to 0.1: the solver's window is feasible (each

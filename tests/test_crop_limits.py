@@ -221,6 +221,7 @@ def test_invalid_limits_raise(options, expectation):
 # ----------------------------------------------------------------------------------
 # keep_margin
 # ----------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_keep_margin_holds_the_padded_box_and_is_never_beaten_by_brute_force():
     """Seeded scenes of every frame shape and three target aspects, objects anywhere
     (near the frame's sides too, where the margin is clipped): every window returned
@@ -262,6 +263,7 @@ def test_keep_margin_holds_the_padded_box_and_is_never_beaten_by_brute_force():
 # ----------------------------------------------------------------------------------
 # max_scale
 # ----------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_max_scale_bounds_the_width_and_is_never_beaten_by_brute_force():
     """The window is at most max_scale of the widest window of the target aspect, and
     it is the optimum over the windows so bounded (brute force); the bound binds in
@@ -315,6 +317,7 @@ def test_objects_wider_than_max_scale_allows_fail_softly():
     assert w.center == pytest.approx((300, 200))
 
 
+@pytest.mark.slow
 def test_all_limits_together_never_beaten_by_brute_force():
     """keep_margin, max_scale and a target aspect at once."""
     rng = np.random.RandomState(11)
@@ -356,6 +359,7 @@ def _on_plane_scenes(rng, n, margin):
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("margin", [0.03, 0.08])
 def test_plane_margin_keeps_the_optimum_off_size_planes(margin):
     """Scenes whose exact optimum sits on a size plane (just inside its region, w a

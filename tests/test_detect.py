@@ -23,6 +23,7 @@ def detector(gbvs):
     return ElementDetector(gbvs)
 
 
+@pytest.mark.slow
 def test_generated_scenes_meet_the_accuracy_targets(detector):
     """Subject by box IoU >= 0.6 and horizon within 2% of the height and 2 degrees, each
     in >= 90% of 100 generated scenes (sizes, positions, tilts, contrasts, noise and

@@ -20,6 +20,8 @@ from conftest import load_tool
 from engine import LineKind
 from engine.detect import DetectConfig, ElementDetector, detect_lines
 
+pytestmark = pytest.mark.slow  # the whole module (pytest -m "not slow" leaves it out)
+
 box_iou = load_tool("eval_elements").box_iou
 
 W, H = 640, 480

@@ -107,6 +107,7 @@ def test_yunet_finds_the_tilted_and_the_small_faces(backend):
     assert len(near) == 1 and near[0, 0] > 160, near
 
 
+@pytest.mark.slow
 @needs_onnx_yunet
 def test_the_rebuilt_network_finds_what_the_library_finds():
     """The ONNX graph made from the library's weights and the library's own code: the same

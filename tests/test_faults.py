@@ -25,6 +25,8 @@ from conftest import REPO
 from engine.elements import MAX_LINES, MAX_MASK_PIXELS, MAX_OBJECTS
 from engine.synthetic import broken_saliency_model, png_declaring
 
+pytestmark = pytest.mark.slow  # the whole module (pytest -m "not slow" leaves it out)
+
 GOOD = {"width": 640, "height": 480,
         "objects": [{"bbox": [300, 200, 360, 260], "saliency": 0.9}],
         "lines": [{"p0": [0, 300], "p1": [640, 310], "saliency": 0.7}]}

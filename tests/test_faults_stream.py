@@ -26,7 +26,8 @@ PAN = SAMPLES / "clips" / "pan.avi"
 N_LONG = 240
 FAST = ["--saliency", "spectral"]
 
-pytestmark = pytest.mark.skipif(not hasattr(signal, "SIGHUP"), reason="POSIX signals")
+# slow: each test runs the command line in a subprocess
+pytestmark = [pytest.mark.slow, pytest.mark.skipif(not hasattr(signal, "SIGHUP"), reason="POSIX signals")]
 
 
 def _cmd(*args) -> list[str]:

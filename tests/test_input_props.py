@@ -25,6 +25,8 @@ from adapters.files import InputError, read_elements, read_image
 from engine import Elements
 from engine.elements import MAX_LINES, MAX_OBJECTS, ElementsError
 
+pytestmark = pytest.mark.slow  # the whole module (pytest -m "not slow" leaves it out)
+
 _SETTINGS = dict(deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 
 # --------------------------------------------------------------------------------------

@@ -23,6 +23,8 @@ from hypothesis import strategies as st
 from engine.elements import Elements, FeatureLine, SalientObject
 from engine.mesh import MIN_QUALITY, MeshConfig, build_mesh, clip_segment, mesh_edges, triangle_areas, triangle_quality
 
+pytestmark = pytest.mark.slow  # the whole module (pytest -m "not slow" leaves it out)
+
 DATA = Path(__file__).resolve().parent / "data" / "mesh"
 
 

@@ -393,6 +393,7 @@ def test_shift_elements_clips_and_drops():
 FRAME_WH = (640, 480)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("photo, start, end", [
     ("astronaut", (40, 60, 400), (140, 110, 240)),  # zoom in (and pan)
     ("rocket", (200, 120, 240), (20, 10, 400)),  # zoom out (and pan)

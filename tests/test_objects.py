@@ -17,6 +17,8 @@ from engine.detect import DetectConfig, ElementDetector
 from engine.objects import colour_saliency, find_objects, working_size
 from engine.saliency.registry import make_saliency
 
+pytestmark = pytest.mark.slow  # the whole module (pytest -m "not slow" leaves it out)
+
 box_iou = load_tool("eval_elements").box_iou
 
 STRONG = {"red": (40, 40, 220), "yellow": (30, 200, 240), "magenta": (200, 60, 200), "blue": (200, 110, 20),

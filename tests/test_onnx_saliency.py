@@ -135,6 +135,7 @@ def shipped():
     return OnnxSaliency.shipped()
 
 
+@pytest.mark.slow
 def test_shipped_model_follows_gbvs_on_heldout_scenes(shipped):
     # Training used seeds 100000+ and the script's report seeds 0-59; these are new.
     # Measured with the shipped model on seeds 1000-1015: r mean 0.970, min 0.940.

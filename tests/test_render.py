@@ -191,6 +191,7 @@ def test_mirrored_anisotropic_scaling_matches_warp_affine(rng):
 # ----------------------------------------------------------------------------------
 # Piecewise-affine correctness, holes and seams
 # ----------------------------------------------------------------------------------
+@pytest.mark.slow
 @pytest.mark.parametrize("mesh", ["grid", "delaunay"])
 def test_map_equals_barycentric_reference(rng, mesh, bands):
     src_wh, out_wh = (200, 150), (233, 141)
@@ -269,6 +270,7 @@ def _jacobian_bounds(v, dst, tri):
     return np.linalg.norm(J[:, :, 0], axis=1), np.linalg.norm(J[:, :, 1], axis=1)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mesh", ["grid", "delaunay"])
 def test_no_holes_and_continuous_across_edges(rng, mesh):
     src_wh, out_wh = (200, 150), (221, 163)

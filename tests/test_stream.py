@@ -20,6 +20,8 @@ from engine import CropConfig, CropSolver, CropWindow, Elements, FeatureLine, Sa
 from engine.synthetic import camera_clip
 from engine.stream import CameraHint, SmoothingConfig, StreamConfig, StreamEngine, camera_hint
 
+pytestmark = pytest.mark.slow  # the whole module (pytest -m "not slow" leaves it out)
+
 FRAME_WH = (640, 480)
 FPS = 30
 

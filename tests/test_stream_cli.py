@@ -18,6 +18,8 @@ from adapters.cli import main
 from adapters.video import VideoSink
 from conftest import SAMPLES
 
+pytestmark = pytest.mark.slow  # the whole module (pytest -m "not slow" leaves it out)
+
 CLIP = SAMPLES / "clips" / "pan.avi"
 
 

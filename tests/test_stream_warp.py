@@ -27,6 +27,8 @@ from engine.render import WarpRenderer
 from engine.stream import SmoothingConfig, StreamConfig, StreamEngine
 from engine.warp import WarpSolver
 
+pytestmark = pytest.mark.slow  # the whole module (pytest -m "not slow" leaves it out)
+
 W, H = 320, 240
 WARP_KEYS = {"fallback", "state", "max_anisotropy", "stretched_share", "blend"}
 STATES = {"computed", "warm", "reused", "blend", "failed"}

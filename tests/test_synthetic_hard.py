@@ -18,6 +18,8 @@ import pytest
 from conftest import PHOTOS_DIR, load_tool
 from engine.synthetic import HARD_FRAME_SIZES, SceneTruth, make_hard_scene, make_scene, paste_subjects
 
+pytestmark = pytest.mark.slow  # the whole module (pytest -m "not slow" leaves it out)
+
 PHOTOS = sorted(PHOTOS_DIR.glob("*.jpg"))
 _ev = load_tool("eval_elements")
 _measure, evaluate_pasted, horizon_error = _ev._measure, _ev.evaluate_pasted, _ev.horizon_error

@@ -28,6 +28,8 @@ from adapters.video import (
     track,
 )
 
+pytestmark = pytest.mark.slow  # the whole module (pytest -m "not slow" leaves it out)
+
 CLIPS = REPO / "sample_frames" / "clips"
 
 

@@ -18,6 +18,8 @@ from engine.render import render_warp
 from engine.synthetic import camera_clip, make_scene, random_elements
 from engine.warp import WarpConfig, WarpSolver, elements_in_window
 
+pytestmark = pytest.mark.slow  # the whole module (pytest -m "not slow" leaves it out)
+
 measure = load_tool("eval_warp").measure
 
 

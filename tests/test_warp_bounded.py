@@ -55,6 +55,7 @@ def test_distortion_of_known_maps():
 # ----------------------------------------------------------------------------------
 # the bounds imply the limits
 # ----------------------------------------------------------------------------------
+@pytest.mark.slow
 @settings(max_examples=300, deadline=None)
 @given(st.floats(1.05, 1.6), st.floats(0.6, 0.95), st.floats(1.1, 1.6), st.floats(0.0, 0.2),
        st.floats(0, 1), st.floats(-1, 1), st.floats(-1, 1), st.floats(-1, 1))

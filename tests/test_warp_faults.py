@@ -30,6 +30,8 @@ from engine.stream import StreamConfig, StreamEngine
 from engine.synthetic import camera_clip, make_scene
 from engine.warp import WarpSolver
 
+pytestmark = pytest.mark.slow  # the whole module (pytest -m "not slow" leaves it out)
+
 
 
 @pytest.fixture(scope="module")
