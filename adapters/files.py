@@ -160,7 +160,7 @@ def _to_bgr8(img: np.ndarray, p: Path) -> np.ndarray:
     16-bit values; integers in [0, 255] or [0, 65535] likewise; anything else (negative
     values, larger ranges) is stretched from its minimum to its maximum.
     """
-    from engine._validate import as_bgr8
+    from engine.validate import as_bgr8
 
     if img.ndim == 3 and img.shape[2] not in (1, 3, 4):
         raise InputError(p, f"has {img.shape[2]} channels; expected 1 (grey), 3 (colour) or 4 (with alpha)")
