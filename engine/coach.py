@@ -42,7 +42,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ._validate import check_int, check_number
+from .validate import check_int, check_number
 from .crop import MAX_ASPECT, CropConfig, CropSolver, crop_energies
 from .elements import Elements, LineKind
 from .motion import Framing, Motion, translate_elements

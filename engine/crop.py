@@ -39,6 +39,7 @@ import scipy.sparse as sp
 from scipy.optimize import nnls
 
 from .elements import Elements, LineKind
+from .geometry import SIZE_PEAKS, size_peak
 from .types import CropCandidate, CropResult, CropWindow
 
 __all__ = ["CropConfig", "CropSolver", "crop_energy", "optimal_crop", "parse_aspect"]
@@ -142,7 +143,7 @@ class CropConfig:
     top_k: int = 2
     distinct_iou: float = 0.8
     weights: tuple[float, float, float, float] = (0.1, 0.1, 0.03, 0.01)
-    size_peaks: tuple[float, float, float] = (0.1, 0.56, 0.82)
+    size_peaks: tuple[float, float, float] = SIZE_PEAKS
     shortcuts: bool = True
     keep_margin: float = 0.0
     plane_margin: float = 0.0
@@ -446,9 +447,7 @@ def _energy_terms(sc: _Scene, x, y, w, h) -> dict[str, np.ndarray]:
         out["ob"] = (sc.obj_ob * ((ox - px) ** 2 + (oy - py) ** 2)).sum(-1)
         out["vb"] = sc.weights[2] * ((sc.mass[0] - cx[..., 0]) ** 2 + (sc.mass[1] - cy[..., 0]) ** 2)
         f = sc.obj_area / (w * h)
-        f1, f2, f3 = sc.peaks
-        peak = np.where(f <= (f1 + f2) / 2.0, f1, np.where(f <= (f2 + f3) / 2.0, f2, f3))
-        ws = np.sqrt(sc.obj_area / ((h / w) * peak))
+        ws = np.sqrt(sc.obj_area / ((h / w) * size_peak(f, sc.peaks)))
         out["sz"] = (sc.obj_sz * (w - ws) ** 2).sum(-1)
     li = zero
     my, c = sc.horiz

@@ -32,9 +32,10 @@ from typing import Callable
 import cv2
 import numpy as np
 
-from ._validate import as_bgr8
+from .validate import as_bgr8, check_int, check_number
 from .elements import Elements, FeatureLine, SalientObject
-from .lines import detect_lines, line_detector, merge_collinear as _merge_collinear, scene_lines
+from .lines import detect_lines, line_detector, scene_lines
+from .lines import merge_collinear as _merge_collinear  # noqa: F401 - the old name, which tests/test_detect.py imports
 from .objects import find_objects, working_size
 
 __all__ = ["resize_long", "DetectConfig", "DetectResult", "ElementDetector", "detect_elements", "detect_lines", "find_objects"]
@@ -110,16 +111,12 @@ class DetectConfig:
 
     def __post_init__(self) -> None:
         for name in ("max_side", "object_side", "face_side", "line_side"):
-            if getattr(self, name) < 16:
-                raise ValueError(f"{name} must be >= 16, got {getattr(self, name)}")
-        if self.max_objects < 0 or self.max_lines < 0:
-            raise ValueError("max_objects and max_lines must be >= 0")
-        if not 0.0 < self.backdrop_share <= 1.0:
-            raise ValueError(f"backdrop_share must be in (0, 1], got {self.backdrop_share}")
-        if not 0.0 <= self.keep_ratio <= 1.0:
-            raise ValueError(f"keep_ratio must be in [0, 1], got {self.keep_ratio}")
-        if self.levels < 1:
-            raise ValueError(f"levels must be >= 1, got {self.levels}")
+            check_int(self, name, 16)
+        check_int(self, "max_objects", 0)
+        check_int(self, "max_lines", 0)
+        check_int(self, "levels", 1)
+        check_number(self, "backdrop_share", 0.0, 1.0, lo_open=True)
+        check_number(self, "keep_ratio", 0.0, 1.0)
 
 
 @dataclass(frozen=True)

@@ -15,6 +15,7 @@ import cv2
 import numpy as np
 
 from .elements import Elements
+from .geometry import frame_sides
 
 __all__ = ["clip_segment", "MeshConfig", "Mesh", "MeshError", "MIN_QUALITY", "build_mesh", "locate", "triangle_areas",
            "triangle_quality", "mesh_edges"]
@@ -70,7 +71,8 @@ class Mesh:
     triangles : ndarray of shape (T, 3), int32, counter-clockwise in image coordinates
         (positive signed area with y down, see :func:`triangle_areas`).
     boundary : ndarray of shape (N,), int8
-        Bit mask of the frame sides a vertex lies on: 1 left, 2 right, 4 top, 8 bottom.
+        Bit mask of the frame sides a vertex lies on: 1 left, 2 right, 4 top, 8 bottom
+        (:func:`engine.geometry.frame_sides`).
     line_edges : list of ndarray (E, 2)
         Per feature line, the mesh edges that lie on it.
     object_of : ndarray of shape (T,), int
@@ -329,7 +331,7 @@ def _pslg(lines, W: float, H: float, L: float, tol: float):
     P = np.concatenate(pts)
     pr = np.concatenate(prio)
     P[4:] = _snap_to_frame(P[4:], W, H, tol)
-    on_frame = (P[:, 0] == 0) | (P[:, 0] == W) | (P[:, 1] == 0) | (P[:, 1] == H)
+    on_frame = frame_sides(P, (W, H)) != 0
     pr = np.where(on_frame & (pr >= 5), pr - 4, pr)  # 5, 6, 7 -> 1, 2, 3 on the frame
     # evenly spaced ring points that a line's point on the same side makes redundant (a
     # point on the opposite side of a thin frame is no substitute: without its own ring
@@ -508,8 +510,7 @@ def build_mesh(elements: Elements, *, gray: np.ndarray | None = None, config: Me
         worst = f"area {area[k]:.3g} px^2, quality {quality[k]:.3g}" if len(tris) else "no triangle"
         raise MeshError(f"the mesh of a {W:g}x{H:g} frame has a degenerate triangle ({worst}) or "
                         f"does not tile the frame ({area.sum():.6g} of {W * H:.6g} px^2)")
-    boundary = ((verts[:, 0] == 0) * 1 + (verts[:, 0] == W) * 2 + (verts[:, 1] == 0) * 4
-                + (verts[:, 1] == H) * 8).astype(np.int8)
+    boundary = frame_sides(verts, (W, H))
 
     segs = np.asarray(out.get("segments", np.zeros((0, 2))), dtype=np.int64).reshape(-1, 2)
     smark = np.asarray(out.get("segment_markers", np.zeros(0)), dtype=np.int64).ravel() - 2

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field, replace
 import cv2
 import numpy as np
 
-from ._validate import as_bgr8
+from .validate import as_bgr8
 from .crop import CropConfig, CropSolver
 from .elements import Elements
 from .render import WarpRenderer

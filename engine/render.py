@@ -56,6 +56,8 @@ import numbers
 import cv2
 import numpy as np
 
+from .validate import check_frame
+
 __all__ = ["WarpRenderer", "inverse_map", "render_warp"]
 
 _INTERPOLATIONS = {
@@ -142,21 +144,6 @@ def _check_window(window) -> tuple[float, float, float, float]:
     if not all(math.isfinite(v) for v in (x, y, w, h)) or w <= 0 or h <= 0:
         raise ValueError(f"window must be finite with w > 0 and h > 0, got {(x, y, w, h)}")
     return x, y, w, h
-
-
-def _check_frame(frame) -> np.ndarray:
-    if not isinstance(frame, np.ndarray):
-        raise ValueError(f"frame must be a numpy array, got {type(frame).__name__}")
-    if frame.ndim not in (2, 3) or (frame.ndim == 3 and not 1 <= frame.shape[2] <= 4):
-        raise ValueError(f"frame must be (H, W) or (H, W, C) with C in 1..4, got shape {frame.shape}")
-    if frame.shape[0] == 0 or frame.shape[1] == 0:
-        raise ValueError(f"frame is empty, got shape {frame.shape}")
-    if frame.shape[0] > _MAX_SIDE or frame.shape[1] > _MAX_SIDE:
-        raise ValueError(f"frame sides must be at most {_MAX_SIDE}, got shape {frame.shape}")
-    if frame.dtype not in _FRAME_DTYPES:
-        names = ", ".join(np.dtype(d).name for d in _FRAME_DTYPES)
-        raise ValueError(f"frame dtype must be one of {names}, got {frame.dtype}")
-    return np.ascontiguousarray(frame)
 
 
 def _check_interp(interpolation, border) -> None:
@@ -674,7 +661,7 @@ class WarpRenderer:
         ValueError
             On a malformed frame, mesh, size, window or option, naming the argument.
         """
-        frame = _check_frame(frame)
+        frame = check_frame(frame, dtypes=_FRAME_DTYPES, max_side=_MAX_SIDE)
         _check_interp(interpolation, border)
         src, dst, triangles, out_wh = _prepare(src, dst, triangles, out_size_wh)
         out = _check_out(out, frame, out_wh)

@@ -55,11 +55,12 @@ import cv2
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ._validate import as_bgr8, check_int, check_number
+from .validate import as_bgr8, check_int, check_number
 from .coach import CameraHint, Coach, CoachConfig, camera_hint
 from .crop import CropConfig, CropSolver
 from .detect import DetectConfig, ElementDetector, resize_long, detect_faces
 from .elements import Elements, SalientObject
+from .geometry import box_iou
 from .motion import Framing, Motion, estimate_similarity, shift_elements, shift_line, shift_object
 from .distortion import distortion
 from .mesh import locate
@@ -125,15 +126,10 @@ class SmoothingConfig:
 
     def __post_init__(self) -> None:
         for name in ("fps", "min_cutoff", "d_cutoff"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be a positive number, got {v!r}")
-        for name in ("beta", "max_speed", "follow", "rest_speed"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                raise ValueError(f"{name} must be a non-negative number, got {v!r}")
-        if self.follow > 1:
-            raise ValueError(f"follow must be in [0, 1], got {self.follow!r}")
+            check_number(self, name, 0.0, math.inf, lo_open=True)
+        for name in ("beta", "max_speed", "rest_speed"):
+            check_number(self, name, 0.0, math.inf)
+        check_number(self, "follow", 0.0, 1.0)
 
 
 @dataclass(frozen=True)
@@ -337,14 +333,6 @@ class FrameResult:
 # ----------------------------------------------------------------------------------
 # Pieces of state
 # ----------------------------------------------------------------------------------
-def _box_iou(a, b) -> float:
-    ix = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
-    iy = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
-    inter = ix * iy
-    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
-    return inter / union if union > 0 else 0.0
-
-
 class _Tracks:
     """Element identities across frames, and their persistence.
 
@@ -394,7 +382,7 @@ class _Tracks:
             box, c = np.asarray(o.bbox), np.asarray(o.centroid)
             for tid, t in self.objects.items():
                 tbox = np.asarray(t["el"].bbox) + np.tile(t["d"], 2)
-                iou = _box_iou(box, tbox)
+                iou = box_iou(box, tbox)
                 dist = float(np.hypot(*(c - np.asarray(t["el"].centroid) - t["d"]))) / W
                 if iou >= 0.3 or dist < 0.06:
                     scores.append((iou + max(0.0, 0.06 - dist), i, tid))
@@ -817,7 +805,7 @@ class StreamEngine:
             u = last_sig[k]
             if not np.abs(v - u).max() <= tol:
                 return False
-            if k[0] == "o" and (_box_iou(v[:4], u[:4]) < _REUSE_IOU or math.hypot(*(v[4:6] - u[4:6])) > tol):
+            if k[0] == "o" and (box_iou(v[:4], u[:4]) < _REUSE_IOU or math.hypot(*(v[4:6] - u[4:6])) > tol):
                 return False
         return True
 

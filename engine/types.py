@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from .geometry import box_iou
+
 __all__ = ["CropWindow", "CropCandidate", "CropResult"]
 
 
@@ -25,12 +27,8 @@ class CropWindow:
         return (self.x + self.w / 2.0, self.y + self.h / 2.0)
 
     def iou(self, other: "CropWindow") -> float:
-        """Intersection over union with another window."""
-        ix = max(0.0, min(self.x + self.w, other.x + other.w) - max(self.x, other.x))
-        iy = max(0.0, min(self.y + self.h, other.y + other.h) - max(self.y, other.y))
-        inter = ix * iy
-        union = self.w * self.h + other.w * other.h - inter
-        return inter / union if union > 0 else 0.0
+        """Intersection over union with another window (:func:`engine.geometry.box_iou`)."""
+        return box_iou(self.xyxy, other.xyxy)
 
     def to_dict(self) -> dict:
         return {"x": self.x, "y": self.y, "w": self.w, "h": self.h}

@@ -1,4 +1,11 @@
-"""Checks at the engine's public boundary."""
+"""Checks at the engine's public boundary: one home for each.
+
+:func:`check_frame` checks a picture's layout (array, shape, channels, sides, dtype) and
+returns it as is; :func:`as_bgr8` checks one the same way and converts it to the
+``(H, W, 3)`` uint8 BGR frame the stages work on; :func:`check_number` and
+:func:`check_int` check the configs' fields. ``engine._validate`` is this module's old
+name and still imports.
+"""
 
 from __future__ import annotations
 
@@ -6,7 +13,7 @@ import math
 
 import numpy as np
 
-__all__ = ["as_bgr8", "check_int", "check_number"]
+__all__ = ["as_bgr8", "check_frame", "check_int", "check_number"]
 
 
 def as_bgr8(frame, *, name: str = "frame") -> np.ndarray:
@@ -24,10 +31,7 @@ def as_bgr8(frame, *, name: str = "frame") -> np.ndarray:
     a = np.asarray(frame)
     if a.ndim == 3 and a.shape[2] == 1:
         a = a[..., 0]
-    if a.ndim not in (2, 3) or (a.ndim == 3 and a.shape[2] not in (3, 4)):
-        raise ValueError(f"{name} must be (H, W), (H, W, 3) or (H, W, 4), got shape {a.shape}")
-    if a.shape[0] == 0 or a.shape[1] == 0:
-        raise ValueError(f"{name} is empty, got shape {a.shape}")
+    check_frame(a, name=name, channels=(3, 4))
     if a.dtype == np.uint8:
         pass
     elif a.dtype == np.uint16:
@@ -48,6 +52,55 @@ def as_bgr8(frame, *, name: str = "frame") -> np.ndarray:
     elif a.shape[2] == 4:
         a = a[..., :3]
     return np.ascontiguousarray(a)
+
+
+def check_frame(frame, *, name: str = "frame", channels=(1, 2, 3, 4), dtypes=None, min_side: int = 1,
+                max_side: int | None = None) -> np.ndarray:
+    """Return ``frame`` as a C-contiguous array, unchanged, or raise ValueError saying why.
+
+    Parameters
+    ----------
+    frame : ndarray of shape (H, W) or (H, W, C)
+        Anything else (a list, another rank, ``C`` not in ``channels``) is an error.
+    name : str
+        The argument's name in the error.
+    channels : tuple of int
+        The channel counts allowed for a 3-D ``frame``.
+    dtypes : tuple of dtype, optional
+        The dtypes allowed; None allows any.
+    min_side, max_side : int, optional
+        Bounds on ``H`` and ``W``; ``min_side`` 1 rejects an empty frame.
+
+    Examples
+    --------
+    >>> check_frame(np.zeros((2, 3, 4), np.uint16)).shape
+    (2, 3, 4)
+    >>> check_frame(np.zeros((0, 3), np.uint8))
+    Traceback (most recent call last):
+    ...
+    ValueError: frame is empty, got shape (0, 3)
+    """
+    if not isinstance(frame, np.ndarray):
+        raise ValueError(f"{name} must be a numpy array, got {type(frame).__name__}")
+    if frame.ndim not in (2, 3) or (frame.ndim == 3 and frame.shape[2] not in channels):
+        raise ValueError(f"{name} must be (H, W) or (H, W, C) with C in {_choices(channels)}, got shape {frame.shape}")
+    if frame.shape[0] == 0 or frame.shape[1] == 0:
+        raise ValueError(f"{name} is empty, got shape {frame.shape}")
+    if frame.shape[0] < min_side or frame.shape[1] < min_side:
+        raise ValueError(f"{name} sides must be >= {min_side} px, got shape {frame.shape}")
+    if max_side is not None and (frame.shape[0] > max_side or frame.shape[1] > max_side):
+        raise ValueError(f"{name} sides must be at most {max_side}, got shape {frame.shape}")
+    if dtypes is not None and frame.dtype not in dtypes:
+        names = ", ".join(np.dtype(d).name for d in dtypes)
+        raise ValueError(f"{name} dtype must be one of {names}, got {frame.dtype}")
+    return np.ascontiguousarray(frame)
+
+
+def _choices(values) -> str:
+    v = sorted(values)
+    if len(v) > 2 and v == list(range(v[0], v[-1] + 1)):
+        return f"{v[0]}..{v[-1]}"
+    return " or ".join(str(x) for x in v)
 
 
 def check_number(obj, name: str, lo: float, hi: float, *, lo_open: bool = False) -> None:

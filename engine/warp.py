@@ -53,7 +53,7 @@ import numpy as np
 import osqp
 import scipy.sparse.linalg as spla
 
-from ._validate import check_number
+from .validate import check_number
 from .distortion import Distortion, distortion
 from .elements import Elements
 from .mesh import Mesh, MeshConfig, build_mesh

@@ -37,11 +37,10 @@ import numpy as np
 import scipy.sparse as sp
 
 from .elements import Elements, LineKind
+from .geometry import SIDE_BITS, side_targets, size_peak
 from .mesh import Mesh, locate, triangle_areas
 
 __all__ = ["Bounds", "Frame", "WarpSystem", "bounds_for", "build_system", "frame_of", "limits", "structure_of", "targets_for"]
-
-_PEAKS = (0.1, 0.56, 0.82)
 
 
 # ----------------------------------------------------------------------------------
@@ -502,7 +501,8 @@ def _reduction(mesh: Mesh, L: _Layout, size_u, rigid: bool):
     Tr, bnd = mesh.triangles, mesh.boundary
     fixed = np.zeros(L.n_vars, bool)
     z0 = np.zeros(L.n_vars)
-    for bit, var, val in ((1, L.X, 0.0), (2, L.X, W_U), (4, L.Y, 0.0), (8, L.Y, H_U)):
+    for bit, axis, val in side_targets((W_U, H_U)):
+        var = (L.X, L.Y)[axis]
         idx = np.flatnonzero((bnd & bit) > 0)
         fixed[var + idx], z0[var + idx] = True, val
     r, c, v = [[L.B]], [[0]], [[1.0]]  # triplets of T; β is column 0
@@ -595,13 +595,13 @@ def paper_beta(el: Elements, size_u) -> float:
     """β of eq. 13, α the saliency-weighted ideal zoom, capped at the frame's scale.
 
     Relative to I_S the frame scales too, so it is √(s^x s^y) times each object's
-    ideal √(F/f), F the nearest of the region-size peaks (0.1, 0.56, 0.82)."""
+    ideal √(F/f), F the nearest of the region-size peaks (:func:`engine.geometry.size_peak`)."""
     W_S, H_S = el.width, el.height
     g = math.sqrt(size_u[0] / W_S * size_u[1] / H_S)
     num = den = 0.0
     for o in el.objects:
         f = o.area / (W_S * H_S)
-        F = min(_PEAKS, key=lambda pk: abs(pk - f))
+        F = float(size_peak(f))
         num += o.weight * math.sqrt(F / max(f, 1e-12)) * g
         den += o.weight
     return min(num / den, g) if den > 0 else g
@@ -710,7 +710,7 @@ def _energy_rows(mesh, el, fr: Frame, L: _Layout, size_u, rigid_tri, cfg) -> _Ro
     T = mesh.triangles
     Minv = _edge_inverse(mesh.vertices, T)
     rows = _Rows(L.n_vars)
-    on = [((mesh.boundary[T] & bit) > 0).sum(1) >= 2 for bit in (1, 2, 4, 8)]
+    on = [((mesh.boundary[T] & bit) > 0).sum(1) >= 2 for bit in SIDE_BITS]
     hard = (on[0] | on[1], on[2] | on[3], cfg.lam * cfg.boundary_stiffness * fr.tri_weight)
     _shape_rows(rows, T, Minv, L, cfg.lam * fr.tri_weight, (sx, sy), rigid_tri, mesh.object_of, cfg.object_stiffness,
                 hard)

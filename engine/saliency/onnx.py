@@ -24,13 +24,14 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from .._validate import as_bgr8
+from ..validate import as_bgr8
 
 __all__ = [
     "OnnxSaliency",
     "OnnxSaliencyConfig",
     "ModelError",
     "METADATA_KEYS",
+    "resize_for_model",
     "shipped_model_path",
 ]
 
@@ -326,7 +327,7 @@ class OnnxSaliency:
         ----------
         frame : ndarray of shape (H, W, 3), uint8
             BGR (grey, BGRA, uint16 and float frames are converted as
-            :func:`engine._validate.as_bgr8` does).
+            :func:`engine.validate.as_bgr8` does).
 
         Returns
         -------
@@ -364,7 +365,7 @@ class OnnxSaliency:
 
     def _prepare(self, frame: np.ndarray) -> np.ndarray:
         """Frame -> the model's input tensor (resize, channel order, normalise, layout)."""
-        frame = _resize_for_model(frame, self.config.input_size)
+        frame = resize_for_model(frame, self.config.input_size)
         if self.config.color == "RGB":
             frame = frame[..., ::-1]
         x = frame.astype(np.float32)
@@ -377,8 +378,9 @@ class OnnxSaliency:
 # ---------------------------------------------------------------------------
 # Helpers
 # ---------------------------------------------------------------------------
-def _resize_for_model(frame: np.ndarray, size_wh: tuple[int, int]) -> np.ndarray:
-    """The frame at the model's input size (``tools/train_saliency.py`` uses the same)."""
+def resize_for_model(frame: np.ndarray, size_wh: tuple[int, int]) -> np.ndarray:
+    """The frame at the model's input size ``(w, h)``: area-averaged when it shrinks,
+    bilinear otherwise (``tools/train_saliency.py`` trains on the same)."""
     w, h = size_wh
     H, W = frame.shape[:2]
     if (W, H) == (w, h):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from .._validate import as_bgr8
+from ..validate import as_bgr8
 
 __all__ = ["SpectralResidual", "FineGrained"]
 
