@@ -77,18 +77,3 @@ def gbvs():
     from engine.saliency import make_saliency
 
     return make_saliency("gbvs")
-
-
-#: Slow tests in files whose owners have not marked them yet (their node ids start so):
-#: marked here so that ``pytest -m "not slow"`` stays quick. Move the marks into those
-#: files (``@pytest.mark.slow``) and drop the entries.
-_SLOW_ELSEWHERE = (
-    "tests/test_stream_steady.py::",
-    "tests/test_gbvs.py::test_closed_form_equilibrium_matches_power_iteration",
-)
-
-
-def pytest_collection_modifyitems(config, items) -> None:
-    for item in items:
-        if item.nodeid.startswith(_SLOW_ELSEWHERE):
-            item.add_marker(pytest.mark.slow)

@@ -78,6 +78,7 @@ def test_working_size_matches_reference_sizes():
 # Equilibrium: closed form vs Harel's power iteration.
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("size_hw", [(6, 8), (12, 16), (24, 32), (21, 32)])
 def test_closed_form_equilibrium_matches_power_iteration(size_hw):
     rng = _rng()

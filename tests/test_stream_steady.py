@@ -181,6 +181,7 @@ def _motions(windows, results) -> np.ndarray:
     return np.array(out)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", FITS)
 def test_recompose_window_settles_when_the_camera_stops(name):
     frames, windows, results = _played(name)
@@ -190,6 +191,7 @@ def test_recompose_window_settles_when_the_camera_stops(name):
     assert moved.max() <= 1.5
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(CLIPS))
 def test_recompose_window_never_moves_more_than_the_camera(name):
     frames, windows, results = _played(name)
@@ -204,6 +206,7 @@ def _mad(a, b) -> float:
     return float(np.abs(ga - gb).mean())
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(CLIPS))
 def test_recompose_crop_changes_no_more_than_the_input(name):
     """The acceptance's measure on the crop alone: mean |out_k - out_k-1| over
@@ -215,6 +218,7 @@ def test_recompose_crop_changes_no_more_than_the_input(name):
     assert np.percentile(ratios, 95) <= 1.5
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(CLIPS))
 def test_recompose_window_never_cuts_what_it_keeps(name):
     """Every object the engine keeps lies wholly inside the window it shows (issue 11):
