@@ -8,7 +8,7 @@ import numpy as np
 
 from .elements import Elements, FeatureLine, SalientObject
 
-__all__ = ["random_elements", "jitter_elements", "camera_clip", "make_scene", "make_hard_scene", "paste_subjects",
+__all__ = ["random_elements", "jitter_elements", "camera_clip", "pan_clip", "make_scene", "make_hard_scene", "paste_subjects",
            "SceneTruth", "FRAME_SIZES", "HARD_FRAME_SIZES"]
 
 #: Landscape, portrait and square frames.
@@ -152,6 +152,29 @@ def _texture(rng: np.random.RandomState, h: int, w: int, base: np.ndarray, amp: 
     return base[None, None, :] + amp * t[..., None] * rng.uniform(0.5, 1.0, 3)[None, None, :]
 
 
+def _sky(rng: np.random.RandomState, W: int, H: int):
+    """A horizon tilted by up to 6° at 28–72 % of the height and a sky graded from top to
+    bottom: ``(horizon_y, angle_deg, below, sky)``, ``below`` the (H, W) mask of the
+    ground and ``sky`` (H, W, 3) float32."""
+    horizon_y = rng.uniform(0.28, 0.72) * H
+    angle = rng.uniform(-6.0, 6.0)
+    slope = math.tan(math.radians(angle))
+    yy, xx = np.mgrid[0:H, 0:W].astype(np.float32)
+    below = yy > horizon_y + (xx - W / 2) * slope
+    sky_top = np.array([rng.uniform(170, 250), rng.uniform(120, 200), rng.uniform(60, 140)], np.float32)
+    sky_bottom = np.clip(sky_top + rng.uniform(10, 50), 0, 255)
+    t = (yy / H)[..., None]
+    return horizon_y, angle, below, sky_top * (1 - t) + sky_bottom * t
+
+
+def _ground_colour(rng: np.random.RandomState) -> np.ndarray:
+    """The ground's base colour (3,) float32 in [10, 200], darker than the sky by a random
+    contrast."""
+    contrast = rng.uniform(0.35, 0.8)  # how much darker the ground is
+    ground_base = np.array([rng.uniform(40, 120), rng.uniform(80, 160), rng.uniform(50, 130)], np.float32)
+    return np.clip(ground_base * (1 - contrast) / 0.6 * 0.8 + 10, 10, 200)
+
+
 def make_scene(rng: np.random.RandomState, *, size_wh: tuple[int, int] | None = None):
     """A generated photograph: sky over ground with a (tilted) horizon and one subject.
 
@@ -172,20 +195,8 @@ def make_scene(rng: np.random.RandomState, *, size_wh: tuple[int, int] | None = 
     import cv2
 
     W, H = size_wh if size_wh is not None else FRAME_SIZES[rng.randint(len(FRAME_SIZES))]
-    horizon_y = rng.uniform(0.28, 0.72) * H
-    angle = rng.uniform(-6.0, 6.0)
-    slope = math.tan(math.radians(angle))
-    yy, xx = np.mgrid[0:H, 0:W].astype(np.float32)
-    below = yy > horizon_y + (xx - W / 2) * slope
-
-    sky_top = np.array([rng.uniform(170, 250), rng.uniform(120, 200), rng.uniform(60, 140)], np.float32)
-    sky_bottom = np.clip(sky_top + rng.uniform(10, 50), 0, 255)
-    t = (yy / H)[..., None]
-    sky = sky_top * (1 - t) + sky_bottom * t
-    contrast = rng.uniform(0.35, 0.8)  # how much darker the ground is
-    ground_base = np.array([rng.uniform(40, 120), rng.uniform(80, 160), rng.uniform(50, 130)], np.float32)
-    ground_base = ground_base * (1 - contrast) / 0.6 * 0.8 + 10
-    ground = _texture(rng, H, W, np.clip(ground_base, 10, 200), rng.uniform(4, 14))
+    horizon_y, angle, below, sky = _sky(rng, W, H)
+    ground = _texture(rng, H, W, _ground_colour(rng), rng.uniform(4, 14))
     img = np.where(below[..., None], ground, sky)
 
     # the subject: an ellipse, a rectangle or a rounded blob, textured, in a colour that
@@ -443,24 +454,14 @@ def _hard_background(rng: np.random.RandomState, W: int, H: int, *, calm: bool):
     below, busy)."""
     import cv2
 
-    horizon_y = rng.uniform(0.28, 0.72) * H
-    angle = rng.uniform(-6.0, 6.0)
-    slope = math.tan(math.radians(angle))
-    yy, xx = np.mgrid[0:H, 0:W].astype(np.float32)
-    below = yy > horizon_y + (xx - W / 2) * slope
-    sky_top = np.array([rng.uniform(170, 250), rng.uniform(120, 200), rng.uniform(60, 140)], np.float32)
-    sky_bottom = np.clip(sky_top + rng.uniform(10, 50), 0, 255)
-    t = (yy / H)[..., None]
-    sky = sky_top * (1 - t) + sky_bottom * t
+    horizon_y, angle, below, sky = _sky(rng, W, H)
     busy = False
     if rng.rand() < (0.25 if calm else 0.5):  # clouds: soft low-frequency whitening
         field = cv2.resize(rng.normal(0, 1, (6, 8)).astype(np.float32), (W, H), interpolation=cv2.INTER_CUBIC)
         cover = np.clip((field - rng.uniform(0.2, 0.9)) * rng.uniform(0.3, 0.6), 0, 0.6)[..., None]
         sky = sky * (1 - cover) + np.float32([238, 236, 232]) * cover
         busy = not calm
-    contrast = rng.uniform(0.35, 0.8)
-    ground_base = np.array([rng.uniform(40, 120), rng.uniform(80, 160), rng.uniform(50, 130)], np.float32)
-    ground_base = np.clip(ground_base * (1 - contrast) / 0.6 * 0.8 + 10, 10, 200)
+    ground_base = _ground_colour(rng)
     amp = rng.uniform(4, 12) if calm else rng.uniform(4, 30)
     busy |= amp > 18
     ground = _texture(rng, H, W, ground_base, amp)
@@ -477,6 +478,28 @@ def _hard_background(rng: np.random.RandomState, W: int, H: int, *, calm: bool):
     return img, float(horizon_y), float(angle), below, busy
 
 
+def _other_shape(rng: np.random.RandomState, size_wh: tuple[int, int], short: float, scale: tuple[float, float],
+                 sides: tuple[float, float], centre: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
+    """Another subject's shape: a kind drawn as for the main one, sized ``sides`` of the
+    short side times a factor drawn from ``scale``, centred within the ``centre`` share
+    of the frame. Returns its labels (:func:`_shape_labels`) and its mask."""
+    W, H = size_wh
+    k = _SHAPES[rng.choice(4, p=(0.3, 0.25, 0.3, 0.15))]
+    s = rng.uniform(*scale)
+    sw, sh = _subject_size(rng, k, short, sides[0] * s, sides[1] * s)
+    cx, cy = rng.uniform(centre[0] * W, centre[1] * W), rng.uniform(centre[0] * H, centre[1] * H)
+    lab = _shape_labels(rng, k, cx, cy, sw, sh, (W, H))
+    return lab, lab > 0
+
+
+def _fainter(rng: np.random.RandomState, ref: np.ndarray, main_contrast: float) -> tuple[np.ndarray, str, float]:
+    """Another subject's colour (away from ``ref``, what is around it, by 40–60 % of the
+    main subject's contrast, at most 50–80), pattern and texture amplitude."""
+    colour = _toward(ref, _far_palette(rng, ref), min(main_contrast * rng.uniform(0.4, 0.6), rng.uniform(50, 80)))
+    pattern = "shaded" if rng.rand() < 0.6 else "textured"
+    return colour, pattern, rng.uniform(4, 12)
+
+
 def _other_subjects(rng: np.random.RandomState, img: np.ndarray, main: np.ndarray, main_contrast: float, n: int,
                     below: np.ndarray, near_line: np.ndarray) -> list:
     """Up to ``n`` (mask, paint) subjects smaller (at most 0.45 of ``main``'s area) and
@@ -487,12 +510,7 @@ def _other_subjects(rng: np.random.RandomState, img: np.ndarray, main: np.ndarra
     boxes = [_bbox(main)]
     for _ in range(n):
         for attempt in range(25):
-            k = _SHAPES[rng.choice(4, p=(0.3, 0.25, 0.3, 0.15))]
-            s = rng.uniform(0.3, 0.55)
-            sw2, sh2 = _subject_size(rng, k, short, 0.16 * s, 0.42 * s)
-            cx2, cy2 = rng.uniform(0.05 * W, 0.95 * W), rng.uniform(0.05 * H, 0.95 * H)
-            lab2 = _shape_labels(rng, k, cx2, cy2, sw2, sh2, (W, H))
-            m2 = lab2 > 0
+            lab2, m2 = _other_shape(rng, (W, H), short, (0.3, 0.55), (0.16, 0.42), (0.05, 0.95))
             if m2.sum() < 0.002 * W * H or m2.sum() > 0.45 * main.sum() or (m2 & near_line).any():
                 continue  # a speck, too big, or across the horizon (faint against both is impossible)
             b2 = _bbox(m2)
@@ -501,9 +519,8 @@ def _other_subjects(rng: np.random.RandomState, img: np.ndarray, main: np.ndarra
         else:
             continue
         ref2 = _local_refs(img, m2, below)[0]
-        c2 = _toward(ref2, _far_palette(rng, ref2), min(main_contrast * rng.uniform(0.4, 0.6), rng.uniform(50, 80)))
-        p2 = "shaded" if rng.rand() < 0.6 else "textured"
-        amp2 = min(rng.uniform(4, 12), 0.3 * float(np.linalg.norm(c2 - ref2)))  # texture fainter than the colour
+        c2, p2, amp2 = _fainter(rng, ref2, main_contrast)
+        amp2 = min(amp2, 0.3 * float(np.linalg.norm(c2 - ref2)))  # texture fainter than the colour
         layers.append((m2, _paint(rng, img, lab2, p2, c2, None, amp2, person_faint=True)))
         boxes.append(b2)
     return layers
@@ -709,7 +726,7 @@ def paste_subjects(background: np.ndarray, rng: np.random.RandomState, *, size_w
     """
     import cv2
 
-    from ._validate import as_bgr8
+    from .validate import as_bgr8
 
     photo = as_bgr8(background, name="background")
     if n_subjects is not None and n_subjects not in (1, 2):
@@ -771,21 +788,14 @@ def paste_subjects(background: np.ndarray, rng: np.random.RandomState, *, size_w
     boxes = [_bbox(mask)]
     if n == 2:
         for attempt in range(25):
-            k = _SHAPES[rng.choice(4, p=(0.3, 0.25, 0.3, 0.15))]
-            s = rng.uniform(0.35, 0.6)
-            sw2, sh2 = _subject_size(rng, k, short, 0.2 * s, 0.45 * s)
-            cx2, cy2 = rng.uniform(0.08 * W, 0.92 * W), rng.uniform(0.08 * H, 0.92 * H)
-            lab2 = _shape_labels(rng, k, cx2, cy2, sw2, sh2, (W, H))
-            m2 = lab2 > 0
+            lab2, m2 = _other_shape(rng, (W, H), short, (0.35, 0.6), (0.2, 0.45), (0.08, 0.92))
             if m2.sum() < 0.003 * W * H or m2.sum() > 0.45 * mask.sum():
                 continue
             b2 = _bbox(m2)
             if _boxes_apart(b2, boxes[0], 0.03 * short):
                 ref2 = img[m2].mean(0)
-                c2 = _toward(ref2, _far_palette(rng, ref2), min(main_contrast * rng.uniform(0.4, 0.6),
-                                                                rng.uniform(50, 80)))
-                layers.append((m2, paint_for(lab2, c2, "shaded" if rng.rand() < 0.6 else "textured",
-                                             rng.uniform(4, 12), True)))
+                c2, p2, amp2 = _fainter(rng, ref2, main_contrast)
+                layers.append((m2, paint_for(lab2, c2, p2, amp2, True)))
                 boxes.append(b2)
                 break
 
@@ -885,3 +895,23 @@ def camera_clip(photo: np.ndarray, start, end, *, n: int = 120, frame_wh: tuple[
                                      borderMode=cv2.BORDER_REFLECT))
         windows.append((x, y, w))
     return frames, windows
+
+
+
+def pan_clip(photo: np.ndarray, n: int, *, frame_wh: tuple[int, int] = (640, 480), seed: int = 0) -> list[np.ndarray]:
+    """A hand-held pan from left to right over ``photo`` (:func:`camera_clip`): a window
+    of 1/1.3 of the largest of ``frame_wh``'s aspect, at mid-height, from the left edge
+    to 80 % of the way right. The seascape pan of issue 8 (``tools/probe_faults.py``).
+
+    Examples
+    --------
+    >>> frames = pan_clip(np.zeros((300, 400, 3), np.uint8), 3, frame_wh=(64, 48))
+    >>> len(frames), frames[0].shape
+    (3, (48, 64, 3))
+    """
+    H, W = photo.shape[:2]
+    w, h = frame_wh
+    cw = w * min(W / (w * 1.3), H / (h * 1.3))
+    y = (H - cw * h / w) / 2
+    frames, _ = camera_clip(photo, (0.0, y, cw), (0.8 * (W - cw), y, cw), n=n, frame_wh=frame_wh, seed=seed)
+    return frames
