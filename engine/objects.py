@@ -279,11 +279,63 @@ def find_objects(frame: np.ndarray, saliency: np.ndarray, *, config=None) -> lis
     sal /= peak
     cs, back = colour_saliency(small, sal, backdrop_share=cfg.backdrop_share)
 
+    kernel = _disk(cfg.opening * min(h, w))
+    cands = _candidates(cs, _sharpness_map(small), cfg, kernel)
+    if not cands:
+        return []
+    return _no_fragments(_whole(_select(cands, cfg.keep_ratio), cs, back, kernel))
+
+
+def _scored(cc: np.ndarray, c: int, stats_row, cs: np.ndarray, ii: np.ndarray, total: float, grad: np.ndarray):
+    """Rule 4 for component ``c`` of ``cc`` (its holes filled): ``(score, mask, inside,
+    around, sharpness, box, area)``, or None when it is ground or does not stand out."""
+    h, w = cs.shape
+    x, y, bw, bh, area0 = (int(v) for v in stats_row)
+    r = max(2, int(round(_RING * np.sqrt(area0))))
+    X0, Y0, X1, Y1 = max(0, x - r), max(0, y - r), min(w, x + bw + r), min(h, y + bh + r)
+    contours, _ = cv2.findContours((cc[Y0:Y1, X0:X1] == c).astype(np.uint8), cv2.RETR_EXTERNAL,
+                                   cv2.CHAIN_APPROX_NONE)
+    part = np.zeros((Y1 - Y0, X1 - X0), np.uint8)
+    cv2.drawContours(part, contours, -1, 1, -1)
+    m = part > 0
+    area = float(np.count_nonzero(m))
+    if _is_ground((x, y, x + bw, y + bh), area, h, w):
+        return None
+    inside_sum = float(cs[Y0:Y1, X0:X1][m].sum())
+    inside = inside_sum / area
+    # around: the rest of its box widened by r on every side (from the integral
+    # image); where the frame leaves too little of that, the rest of the frame
+    ring_n = (X1 - X0) * (Y1 - Y0) - area
+    if ring_n >= 0.5 * area:
+        around = (float(ii[Y1, X1] - ii[Y0, X1] - ii[Y1, X0] + ii[Y0, X0]) - inside_sum) / ring_n
+    else:
+        around = (total - inside_sum) / max(1.0, h * w - area)
+    # sharpness: the gradient on the outline (not on the frame's sides)
+    pts = np.concatenate([k.reshape(-1, 2) for k in contours]) + (X0, Y0)
+    pts = pts[(pts[:, 0] > 0) & (pts[:, 1] > 0) & (pts[:, 0] < w - 1) & (pts[:, 1] < h - 1)]
+    g = grad[pts[:, 1], pts[:, 0]]
+    sharp = float(np.sqrt(np.partition(g, (3 * len(g)) // 4)[(3 * len(g)) // 4])) if len(g) else 1.0
+    score = (inside - around) * (area / (h * w)) ** 0.25 * sharp
+    if not score > 0:
+        return None
+    full = np.zeros((h, w), bool)
+    full[Y0:Y1, X0:X1] = m
+    return score, full, inside, around, sharp, (x, y, x + bw, y + bh), area
+
+
+def _sharpness_map(small: np.ndarray) -> np.ndarray:
+    """The grey gradient's magnitude over its 99th percentile, at most 1 (rule 4)."""
     gray = cv2.cvtColor(small, cv2.COLOR_BGR2GRAY).astype(np.float32)
     grad = cv2.magnitude(cv2.Sobel(gray, cv2.CV_32F, 1, 0, ksize=3), cv2.Sobel(gray, cv2.CV_32F, 0, 1, ksize=3))
     top = grad.ravel()
     top = float(np.partition(top, int(0.99 * (len(top) - 1)))[int(0.99 * (len(top) - 1))])
-    grad = np.minimum(grad / max(1e-6, top), 1.0)
+    return np.minimum(grad / max(1e-6, top), 1.0)
+
+
+def _candidates(cs: np.ndarray, grad: np.ndarray, cfg, kernel) -> list[tuple]:
+    """Rules 3 and 4: the regions of ``cs`` over each level, not ground, scored by
+    :func:`_scored`; best first."""
+    h, w = cs.shape
     ii = cv2.integral(cs, sdepth=cv2.CV_64F)
     total = float(ii[-1, -1])
 
@@ -292,9 +344,7 @@ def find_objects(frame: np.ndarray, saliency: np.ndarray, *, config=None) -> lis
     # half Otsu's threshold catches a second subject that the map lights less than the first
     levels = [t0 / 2] + [t0 + k * (255 - t0) / (cfg.levels + 1) for k in range(cfg.levels)]
     min_area = cfg.min_object_area * h * w
-    kernel = _disk(cfg.opening * min(h, w))
-    k3 = np.ones((3, 3), np.uint8)
-    cands = []  # (score, mask, inside, around, sharpness)
+    cands = []
     seen = []  # (box, area) of regions scored: one about the same as one of them is not again
     for t in levels:
         fig = cv2.morphologyEx((u8 > t).astype(np.uint8), cv2.MORPH_OPEN, kernel)
@@ -307,50 +357,34 @@ def find_objects(frame: np.ndarray, saliency: np.ndarray, *, config=None) -> lis
                    <= _SAME * (bw + bh) for (bx, by, bx1, by1), a in seen):
                 continue
             seen.append(((x, y, x + bw, y + bh), area0))
-            r = max(2, int(round(_RING * np.sqrt(area0))))
-            X0, Y0, X1, Y1 = max(0, x - r), max(0, y - r), min(w, x + bw + r), min(h, y + bh + r)
-            contours, _ = cv2.findContours((cc[Y0:Y1, X0:X1] == c).astype(np.uint8), cv2.RETR_EXTERNAL,
-                                           cv2.CHAIN_APPROX_NONE)
-            part = np.zeros((Y1 - Y0, X1 - X0), np.uint8)
-            cv2.drawContours(part, contours, -1, 1, -1)
-            m = part > 0
-            area = float(np.count_nonzero(m))
-            if _is_ground((x, y, x + bw, y + bh), area, h, w):
-                continue
-            inside_sum = float(cs[Y0:Y1, X0:X1][m].sum())
-            inside = inside_sum / area
-            # around: the rest of its box widened by r on every side (from the integral
-            # image); where the frame leaves too little of that, the rest of the frame
-            ring_n = (X1 - X0) * (Y1 - Y0) - area
-            if ring_n >= 0.5 * area:
-                around = (float(ii[Y1, X1] - ii[Y0, X1] - ii[Y1, X0] + ii[Y0, X0]) - inside_sum) / ring_n
-            else:
-                around = (total - inside_sum) / max(1.0, h * w - area)
-            # sharpness: the gradient on the outline (not on the frame's sides)
-            pts = np.concatenate([k.reshape(-1, 2) for k in contours]) + (X0, Y0)
-            pts = pts[(pts[:, 0] > 0) & (pts[:, 1] > 0) & (pts[:, 0] < w - 1) & (pts[:, 1] < h - 1)]
-            g = grad[pts[:, 1], pts[:, 0]]
-            sharp = float(np.sqrt(np.partition(g, (3 * len(g)) // 4)[(3 * len(g)) // 4])) if len(g) else 1.0
-            score = (inside - around) * (area / (h * w)) ** 0.25 * sharp
-            if score > 0:
-                full = np.zeros((h, w), bool)
-                full[Y0:Y1, X0:X1] = m
-                cands.append((score, full, inside, around, sharp, (x, y, x + bw, y + bh), area))
-    if not cands:
-        return []
+            cand = _scored(cc, c, stats[c], cs, ii, total, grad)
+            if cand is not None:
+                cands.append(cand)
     cands.sort(key=lambda c: -c[0])
+    return cands
+
+
+def _select(cands: list[tuple], keep_ratio: float) -> list[tuple]:
+    """Rule 4's choice among overlapping candidates (``cands`` best first), and the weak
+    ones dropped."""
     best = cands[0][0]
-    taken = []  # (mask, inside, around, sharpness, score, box, area)
+    taken = []
     for cand in cands:
         score, m, _, _, _, box, area = cand
-        if score < cfg.keep_ratio * best:
+        if score < keep_ratio * best:
             break
         hit = [i for i, t in enumerate(taken) if _overlap(m, box, t[1], t[5]) > _OVERLAP * min(area, t[6])]
         if not hit:
             taken.append(cand)
         elif len(hit) == 1 and area > taken[hit[0]][6] and score >= _WHOLE_BIAS * taken[hit[0]][0]:
             taken[hit[0]] = cand  # the whole subject, not its most salient part
+    return taken
 
+
+def _whole(taken: list[tuple], cs: np.ndarray, back: np.ndarray, kernel) -> list[tuple[np.ndarray, float]]:
+    """Rule 5: each chosen candidate grown into the whole subject, its outline set
+    half-way; ``(mask, σ)`` each."""
+    k3 = np.ones((3, 3), np.uint8)
     figure = cv2.medianBlur(((1.0 - back) * 255).astype(np.uint8), 3) >= 128
     out = []
     for _, m, inside, around, sharp, _, _ in taken:
@@ -365,8 +399,15 @@ def find_objects(frame: np.ndarray, saliency: np.ndarray, *, config=None) -> lis
         edge = m & ~(cv2.erode(m.astype(np.uint8), k3) > 0)
         m = m & ~(edge & (cs < around + 0.5 * (inside - around)))
         out.append((m, float(np.clip(inside - around, 0.0, 1.0) * sharp)))
+    return out
 
-    # rule 6: an object lying within a larger one's outline (its convex hull) is part of it
+
+def _no_fragments(out: list[tuple[np.ndarray, float]]) -> list[tuple[np.ndarray, float]]:
+    """Rule 6: an object lying within a larger one's outline (its convex hull) is part
+    of it; the rest most salient (σ·A) first."""
+    if not out:
+        return out
+    h, w = out[0][0].shape
     boxes = [_box(m) for m, _ in out]
     areas = [int(np.count_nonzero(m)) for m, _ in out]
     hulls = {}  # made when first needed: a larger object whose box meets the smaller one's
