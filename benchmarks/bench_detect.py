@@ -30,6 +30,7 @@ import cv2
 import numpy as np
 import pytest
 
+from adapters.files import IMAGE_SUFFIXES
 from engine.detect import ElementDetector
 from engine.saliency.registry import make_saliency
 
@@ -42,7 +43,7 @@ BACKENDS = ["onnx", "gbvs"]
 def photos() -> list[np.ndarray]:
     """The first folder's photographs that has any, resized to 640×480 (BGR uint8)."""
     for folder in PHOTO_DIRS:
-        paths = sorted(p for p in folder.glob("*") if p.suffix.lower() in (".jpg", ".jpeg", ".png"))
+        paths = sorted(p for p in folder.glob("*") if p.suffix.lower() in IMAGE_SUFFIXES)
         frames = [cv2.imread(str(p), cv2.IMREAD_COLOR) for p in paths]
         frames = [cv2.resize(f, SIZE_WH, interpolation=cv2.INTER_AREA) for f in frames if f is not None]
         if frames:

@@ -37,14 +37,16 @@ cv2.setNumThreads(1)
 PHOTO = Path(__file__).resolve().parents[1] / "sample_frames" / "astronaut.png"
 
 
-def _clip(n=90, frame_wh=(640, 480), jitter=1.5, seed=2376609660):
+def stream_clip(n=90, frame_wh=(640, 480), jitter=1.5, seed=2376609660):
+    """The benchmark's stream: ``n`` frames of :func:`engine.synthetic.camera_clip` over
+    the astronaut, then the same backwards (``2n`` frames)."""
     frames, _ = camera_clip(cv2.imread(str(PHOTO)), (20.0, 60.0, 360.0), (150.0, 120.0, 300.0), n=n,
                             frame_wh=frame_wh, jitter=jitter, seed=seed)
     return frames + frames[::-1]  # back and forth: no jump when the loop restarts
 
 
 def _run(benchmark, engine, rounds=120):
-    frames = _clip()
+    frames = stream_clip()
     it = iter(frames * 100)
     for _ in range(10):
         engine.update(next(it))

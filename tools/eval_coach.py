@@ -100,9 +100,11 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from adapters.files import IMAGE_SUFFIXES
 from engine import CropConfig, Elements, FeatureLine, SalientObject, StreamConfig, StreamEngine, crop_energy
 from engine.mesh import clip_segment
 from engine.synthetic import make_scene
+from engine.validate import check_int, check_number
 
 REPO = Path(__file__).resolve().parents[1]
 PHOTO_DIRS = (REPO / "sample_frames", REPO.parent / "shared" / "photos")
@@ -144,10 +146,9 @@ class LoopConfig:
         lo, hi = self.follow
         if not 0.0 < lo <= hi <= 1.0:
             raise ValueError(f"follow must satisfy 0 < lo <= hi <= 1, got {self.follow}")
-        if self.frames < 1 or self.rest_frames < 1:
-            raise ValueError(f"frames and rest_frames must be >= 1, got {self.frames}, {self.rest_frames}")
-        if self.max_zoom < 1.0:
-            raise ValueError(f"max_zoom must be >= 1, got {self.max_zoom}")
+        check_int(self, "frames", 1)
+        check_int(self, "rest_frames", 1)
+        check_number(self, "max_zoom", 1.0, math.inf)
 
 
 # ----------------------------------------------------------------------------------
@@ -294,7 +295,7 @@ def photo_paths() -> list[Path]:
     paths = []
     for d in PHOTO_DIRS:
         if d.is_dir():
-            paths += sorted(p for p in d.iterdir() if p.suffix.lower() in (".png", ".jpg", ".jpeg"))
+            paths += sorted(p for p in d.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
     return paths
 
 

@@ -34,19 +34,12 @@ import numpy as np
 
 from engine.detect import ElementDetector
 from engine.elements import LineKind
+from engine.geometry import box_iou
 from engine.saliency.registry import make_saliency
 from engine.synthetic import FRAME_SIZES, make_hard_scene, make_scene, paste_subjects
 
 
 REPO = Path(__file__).resolve().parents[1]
-
-
-def box_iou(a, b) -> float:
-    ix = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
-    iy = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
-    inter = ix * iy
-    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
-    return inter / union if union > 0 else 0.0
 
 
 def horizon_error(elements, truth, width, height):

@@ -82,6 +82,8 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:  # run as a script from anywhere
     sys.path.insert(0, str(REPO))
 
+from adapters.files import IMAGE_SUFFIXES  # noqa: E402
+from engine.geometry import frame_sides, side_targets  # noqa: E402
 from engine.mesh import locate, triangle_areas  # noqa: E402
 from engine.pipeline import crop_alone  # noqa: E402
 
@@ -89,7 +91,6 @@ SAMPLES = REPO / "sample_frames"
 PHOTOS = REPO.parent / "shared" / "photos"
 if not PHOTOS.is_dir():
     PHOTOS = Path("/work/shared/photos")
-IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
 #: Longer side of the photos as measured.
 PHOTO_SIDE = 640
 #: Objects nearer than this to a power point (in frame fractions) are skipped.
@@ -298,8 +299,9 @@ def measure(res, el_s, el_in=None, window=None) -> dict:
     W_S, H_S = res.source_size_wh
     # boundary: vertices of M_S on the frame must sit exactly on the output frame
     off = 0.0
-    on = [(Vs[:, 0] == 0, 0, 0.0), (Vs[:, 0] == W_S, 0, W_U), (Vs[:, 1] == 0, 1, 0.0), (Vs[:, 1] == H_S, 1, H_U)]
-    for mask, axis, val in on:
+    sides = frame_sides(Vs, (W_S, H_S))
+    for bit, axis, val in side_targets((W_U, H_U)):
+        mask = (sides & bit) > 0
         if mask.any():
             off = max(off, float(np.abs(Vu[mask, axis] - val).max()))
     # lines: their mesh vertices within 1 px of the fitted output line

@@ -23,13 +23,14 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from adapters.files import IMAGE_SUFFIXES
+
 ROOT = Path(__file__).resolve().parent.parent
 LABELS = ROOT / "sample_frames" / "labels.json"
 OUT = ROOT / "out" / "labels"
 # a key's first component -> the folder it is relative to ("shared/..." is ../shared/...)
 BASES = {"sample_frames": ROOT, "shared": ROOT.parent}
 FOLDERS = ("sample_frames", "shared/photos")
-EXTS = {".png", ".jpg", ".jpeg"}
 
 MARGIN = 44
 BOX_COLOURS = [(0, 0, 255), (0, 200, 0), (255, 80, 0), (0, 200, 255), (255, 0, 255)]
@@ -48,7 +49,7 @@ def all_keys() -> list[str]:
         d = key_path(folder)
         if d.is_dir():
             keys += [f"{folder}/{p.name}" for p in sorted(d.iterdir())
-                     if p.is_file() and p.suffix.lower() in EXTS]
+                     if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES]
     return keys
 
 

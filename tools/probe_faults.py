@@ -59,19 +59,12 @@ def _pole_clip(path: Path, n=30, *, x0=300, step=8) -> None:
 
 
 def _pan_clip(path: Path, picture: Path, n=30, size=(640, 480), seed=0) -> None:
-    """A hand-held pan from left to right over a picture, resampled to ``size``."""
-    photo = cv2.imread(str(picture))
-    H, W = photo.shape[:2]
-    rng = np.random.RandomState(seed)
-    w, h = size
-    scale = min(W / (w * 1.3), H / (h * 1.3))
-    cw, ch = int(w * scale), int(h * scale)
+    """A hand-held pan from left to right over a picture (:func:`engine.synthetic.pan_clip`)."""
+    from engine.synthetic import pan_clip
+
     out = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 15, size)
-    for i in range(n):
-        x = int((W - cw) * i / max(1, n - 1) * 0.8 + rng.uniform(0, 3))
-        y = int((H - ch) / 2 + rng.uniform(-3, 3))
-        x, y = min(max(x, 0), W - cw), min(max(y, 0), H - ch)
-        out.write(cv2.resize(photo[y:y + ch, x:x + cw], size, interpolation=cv2.INTER_AREA))
+    for frame in pan_clip(cv2.imread(str(picture)), n, frame_wh=size, seed=seed):
+        out.write(frame)
     out.release()
 
 

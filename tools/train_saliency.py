@@ -40,7 +40,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from engine.saliency import GBVS  # noqa: E402
-from engine.saliency.onnx import OnnxSaliency, _resize_for_model, shipped_model_path  # noqa: E402
+from engine.saliency.onnx import OnnxSaliency, resize_for_model, shipped_model_path  # noqa: E402
 from engine.synthetic import make_scene  # noqa: E402
 
 INPUT_WH = (128, 96)  # model input; a 4:3 frame at 1/5 of 640 x 480
@@ -100,7 +100,7 @@ def augment(frame: np.ndarray, rng: np.random.RandomState) -> np.ndarray:
 def _sample(frame: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(model input as uint8 BGR, GBVS target at OUTPUT_WH)."""
     target = cv2.resize(_gbvs(frame), OUTPUT_WH, interpolation=cv2.INTER_AREA)
-    return _resize_for_model(frame, INPUT_WH), target.astype(np.float32)
+    return resize_for_model(frame, INPUT_WH), target.astype(np.float32)
 
 
 def _scene_job(i: int):

@@ -22,7 +22,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
-from bench_stream import _clip  # noqa: E402
+from bench_stream import stream_clip  # noqa: E402
 
 from engine.crop import CropSolver  # noqa: E402
 from engine.pipeline import source_size  # noqa: E402
@@ -35,7 +35,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=180)
     a = ap.parse_args(argv)
-    frames = _clip()
+    frames = stream_clip()
     frames = (frames * (a.frames // len(frames) + 1))[: a.frames]
     eng = StreamEngine(StreamConfig(mode="recompose"), saliency=GBVS(n_threads=1))
     warm, cold, kinds = [], [], collections.Counter()
