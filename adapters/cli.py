@@ -13,7 +13,7 @@ and described in docs/schema.md:
 ``recompose image IN [IN ...] [-o OUT | --out-dir DIR] [--json PATH|-] [--width-scale S | --size WxH] [--no-warp] [--elements FILE] [--mesh-out PATH]``
     The whole chain; the recomposed pictures, and one JSON object per input.
 ``recompose video IN -o OUT [--mode hints|recompose] [--jsonl PATH]``, ``recompose live [--camera N | --source FILE]``,
-``recompose bench [--source FILE|DIR] [--mode ...] [--frames N] [--json PATH]``
+``recompose bench [--source FILE|DIR] [--mode ...] [--frames N] [--json PATH] [--plot PATH.png]``, ``recompose bench --compare A.json B.json``
     The streaming engine (see adapters/stream_cli.py).
 ``recompose demo [--frames DIR] [--out DIR]``
     The main job on ``sample_frames/``: pictures in ``out/``.

@@ -31,10 +31,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ._common import (EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_OK, add_detect_options, check_output_file, check_outputs,
-                      err, int_at_least, width_scale)
+from ._common import (EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_OK, UsageError, add_detect_options, check_output_file,
+                      check_outputs, err, int_at_least, width_scale)
 from .draw import draw_hint_overlay
-from .files import InputError, read_image
+from .files import InputError, read_image, write_image
 from .records import bench_report, frame_record, live_record
 from .video import (FOURCC_BY_SUFFIX, NO_AUDIO_MESSAGE, JsonlSink, OutputError, Progress, VideoSink, read_frames,
                     write_text_atomic)
@@ -525,8 +525,28 @@ def _versions() -> dict:
     return out
 
 
+def _compare(args, err) -> int:
+    """``recompose bench --compare A.json B.json``: two saved reports side by side."""
+    from .bench import compare_reports, read_report
+
+    if args.json or args.plot or args.source:
+        raise UsageError("bench --compare reads two saved reports and times nothing; drop --source, --json and "
+                         "--plot")
+    try:
+        a, b = (read_report(p) for p in args.compare)
+    except InputError as e:
+        err(f"--compare {e}")
+        return EXIT_BAD_INPUT
+    print("recompose bench --compare: B/A per stage (below 1: B is faster)")
+    print(compare_reports(a, b, names=tuple(args.compare)))
+    return EXIT_OK
+
+
 def cmd_bench(args, err) -> int:
-    _check_paths([args.source], [("--json", args.json, None, "JSON file")])
+    if args.compare:
+        return _compare(args, err)
+    _check_paths([args.source], [("--json", args.json, None, "JSON file"),
+                                 ("--plot", args.plot, (".png",), "picture")])
     try:
         frames = _bench_frames(args.source, args.frames)
     except InputError as e:
@@ -581,6 +601,17 @@ def cmd_bench(args, err) -> int:
             err(f"--json {args.json}: cannot write ({getattr(e, 'strerror', None) or e})")
             return EXIT_BAD_INPUT
         print(f"  report -> {args.json}")
+    if args.plot:
+        from .bench import latency_plot
+
+        title = (f"recompose bench: {len(frames) - warmup} frames of {w}x{h}, mode {args.mode}, "
+                 f"saliency {args.saliency}")
+        try:
+            write_image(args.plot, latency_plot(times, BUDGET_MS, title=title))
+        except OSError as e:
+            err(f"--plot {args.plot}: cannot write ({getattr(e, 'strerror', None) or e})")
+            return EXIT_BAD_INPUT
+        print(f"  latency plot -> {args.plot}")
     return EXIT_OK
 
 
@@ -627,12 +658,18 @@ def add_parsers(sub) -> None:
 
     p = sub.add_parser("bench", help="per-stage latency percentiles and fps on this device",
                        description="Time the streaming engine frame by frame: p50/p95/p99 per stage and the fps, "
-                                   "and a JSON report (machine, versions, settings) to compare runs and devices.")
+                                   "a JSON report (machine, versions, settings) to compare runs and devices "
+                                   "(--compare A.json B.json) and a plot of the latencies (--plot). The "
+                                   "fields are described in docs/schema.md.")
     p.add_argument("--source", metavar="FILE|DIR", default=None,
                    help="a video or a folder of pictures (default: a generated 640x480 pan)")
     p.add_argument("--mode", choices=("hints", "recompose"), default="hints")
     p.add_argument("--frames", type=_frame_count, default=120, metavar="N", help="frames to time (default 120)")
     p.add_argument("--json", metavar="PATH", default=None, help="write the report here")
+    p.add_argument("--plot", metavar="PATH.png", default=None,
+                   help="draw each stage's latency (box plots, 1000x600 PNG) with the 33.3 ms frame budget")
+    p.add_argument("--compare", nargs=2, metavar=("A.json", "B.json"), default=None,
+                   help="time nothing: print two saved reports side by side, p50 and p95 per stage and B/A")
     add_detect_options(p)
     p.set_defaults(func=lambda a: cmd_bench(a, err))
 
