@@ -264,6 +264,153 @@ def _crossings(a: np.ndarray, b: np.ndarray) -> list[tuple[int, int, np.ndarray]
     return [(int(i[k]), int(j[k]), x[k]) for k in np.flatnonzero(hit)]
 
 
+def _ring_points(W: float, H: float, L: float) -> tuple[np.ndarray, np.ndarray]:
+    """The frame's four corners and evenly spaced points along each side (top, bottom,
+    left, right), about ``L`` apart."""
+    nx, ny = max(1, int(round(W / L))), max(1, int(round(H / L)))
+    xs, ys = np.linspace(0, W, nx + 1)[1:-1], np.linspace(0, H, ny + 1)[1:-1]
+    corners = np.array([[0.0, 0.0], [W, 0.0], [W, H], [0.0, H]])
+    sides = np.concatenate([np.stack([xs, np.zeros_like(xs)], 1), np.stack([xs, np.full_like(xs, H)], 1),
+                            np.stack([np.zeros_like(ys), ys], 1), np.stack([np.full_like(ys, W), ys], 1)])
+    return corners, sides
+
+
+def _clipped_lines(lines, W: float, H: float, tol: float) -> list:
+    """Per line, its ends ``(a, b)`` clipped to the frame and snapped onto its sides, or
+    None when less than ``tol`` of it is left."""
+    segs = []
+    for ln in lines:
+        c = clip_segment(np.array(ln.p0, dtype=np.float64), np.array(ln.p1, dtype=np.float64), W, H)
+        if c is not None:
+            a, b = _snap_to_frame(np.array(c), W, H, tol)
+            if np.hypot(*(b - a)) > tol:
+                segs.append((a, b))
+                continue
+        segs.append(None)
+    return segs
+
+
+def _line_points(segs: list, live: list[int], L: float, n: int):
+    """Points along the live lines (about ``L/2`` apart) and at their crossings.
+
+    Returns ``(pts, prio, owners)``: lists of point arrays and of their priorities (5 a
+    crossing, 6 a line end, 7 a sample; lower is kept first when merging), and the
+    ``(point index, line)`` pairs of the points each line runs through, indices counted
+    from ``n``.
+    """
+    pts, prio, owners = [], [], []
+    for k in live:
+        a, b = segs[k]
+        m = max(1, int(np.ceil(np.hypot(*(b - a)) / (0.5 * L))))
+        p = a + np.linspace(0.0, 1.0, m + 1)[:, None] * (b - a)
+        pr = np.full(m + 1, 7)
+        pr[[0, -1]] = 6
+        pts.append(p)
+        prio.append(pr)
+        owners += [(n + j, k) for j in range(m + 1)]
+        n += m + 1
+    if len(live) > 1:
+        la = np.array([segs[k][0] for k in live])
+        lb = np.array([segs[k][1] for k in live])
+        for i, j, x in _crossings(la, lb):
+            pts.append(x[None])
+            prio.append(np.array([5]))
+            owners += [(n, live[i]), (n, live[j])]
+            n += 1
+    return pts, prio, owners
+
+
+def _ring_points_kept(sides: np.ndarray, P: np.ndarray, on_frame: np.ndarray, W: float, H: float,
+                          L: float) -> np.ndarray:
+    """Which evenly spaced ring points to keep: not those a line's point on the same side makes redundant
+    (within ``0.3 L``); a mask of ``sides``.
+
+    A point on the opposite side of a thin frame is no substitute: without its own ring
+    points that side has no vertex for a long way and the triangles across are slivers.
+    """
+    from scipy.spatial import cKDTree
+
+    keep = np.ones(len(sides), bool)
+    if not (on_frame.any() and len(sides)):
+        return keep
+    fp = P[on_frame]
+    for axis, value in ((1, 0.0), (1, H), (0, 0.0), (0, W)):
+        here, there = sides[:, axis] == value, fp[:, axis] == value
+        if here.any() and there.any():
+            d, _ = cKDTree(fp[there]).query(sides[here], k=1)
+            keep[np.flatnonzero(here)[d < 0.3 * L]] = False
+    return keep
+
+
+def _merge(P: np.ndarray, pr: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """Merge points closer than ``tol``: each point, in order of importance (``pr``,
+    lowest first), takes every unclaimed point within ``tol``. Returns the indices of
+    the points kept and, per point, the index of its vertex among them."""
+    from scipy.spatial import cKDTree
+
+    # a point with no neighbour that close stays itself: most of them
+    pairs = cKDTree(P).query_pairs(tol, output_type="ndarray")
+    rep = np.arange(len(P))
+    if len(pairs):
+        nbrs: dict[int, list[int]] = {}
+        for i, j in pairs.tolist():
+            nbrs.setdefault(i, []).append(j)
+            nbrs.setdefault(j, []).append(i)
+        involved = np.fromiter(nbrs, dtype=np.int64)
+        rep[involved] = -1
+        for i in involved[np.lexsort((involved, pr[involved]))].tolist():
+            if rep[i] >= 0:
+                continue
+            rep[i] = i
+            for j in nbrs[i]:
+                if rep[j] < 0:
+                    rep[j] = i
+    keep, new_index = np.unique(rep, return_inverse=True)
+    return keep, new_index
+
+
+def _add_segment(seg_id: dict[tuple[int, int], int], i: int, j: int) -> int | None:
+    """The index of segment ``i–j`` in ``seg_id`` (added if new); None when ``i == j``."""
+    if i == j:
+        return None
+    key = (min(i, j), max(i, j))
+    if key not in seg_id:
+        seg_id[key] = len(seg_id)
+    return seg_id[key]
+
+
+def _ring_segments(V: np.ndarray, W: float, H: float, seg_id: dict) -> None:
+    """Add the frame's ring to ``seg_id``: the vertices on the frame, in order around it."""
+    x, y = V[:, 0], V[:, 1]
+    top, right, bottom, left = y == 0, (x == W) & (y != 0), (y == H) & (x != W), (x == 0) & (y != 0) & (y != H)
+    ring = np.flatnonzero(top | right | bottom | left)
+    s = np.select([top, right, bottom, left], [x, W + y, 2 * W + H - x, 2 * W + 2 * H - y])[ring]
+    ring = ring[np.argsort(s, kind="stable")]
+    for i in range(len(ring)):
+        _add_segment(seg_id, int(ring[i]), int(ring[(i + 1) % len(ring)]))
+
+
+def _line_segments(V: np.ndarray, segs: list, own: dict[int, set], tol: float, seg_id: dict) -> list:
+    """Add each line's segments to ``seg_id``: through its own vertices (``own``) and
+    every constrained vertex within ``tol`` of it, in order along it. Returns per line
+    the sorted indices of its segments."""
+    line_segments = []
+    for k, sk in enumerate(segs):
+        if sk is None:
+            line_segments.append(np.zeros(0, np.int64))
+            continue
+        a, b = sk
+        d = b - a
+        t = (V - a) @ d / (d @ d)
+        foot = a + np.clip(t, 0.0, 1.0)[:, None] * d
+        near = np.flatnonzero(np.hypot(*(V - foot).T) <= tol)
+        vids = np.array(sorted(own[k] | set(near.tolist())), dtype=np.int64)
+        vids = vids[np.argsort(t[vids], kind="stable")]
+        ids = [_add_segment(seg_id, int(vids[q]), int(vids[q + 1])) for q in range(len(vids) - 1)]
+        line_segments.append(np.array(sorted({i for i in ids if i is not None}), dtype=np.int64))
+    return line_segments
+
+
 def _pslg(lines, W: float, H: float, L: float, tol: float):
     """The constrained part of M_S: the frame's ring and the feature lines.
 
@@ -288,128 +435,140 @@ def _pslg(lines, W: float, H: float, L: float, tol: float):
     line_segments : list of ndarray of int
         Per line, the indices in ``segments`` of its edges.
     """
-    from scipy.spatial import cKDTree
-
-    # ring: corners and evenly spaced points along each side
-    nx, ny = max(1, int(round(W / L))), max(1, int(round(H / L)))
-    xs, ys = np.linspace(0, W, nx + 1)[1:-1], np.linspace(0, H, ny + 1)[1:-1]
-    corners = np.array([[0.0, 0.0], [W, 0.0], [W, H], [0.0, H]])
-    sides = np.concatenate([np.stack([xs, np.zeros_like(xs)], 1), np.stack([xs, np.full_like(xs, H)], 1),
-                            np.stack([np.zeros_like(ys), ys], 1), np.stack([np.full_like(ys, W), ys], 1)])
-
-    # lines, clipped to the frame and snapped onto its sides
-    segs = []  # per line: (a, b) or None
-    for ln in lines:
-        c = clip_segment(np.array(ln.p0, dtype=np.float64), np.array(ln.p1, dtype=np.float64), W, H)
-        if c is not None:
-            a, b = _snap_to_frame(np.array(c), W, H, tol)
-            if np.hypot(*(b - a)) > tol:
-                segs.append((a, b))
-                continue
-        segs.append(None)
+    corners, sides = _ring_points(W, H, L)
+    segs = _clipped_lines(lines, W, H, tol)
     live = [k for k, s in enumerate(segs) if s is not None]
-    pts, prio, owners = [corners], [np.zeros(4, int)], []  # owners: (point index, line)
-    n = 4
-    for k in live:
-        a, b = segs[k]
-        m = max(1, int(np.ceil(np.hypot(*(b - a)) / (0.5 * L))))
-        p = a + np.linspace(0.0, 1.0, m + 1)[:, None] * (b - a)
-        pr = np.full(m + 1, 7)
-        pr[[0, -1]] = 6
-        pts.append(p)
-        prio.append(pr)
-        owners += [(n + j, k) for j in range(m + 1)]
-        n += m + 1
-    if len(live) > 1:
-        la = np.array([segs[k][0] for k in live])
-        lb = np.array([segs[k][1] for k in live])
-        for i, j, x in _crossings(la, lb):
-            pts.append(x[None])
-            prio.append(np.array([5]))
-            owners += [(n, live[i]), (n, live[j])]
-            n += 1
-    P = np.concatenate(pts)
-    pr = np.concatenate(prio)
+    pts, prio, owners = _line_points(segs, live, L, len(corners))
+    P = np.concatenate([corners] + pts)
+    pr = np.concatenate([np.zeros(4, int)] + prio)
     P[4:] = _snap_to_frame(P[4:], W, H, tol)
     on_frame = frame_sides(P, (W, H)) != 0
     pr = np.where(on_frame & (pr >= 5), pr - 4, pr)  # 5, 6, 7 -> 1, 2, 3 on the frame
-    # evenly spaced ring points that a line's point on the same side makes redundant (a
-    # point on the opposite side of a thin frame is no substitute: without its own ring
-    # points that side has no vertex for a long way and the triangles across are slivers)
-    if on_frame[4:].any() and len(sides):
-        fp = P[4:][on_frame[4:]]
-        keep = np.ones(len(sides), bool)
-        for axis, value in ((1, 0.0), (1, H), (0, 0.0), (0, W)):
-            here, there = sides[:, axis] == value, fp[:, axis] == value
-            if here.any() and there.any():
-                d, _ = cKDTree(fp[there]).query(sides[here], k=1)
-                keep[np.flatnonzero(here)[d < 0.3 * L]] = False
-        sides = sides[keep]
+    sides = sides[_ring_points_kept(sides, P[4:], on_frame[4:], W, H, L)]
     P = np.concatenate([P, sides])
     pr = np.concatenate([pr, np.full(len(sides), 4)])
-
-    # merge: each point, in order of importance, takes every unclaimed point within tol
-    # (a point with no neighbour that close stays itself: most of them)
-    pairs = cKDTree(P).query_pairs(tol, output_type="ndarray")
-    rep = np.arange(len(P))
-    if len(pairs):
-        nbrs: dict[int, list[int]] = {}
-        for i, j in pairs.tolist():
-            nbrs.setdefault(i, []).append(j)
-            nbrs.setdefault(j, []).append(i)
-        involved = np.fromiter(nbrs, dtype=np.int64)
-        rep[involved] = -1
-        for i in involved[np.lexsort((involved, pr[involved]))].tolist():
-            if rep[i] >= 0:
-                continue
-            rep[i] = i
-            for j in nbrs[i]:
-                if rep[j] < 0:
-                    rep[j] = i
-    keep, new_index = np.unique(rep, return_inverse=True)
+    keep, new_index = _merge(P, pr, tol)
     V = P[keep]
 
     seg_id: dict[tuple[int, int], int] = {}
-
-    def add(i: int, j: int) -> int | None:
-        if i == j:
-            return None
-        key = (min(i, j), max(i, j))
-        if key not in seg_id:
-            seg_id[key] = len(seg_id)
-        return seg_id[key]
-
-    # the ring, in order around the frame
-    x, y = V[:, 0], V[:, 1]
-    top, right, bottom, left = y == 0, (x == W) & (y != 0), (y == H) & (x != W), (x == 0) & (y != 0) & (y != H)
-    ring = np.flatnonzero(top | right | bottom | left)
-    s = np.select([top, right, bottom, left], [x, W + y, 2 * W + H - x, 2 * W + 2 * H - y])[ring]
-    ring = ring[np.argsort(s, kind="stable")]
-    for i in range(len(ring)):
-        add(int(ring[i]), int(ring[(i + 1) % len(ring)]))
-
-    # each line through its own points and every constrained vertex within tol of it
+    _ring_segments(V, W, H, seg_id)
     own: dict[int, set] = {k: set() for k in live}
     for p, k in owners:
         own[k].add(int(new_index[p]))
-    line_segments = []
-    for k, sk in enumerate(segs):
-        if sk is None:
-            line_segments.append(np.zeros(0, np.int64))
-            continue
-        a, b = sk
-        d = b - a
-        t = (V - a) @ d / (d @ d)
-        foot = a + np.clip(t, 0.0, 1.0)[:, None] * d
-        near = np.flatnonzero(np.hypot(*(V - foot).T) <= tol)
-        vids = np.array(sorted(own[k] | set(near.tolist())), dtype=np.int64)
-        vids = vids[np.argsort(t[vids], kind="stable")]
-        ids = [add(int(vids[q]), int(vids[q + 1])) for q in range(len(vids) - 1)]
-        line_segments.append(np.array(sorted({i for i in ids if i is not None}), dtype=np.int64))
+    line_segments = _line_segments(V, segs, own, tol, seg_id)
     S = np.zeros((len(seg_id), 2), np.int32)
     for (i, j), q in seg_id.items():
         S[q] = (i, j)
     return V, S, line_segments
+
+
+def _canny_points(gray, cfg: MeshConfig, W: float, H: float, L: float, rng: np.random.RandomState,
+                  taken: list[np.ndarray]) -> np.ndarray | None:
+    """Points on the Canny edges of ``gray`` (at most 4000 drawn, none within ``0.2 L``
+    of the frame), thinned to about ``0.7 L`` apart and from ``taken``; None without a
+    picture of the frame's size or when it has no edge."""
+    if not (cfg.canny and gray is not None):
+        return None
+    g = np.asarray(gray)
+    if g.shape[:2] != (int(round(H)), int(round(W))):
+        return None
+    edges = cv2.Canny(g, *cfg.canny_thresholds)
+    ey, ex = np.nonzero(edges)
+    if not len(ex):
+        return None
+    sel = rng.permutation(len(ex))[: 4000]
+    cand = np.stack([ex[sel] + 0.5, ey[sel] + 0.5], 1).astype(np.float64)
+    # none hugs the frame: a point there only makes thin triangles
+    cand = cand[(cand[:, 0] >= 0.2 * L) & (cand[:, 0] <= W - 0.2 * L) & (cand[:, 1] >= 0.2 * L)
+                & (cand[:, 1] <= H - 0.2 * L)]
+    return _thin(cand, 0.7 * L, taken, W, H)
+
+
+def _uniform_points(W: float, H: float, L: float, rng: np.random.RandomState,
+                    taken: list[np.ndarray]) -> np.ndarray | None:
+    """The uniform samples: a jittered hexagonal grid of spacing ``L`` (none within
+    ``0.3 L`` of the frame), thinned against ``taken``; None when the frame holds no row."""
+    row_h = L * np.sqrt(3) / 2
+    gy = np.arange(row_h / 2, H, row_h)
+    grid = []
+    for r, y in enumerate(gy):
+        gx = np.arange((L / 2) * (1 + (r % 2)), W, L)
+        grid.append(np.stack([gx, np.full_like(gx, y)], 1))
+    if not grid:
+        return None
+    uni = np.concatenate(grid)
+    uni = uni + rng.uniform(-0.15 * L, 0.15 * L, uni.shape)
+    uni = uni[(uni[:, 0] > 0.3 * L) & (uni[:, 0] < W - 0.3 * L) & (uni[:, 1] > 0.3 * L) & (uni[:, 1] < H - 0.3 * L)]
+    return _thin(uni, 0.75 * L, taken, W, H)
+
+
+def _triangulate(V: np.ndarray, S: np.ndarray, W: float, H: float):
+    """Constrained Delaunay triangulation of points ``V`` with forced segments ``S``.
+
+    Returns ``(vertices, triangles, out)``: the input points exactly as they went in
+    (then any Triangle added where two segments cross, clipped to the frame), the
+    triangles counter-clockwise in image coordinates, and Triangle's output (its
+    segments carry marker ``2 + index in S``).
+    """
+    import triangle as tr
+
+    out = tr.triangulate({"vertices": V, "segments": S,
+                          "segment_markers": np.arange(2, len(S) + 2, dtype=np.int32)[:, None]}, "pQ")
+    verts = np.asarray(out["vertices"], dtype=np.float64)
+    tris = np.asarray(out["triangles"], dtype=np.int32).reshape(-1, 3)
+    if len(verts) > len(V):  # Triangle split two segments where they cross
+        verts[len(V):] = np.clip(verts[len(V):], 0.0, [W, H])
+    verts[: len(V)] = V  # exactly what went in
+    # orientation: positive signed area in image coordinates
+    flip = triangle_areas(verts, tris) < 0
+    tris[flip] = tris[flip][:, [0, 2, 1]]
+    return verts, tris, out
+
+
+def _check_tiles(verts: np.ndarray, tris: np.ndarray, W: float, H: float, min_area: float) -> None:
+    """Raise MeshError unless every triangle is larger than ``min_area`` with quality at
+    least :data:`MIN_QUALITY` and together they tile the ``W × H`` frame."""
+    area = np.abs(triangle_areas(verts, tris))
+    quality = triangle_quality(verts, tris)
+    if (len(tris) == 0 or area.min() <= min_area or quality.min() < MIN_QUALITY
+            or abs(area.sum() - W * H) > 1e-9 * W * H):
+        k = int(np.argmin(quality)) if len(tris) else -1
+        worst = f"area {area[k]:.3g} px^2, quality {quality[k]:.3g}" if len(tris) else "no triangle"
+        raise MeshError(f"the mesh of a {W:g}x{H:g} frame has a degenerate triangle ({worst}) or "
+                        f"does not tile the frame ({area.sum():.6g} of {W * H:.6g} px^2)")
+
+
+def _line_edges(out: dict, line_segments: list) -> list:
+    """Per feature line, the mesh edges Triangle made of its segments (split ones too)."""
+    segs = np.asarray(out.get("segments", np.zeros((0, 2))), dtype=np.int64).reshape(-1, 2)
+    smark = np.asarray(out.get("segment_markers", np.zeros(0)), dtype=np.int64).ravel() - 2
+    return [segs[np.isin(smark, ids)] for ids in line_segments]
+
+
+def _object_of(elements: Elements, verts: np.ndarray, tris: np.ndarray, W: float, H: float) -> np.ndarray:
+    """The index of the object holding each triangle's centroid, or -1."""
+    if not elements.objects:
+        return np.full(len(tris), -1, dtype=np.int64)
+    cent = verts[tris].mean(1)
+    label = np.full((int(np.ceil(H)) + 1, int(np.ceil(W)) + 1), -1, np.int32)
+    # paint larger objects first so that small ones on top keep their triangles
+    order = sorted(range(len(elements.objects)), key=lambda k: -elements.objects[k].area)
+    for k in order:
+        o = elements.objects[k]
+        if o.polygon is not None:
+            poly = o.polygon
+        else:
+            x0, y0, x1, y1 = o.bbox
+            poly = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
+        if o.mask is not None:
+            ox, oy = o.mask_origin
+            mh, mw = o.mask.shape
+            sub = label[oy:oy + mh, ox:ox + mw]
+            sub[o.mask[: sub.shape[0], : sub.shape[1]]] = k
+        else:
+            cv2.fillPoly(label, [np.round(poly * 16).astype(np.int32)], int(k), cv2.LINE_8, shift=4)
+    ci = np.clip(cent.astype(int), 0, [label.shape[1] - 1, label.shape[0] - 1])
+    return label[ci[:, 1], ci[:, 0]].astype(np.int64)
 
 
 def build_mesh(elements: Elements, *, gray: np.ndarray | None = None, config: MeshConfig | None = None,
@@ -449,8 +608,6 @@ def build_mesh(elements: Elements, *, gray: np.ndarray | None = None, config: Me
     >>> bool((triangle_areas(m.vertices, m.triangles) > 0).all())
     True
     """
-    import triangle as tr
-
     cfg = config or MeshConfig()
     W, H = float(elements.width), float(elements.height)
     if not (math.isfinite(W) and math.isfinite(H) and W > 0 and H > 0):
@@ -460,83 +617,17 @@ def build_mesh(elements: Elements, *, gray: np.ndarray | None = None, config: Me
     rng = rng if rng is not None else np.random.RandomState(2376609660)
 
     V_c, S, line_segments = _pslg(elements.lines, W, H, L, tol)
-    points = [V_c]
-    taken = list(points)
+    taken = [V_c]
     extra = []
-    if cfg.canny and gray is not None:
-        g = np.asarray(gray)
-        if g.shape[:2] == (int(round(H)), int(round(W))):
-            edges = cv2.Canny(g, *cfg.canny_thresholds)
-            ey, ex = np.nonzero(edges)
-            if len(ex):
-                sel = rng.permutation(len(ex))[: 4000]
-                cand = np.stack([ex[sel] + 0.5, ey[sel] + 0.5], 1).astype(np.float64)
-                # none hugs the frame: a point there only makes thin triangles
-                cand = cand[(cand[:, 0] >= 0.2 * L) & (cand[:, 0] <= W - 0.2 * L) & (cand[:, 1] >= 0.2 * L)
-                            & (cand[:, 1] <= H - 0.2 * L)]
-                canny_pts = _thin(cand, 0.7 * L, taken, W, H)
-                taken.append(canny_pts)
-                extra.append(canny_pts)
-    # uniform samples: a jittered hexagonal grid, thinned against everything above
-    row_h = L * np.sqrt(3) / 2
-    gy = np.arange(row_h / 2, H, row_h)
-    grid = []
-    for r, y in enumerate(gy):
-        gx = np.arange((L / 2) * (1 + (r % 2)), W, L)
-        grid.append(np.stack([gx, np.full_like(gx, y)], 1))
-    if grid:
-        uni = np.concatenate(grid)
-        uni = uni + rng.uniform(-0.15 * L, 0.15 * L, uni.shape)
-        uni = uni[(uni[:, 0] > 0.3 * L) & (uni[:, 0] < W - 0.3 * L) & (uni[:, 1] > 0.3 * L) & (uni[:, 1] < H - 0.3 * L)]
-        extra.append(_thin(uni, 0.75 * L, taken, W, H))
-    V = np.concatenate(points + extra)
-    out = tr.triangulate({"vertices": V, "segments": S,
-                          "segment_markers": np.arange(2, len(S) + 2, dtype=np.int32)[:, None]}, "pQ")
-    verts = np.asarray(out["vertices"], dtype=np.float64)
-    tris = np.asarray(out["triangles"], dtype=np.int32).reshape(-1, 3)
-    if len(verts) > len(V):  # Triangle split two segments where they cross
-        verts[len(V):] = np.clip(verts[len(V):], 0.0, [W, H])
-    verts[: len(V)] = V  # exactly what went in
-    # orientation: positive signed area in image coordinates
-    area = triangle_areas(verts, tris)
-    flip = area < 0
-    tris[flip] = tris[flip][:, [0, 2, 1]]
-    area = np.abs(area)
+    canny_pts = _canny_points(gray, cfg, W, H, L, rng, taken)
+    if canny_pts is not None:
+        taken.append(canny_pts)
+        extra.append(canny_pts)
+    uniform_pts = _uniform_points(W, H, L, rng, taken)  # thinned against everything above
+    if uniform_pts is not None:
+        extra.append(uniform_pts)
+    verts, tris, out = _triangulate(np.concatenate([V_c] + extra), S, W, H)
     min_area = _min_area(tol)
-    quality = triangle_quality(verts, tris)
-    if (len(tris) == 0 or area.min() <= min_area or quality.min() < MIN_QUALITY
-            or abs(area.sum() - W * H) > 1e-9 * W * H):
-        k = int(np.argmin(quality)) if len(tris) else -1
-        worst = f"area {area[k]:.3g} px^2, quality {quality[k]:.3g}" if len(tris) else "no triangle"
-        raise MeshError(f"the mesh of a {W:g}x{H:g} frame has a degenerate triangle ({worst}) or "
-                        f"does not tile the frame ({area.sum():.6g} of {W * H:.6g} px^2)")
-    boundary = frame_sides(verts, (W, H))
-
-    segs = np.asarray(out.get("segments", np.zeros((0, 2))), dtype=np.int64).reshape(-1, 2)
-    smark = np.asarray(out.get("segment_markers", np.zeros(0)), dtype=np.int64).ravel() - 2
-    line_edges = [segs[np.isin(smark, ids)] for ids in line_segments]
-
-    # tag triangles by the object holding their centroid
-    object_of = np.full(len(tris), -1, dtype=np.int64)
-    if elements.objects:
-        cent = verts[tris].mean(1)
-        label = np.full((int(np.ceil(H)) + 1, int(np.ceil(W)) + 1), -1, np.int32)
-        # paint larger objects first so that small ones on top keep their triangles
-        order = sorted(range(len(elements.objects)), key=lambda k: -elements.objects[k].area)
-        for k in order:
-            o = elements.objects[k]
-            if o.polygon is not None:
-                poly = o.polygon
-            else:
-                x0, y0, x1, y1 = o.bbox
-                poly = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
-            if o.mask is not None:
-                ox, oy = o.mask_origin
-                mh, mw = o.mask.shape
-                sub = label[oy:oy + mh, ox:ox + mw]
-                sub[o.mask[: sub.shape[0], : sub.shape[1]]] = k
-            else:
-                cv2.fillPoly(label, [np.round(poly * 16).astype(np.int32)], int(k), cv2.LINE_8, shift=4)
-        ci = np.clip(cent.astype(int), 0, [label.shape[1] - 1, label.shape[0] - 1])
-        object_of = label[ci[:, 1], ci[:, 0]].astype(np.int64)
-    return Mesh(W, H, verts, tris, boundary, line_edges, object_of, tolerance=tol, min_area=min_area)
+    _check_tiles(verts, tris, W, H, min_area)
+    return Mesh(W, H, verts, tris, frame_sides(verts, (W, H)), _line_edges(out, line_segments),
+                _object_of(elements, verts, tris, W, H), tolerance=tol, min_area=min_area)
