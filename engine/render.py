@@ -194,14 +194,29 @@ def _triangle_affines(src: np.ndarray, dst: np.ndarray, triangles: np.ndarray):
     return M, area2
 
 
-def _rasterise(dst: np.ndarray, triangles: np.ndarray, area2: np.ndarray, out_wh):
-    """Row runs of the output triangles that tile the ``H × W`` grid, row-major.
+def _edge(xa, ya, xb, yb):
+    """An edge from its top end: ``(x_top, y_top, slope)`` with x = x_top + (y - y_top)·slope.
 
-    Returns ``(tri, rows, lengths, row_ptr, gaps)``: run ``i`` covers ``lengths[i]``
-    pixels of row ``rows[i]`` with triangle ``tri[i]``; the runs in this order cover the
-    flattened grid exactly once, and row ``r`` holds runs ``row_ptr[r]:row_ptr[r+1]``.
-    ``gaps`` is None, or ``(pixels, triangles)`` for the pixels no triangle covers (see
-    :func:`_gap_fill`), whose values from the runs are to be replaced.
+    From the same two vertices in the same order in both triangles of a shared edge:
+    both get the same x, bit for bit.
+    """
+    dy = yb - ya
+    return xa, ya, np.divide(xb - xa, dy, out=np.zeros_like(dy), where=dy > 0)
+
+
+def _edge_x(edge, idx, y):
+    """Where edge ``idx`` of the table ``edge`` (:func:`_edge`) crosses the line ``y``."""
+    # np.take on 1-D arrays: several times faster than fancy indexing of (R, 3)
+    xa, ya, s = (np.take(v, idx) for v in edge)
+    return xa + (y - ya) * s
+
+
+def _spans(dst: np.ndarray, triangles: np.ndarray, area2: np.ndarray, out_wh):
+    """Step 1 of the module's notes: each triangle's row runs, ``(tri, rows, c0, c1)``.
+
+    Run ``i`` holds the pixel centres ``c0[i] <= c < c1[i]`` of row ``rows[i]`` inside
+    triangle ``tri[i]`` (top-left fill rule); empty runs and degenerate triangles are
+    left out. Raises ValueError when no triangle covers a pixel centre.
     """
     W, H = out_wh
     T = len(triangles)
@@ -222,28 +237,30 @@ def _rasterise(dst: np.ndarray, triangles: np.ndarray, area2: np.ndarray, out_wh
     tri = np.repeat(keep, n)
     rows = np.arange(total) + np.repeat(r0[keep] - (np.cumsum(n) - n), n)
 
-    def line(xa, ya, xb, yb):
-        # x = x_top + (y - y_top)·slope, from the same two vertices in the same order in
-        # both triangles of a shared edge: both get the same x, bit for bit
-        dy = yb - ya
-        return xa, ya, np.divide(xb - xa, dy, out=np.zeros_like(dy), where=dy > 0)
-
-    def cross(edge, idx):
-        # np.take on 1-D arrays: several times faster than fancy indexing of (R, 3)
-        xa, ya, s = (np.take(v, idx) for v in edge)
-        return xa + (y - ya) * s
-
     y = rows + 0.5
-    x_long = cross(line(x0, y0, x2, y2), tri)
-    upper, lower = line(x0, y0, x1, y1), line(x1, y1, x2, y2)
+    x_long = _edge_x(_edge(x0, y0, x2, y2), tri, y)
+    upper, lower = _edge(x0, y0, x1, y1), _edge(x1, y1, x2, y2)
     short = [np.concatenate([u, v]) for u, v in zip(upper, lower)]
-    x_short = cross(short, tri + T * (y >= np.take(y1, tri)))
+    x_short = _edge_x(short, tri + T * (y >= np.take(y1, tri)), y)
     c0 = np.clip(np.ceil(np.minimum(x_long, x_short) - 0.5), 0, W).astype(np.int64)
     c1 = np.clip(np.ceil(np.maximum(x_long, x_short) - 0.5), 0, W).astype(np.int64)
     ok = c1 > c0
     if not ok.any():
         raise ValueError(f"dst must cover the output frame {W}×{H}; its triangles cover no pixel centre")
-    tri, rows, c0, c1 = tri[ok], rows[ok], c0[ok], c1[ok]
+    return tri[ok], rows[ok], c0[ok], c1[ok]
+
+
+def _rasterise(dst: np.ndarray, triangles: np.ndarray, area2: np.ndarray, out_wh):
+    """Row runs of the output triangles that tile the ``H × W`` grid, row-major.
+
+    Returns ``(tri, rows, lengths, row_ptr, gaps)``: run ``i`` covers ``lengths[i]``
+    pixels of row ``rows[i]`` with triangle ``tri[i]``; the runs in this order cover the
+    flattened grid exactly once, and row ``r`` holds runs ``row_ptr[r]:row_ptr[r+1]``.
+    ``gaps`` is None, or ``(pixels, triangles)`` for the pixels no triangle covers (see
+    :func:`_gap_fill`), whose values from the runs are to be replaced.
+    """
+    W, H = out_wh
+    tri, rows, c0, c1 = _spans(dst, triangles, area2, out_wh)
 
     # sort runs row-major by one packed key (row | column | triangle): np.sort of
     # int64 is SIMD and faster than argsort plus three permutations
