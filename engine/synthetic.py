@@ -575,7 +575,6 @@ def make_hard_scene(rng: np.random.RandomState, *, size_wh: tuple[int, int] | No
     import cv2
 
     W, H = size_wh if size_wh is not None else HARD_FRAME_SIZES[rng.randint(len(HARD_FRAME_SIZES))]
-    short = min(W, H)
     n_subjects = int(rng.choice([1, 2, 3], p=(0.45, 0.35, 0.2)))
     low = rng.rand() < 0.22
     pattern = ("textured", "striped", "shaded")[rng.choice(3, p=(0.35, 0.35, 0.3))]
@@ -584,61 +583,21 @@ def make_hard_scene(rng: np.random.RandomState, *, size_wh: tuple[int, int] | No
         mode = "free"
     kind = _SHAPES[rng.choice(4, p=(0.3, 0.25, 0.3, 0.15))] if not low else _SHAPES[rng.randint(3)]
     img, horizon_y, angle, below, busy = _hard_background(rng, W, H, calm=low)
-    slope = math.tan(math.radians(angle))
     near_line = cv2.dilate(below.astype(np.uint8), np.ones((7, 7), np.uint8)) != cv2.erode(
         below.astype(np.uint8), np.ones((7, 7), np.uint8))  # within 3 pixels of the horizon
 
-    # the main subject, tried until it is big enough (and, when faint, off the horizon)
-    for attempt in range(30):
-        sw, sh = _subject_size(rng, kind, short, 0.16, 0.42)
-        cx, cy = _place(rng, mode if attempt < 20 else "free", sw, sh, (W, H), (horizon_y, slope))
-        lab = _shape_labels(rng, kind, cx, cy, sw, sh, (W, H))
-        mask = lab > 0
-        if mask.sum() >= 0.02 * W * H and not (low and (mask & near_line).any()):
-            break
-    else:  # nothing fitted (a faint subject in a thin sky): a centred ellipse, any contrast
-        kind, low = "ellipse", False
-        lab = _shape_labels(rng, kind, W / 2, H / 2, 0.3 * short, 0.25 * short, (W, H))
-        mask = lab > 0
+    lab, kind, low = _hard_main_shape(rng, kind, mode, low, (W, H), (horizon_y, math.tan(math.radians(angle))),
+                                      near_line)
+    mask = lab > 0
     refs = _local_refs(img, mask, below)
-    if low:
-        colour = _faint_colour(rng, refs[0], 35, 55)
-        second = refs[0] + (colour - refs[0]) * 0.5 if pattern == "striped" else None  # fainter still
-        amp = rng.uniform(5, 10)
-    else:
-        colour = _strong_colour(rng, refs)
-        if rng.rand() < 0.5 and colour.mean() > 60:
-            second = colour * rng.uniform(0.4, 0.6)  # a darker shade of it
-        else:
-            second = _strong_colour(rng, refs, avoid=colour)
-        amp = rng.uniform(10, 35)
+    colour, second, amp = _hard_main_colours(rng, refs, pattern, low)
     main_contrast = min(float(np.linalg.norm(colour - r)) for r in refs)
     layers = [(mask, _paint(rng, img, lab, pattern, colour, second, amp, person_faint=low))]
-    main_box = _bbox(mask)
-
     layers += _other_subjects(rng, img, mask, main_contrast, n_subjects - 1, below, near_line)
-    boxes = [main_box] + [_bbox(m) for m, _ in layers[1:]]
+    boxes = [_bbox(m) for m, _ in layers]
+    frame = _hard_finish(rng, img, layers if subjects else [], low)
 
-    if subjects:
-        for m, (rows, cols, paint) in layers:
-            region = img[rows, cols]
-            sel = m[rows, cols]
-            region[sel] = paint[sel]
-    yy, xx = np.mgrid[0:H, 0:W].astype(np.float32)
-    a = rng.uniform(0, 2 * np.pi)
-    light = 1 + rng.uniform(0, 0.2) * ((xx / W - 0.5) * math.cos(a) + (yy / H - 0.5) * math.sin(a))
-    img = img * light[..., None]
-    sigma = rng.uniform(0.0, 5.0) if low else rng.uniform(0.0, 12.0)
-    img = img + rng.normal(0, sigma, img.shape).astype(np.float32)
-    frame = np.clip(img, 0, 255).astype(np.uint8)
-
-    traits = {pattern}
-    if kind == "person":
-        traits.add("person")
-    if len(layers) > 1:
-        traits.add("several")
-    if mask[0].any() or mask[-1].any() or mask[:, 0].any() or mask[:, -1].any():
-        traits.add("touches_border")
+    traits = _scene_traits(pattern, kind, len(layers), mask)
     grown = cv2.dilate(mask.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
     if (grown & below).any() and (grown & ~below).any():
         traits.add("touches_horizon")
@@ -646,9 +605,72 @@ def make_hard_scene(rng: np.random.RandomState, *, size_wh: tuple[int, int] | No
         traits.add("low_contrast")
     if busy:
         traits.add("busy_background")
-    masks = tuple(m for m, _ in layers)
-    return frame, SceneTruth(main_box, mask, horizon_y, angle, subject_boxes=tuple(boxes),
-                             subject_masks=masks, traits=frozenset(traits))
+    return frame, SceneTruth(boxes[0], mask, horizon_y, angle, subject_boxes=tuple(boxes),
+                             subject_masks=tuple(m for m, _ in layers), traits=frozenset(traits))
+
+
+def _hard_main_shape(rng: np.random.RandomState, kind: str, mode: str, low: bool, size_wh: tuple[int, int],
+                     horizon: tuple[float, float], near_line: np.ndarray) -> tuple[np.ndarray, str, bool]:
+    """The main subject's labels (:func:`_shape_labels`), tried until it is big enough
+    (and, when faint, off the horizon); then its kind and faintness, which fall back to
+    a centred ellipse of any contrast when nothing fitted (a faint subject in a thin sky)."""
+    W, H = size_wh
+    short = min(W, H)
+    for attempt in range(30):
+        sw, sh = _subject_size(rng, kind, short, 0.16, 0.42)
+        cx, cy = _place(rng, mode if attempt < 20 else "free", sw, sh, (W, H), horizon)
+        lab = _shape_labels(rng, kind, cx, cy, sw, sh, (W, H))
+        mask = lab > 0
+        if mask.sum() >= 0.02 * W * H and not (low and (mask & near_line).any()):
+            return lab, kind, low
+    return _shape_labels(rng, "ellipse", W / 2, H / 2, 0.3 * short, 0.25 * short, (W, H)), "ellipse", False
+
+
+def _hard_main_colours(rng: np.random.RandomState, refs: list[np.ndarray], pattern: str,
+                       low: bool) -> tuple[np.ndarray, np.ndarray | None, float]:
+    """The main subject's colour, second (stripe) colour and texture amplitude: faint
+    (35–55 from the background ``refs[0]``, stripes fainter still) when ``low``, else a
+    strong colour and a darker shade of it or another strong one."""
+    if low:
+        colour = _faint_colour(rng, refs[0], 35, 55)
+        second = refs[0] + (colour - refs[0]) * 0.5 if pattern == "striped" else None  # fainter still
+        return colour, second, rng.uniform(5, 10)
+    colour = _strong_colour(rng, refs)
+    if rng.rand() < 0.5 and colour.mean() > 60:
+        second = colour * rng.uniform(0.4, 0.6)  # a darker shade of it
+    else:
+        second = _strong_colour(rng, refs, avoid=colour)
+    return colour, second, rng.uniform(10, 35)
+
+
+def _hard_finish(rng: np.random.RandomState, img: np.ndarray, layers: list, low: bool) -> np.ndarray:
+    """The subjects of ``layers`` painted on ``img`` (in place), a lighting gradient and
+    sensor noise (fainter when ``low``): the uint8 frame."""
+    H, W = img.shape[:2]
+    for m, (rows, cols, paint) in layers:
+        region = img[rows, cols]
+        sel = m[rows, cols]
+        region[sel] = paint[sel]
+    yy, xx = np.mgrid[0:H, 0:W].astype(np.float32)
+    a = rng.uniform(0, 2 * np.pi)
+    light = 1 + rng.uniform(0, 0.2) * ((xx / W - 0.5) * math.cos(a) + (yy / H - 0.5) * math.sin(a))
+    img = img * light[..., None]
+    sigma = rng.uniform(0.0, 5.0) if low else rng.uniform(0.0, 12.0)
+    img = img + rng.normal(0, sigma, img.shape).astype(np.float32)
+    return np.clip(img, 0, 255).astype(np.uint8)
+
+
+def _scene_traits(pattern: str, kind: str, n_subjects: int, mask: np.ndarray) -> set:
+    """The traits :func:`make_hard_scene` and :func:`paste_subjects` share: the main
+    subject's pattern, 'person', 'several' and 'touches_border'."""
+    traits = {pattern}
+    if kind == "person":
+        traits.add("person")
+    if n_subjects > 1:
+        traits.add("several")
+    if mask[0].any() or mask[-1].any() or mask[:, 0].any() or mask[:, -1].any():
+        traits.add("touches_border")
+    return traits
 
 
 def _around(img: np.ndarray, mask: np.ndarray, *, at_most: int = 4000) -> np.ndarray:
@@ -735,27 +757,52 @@ def paste_subjects(background: np.ndarray, rng: np.random.RandomState, *, size_w
         raise ValueError(f"feather must be a finite number >= 0, got {feather!r}")
     if size_wh is not None:
         photo = _random_crop(photo, rng, size_wh)
-    H, W = photo.shape[:2]
-    short = min(W, H)
     n = int(rng.choice([1, 2], p=(0.6, 0.4))) if n_subjects is None else n_subjects
     img = photo.astype(np.float32)
     gray = cv2.cvtColor(photo, cv2.COLOR_BGR2GRAY).astype(np.float32)
 
-    def paint_for(lab, colour, pattern, amp, faint):
-        if pattern == "photo":  # the photo's own light and shade from elsewhere, tinted
-            x0, y0, x1, y1 = (int(v) for v in _bbox(lab > 0))
-            h, w = y1 - y0, x1 - x0
-            sy, sx = rng.randint(0, H - h + 1), rng.randint(0, W - w + 1)
-            g = gray[sy:sy + h, sx:sx + w]
-            g = (g - g.mean()) / (g.std() + 1e-3)
-            rows, cols = slice(y0, y1), slice(x0, x1)
-            return rows, cols, (colour[None, None, :] * (1 + 0.18 * np.clip(g, -2, 2))[..., None]).astype(np.float32)
-        second = colour * rng.uniform(0.4, 0.6) if (pattern == "striped" and rng.rand() < 0.5) else \
-            _strong_colour(rng, [colour], avoid=colour)
-        return _paint(rng, img, lab, pattern, colour, second, amp, person_faint=faint)
+    lab, kind = _calm_place(rng, img)
+    mask = lab > 0
+    px = _around(img, mask)
+    ref = px.mean(0)
+    colour = _strong_colour(rng, [px])
+    pattern = ("shaded", "textured", "striped", "photo")[rng.choice(4, p=(0.25, 0.25, 0.3, 0.2))]
+    layers = [(mask, _pasted_paint(rng, img, gray, lab, colour, pattern, rng.uniform(10, 30), False))]
+    if n == 2:
+        layers += _pasted_second(rng, img, gray, mask, float(np.linalg.norm(colour - ref)))
+    boxes = [_bbox(m) for m, _ in layers]
+    out = _blend(rng, img, layers, feather)
+    frame = np.clip(np.round(out), 0, 255).astype(np.uint8) if subjects else photo.copy()
+    traits = _scene_traits(pattern, kind, len(layers), mask) | {"pasted"}
+    return frame, SceneTruth(boxes[0], mask, None, None, subject_boxes=tuple(boxes),
+                             subject_masks=tuple(m for m, _ in layers), traits=frozenset(traits))
 
-    # the main subject: of a few tries, where the photo is calmest, most like its
-    # average (not on its own subject) and a palette colour stands out most
+
+def _pasted_paint(rng: np.random.RandomState, img: np.ndarray, gray: np.ndarray, lab: np.ndarray,
+                  colour: np.ndarray, pattern: str, amp: float, faint: bool) -> tuple[slice, slice, np.ndarray]:
+    """A pasted subject's paint (:func:`_paint`); 'photo' is the photo's own light and
+    shade (``gray``) from elsewhere, tinted with ``colour``."""
+    H, W = gray.shape
+    if pattern == "photo":
+        x0, y0, x1, y1 = (int(v) for v in _bbox(lab > 0))
+        h, w = y1 - y0, x1 - x0
+        sy, sx = rng.randint(0, H - h + 1), rng.randint(0, W - w + 1)
+        g = gray[sy:sy + h, sx:sx + w]
+        g = (g - g.mean()) / (g.std() + 1e-3)
+        rows, cols = slice(y0, y1), slice(x0, x1)
+        return rows, cols, (colour[None, None, :] * (1 + 0.18 * np.clip(g, -2, 2))[..., None]).astype(np.float32)
+    second = colour * rng.uniform(0.4, 0.6) if (pattern == "striped" and rng.rand() < 0.5) else \
+        _strong_colour(rng, [colour], avoid=colour)
+    return _paint(rng, img, lab, pattern, colour, second, amp, person_faint=faint)
+
+
+def _calm_place(rng: np.random.RandomState, img: np.ndarray) -> tuple[np.ndarray, str]:
+    """The main pasted subject's labels and kind: of a few tries (cut by the border in
+    one scene in five), where the photo is calmest, most like its average (not on its
+    own subject) and a palette colour stands out most; a centred ellipse when every try
+    was cut too much."""
+    H, W = img.shape[:2]
+    short = min(W, H)
     best = None
     kind = _SHAPES[rng.choice(4, p=(0.3, 0.25, 0.3, 0.15))]
     mode = "border" if rng.rand() < 0.2 else "free"
@@ -772,32 +819,33 @@ def paste_subjects(background: np.ndarray, rng: np.random.RandomState, *, size_w
         score = (float(_palette_distance([px]).max()) - 1.5 * float(px.std(0).mean())
                  - 0.5 * float(np.linalg.norm(ref - overall)))
         if best is None or score > best[0]:
-            best = (score, lab, mask)
-    if best is None:  # every try was cut too much: a centred ellipse
-        lab = _shape_labels(rng, "ellipse", W / 2, H / 2, 0.3 * short, 0.3 * short, (W, H))
-        mask = lab > 0
-        kind = "ellipse"
-    else:
-        _, lab, mask = best
-    px = _around(img, mask)
-    ref = px.mean(0)
-    colour = _strong_colour(rng, [px])
-    pattern = ("shaded", "textured", "striped", "photo")[rng.choice(4, p=(0.25, 0.25, 0.3, 0.2))]
-    layers = [(mask, paint_for(lab, colour, pattern, rng.uniform(10, 30), False))]
-    main_contrast = float(np.linalg.norm(colour - ref))
-    boxes = [_bbox(mask)]
-    if n == 2:
-        for attempt in range(25):
-            lab2, m2 = _other_shape(rng, (W, H), short, (0.35, 0.6), (0.2, 0.45), (0.08, 0.92))
-            if m2.sum() < 0.003 * W * H or m2.sum() > 0.45 * mask.sum():
-                continue
-            b2 = _bbox(m2)
-            if _boxes_apart(b2, boxes[0], 0.03 * short):
-                ref2 = img[m2].mean(0)
-                c2, p2, amp2 = _fainter(rng, ref2, main_contrast)
-                layers.append((m2, paint_for(lab2, c2, p2, amp2, True)))
-                boxes.append(b2)
-                break
+            best = (score, lab)
+    if best is None:
+        return _shape_labels(rng, "ellipse", W / 2, H / 2, 0.3 * short, 0.3 * short, (W, H)), "ellipse"
+    return best[1], kind
+
+
+def _pasted_second(rng: np.random.RandomState, img: np.ndarray, gray: np.ndarray, main: np.ndarray,
+                   main_contrast: float) -> list:
+    """A second pasted subject as ``[(mask, paint)]``, or none when 25 tries found no
+    place: at most 0.45 of ``main``'s area, apart from it, and fainter."""
+    H, W = main.shape
+    short = min(W, H)
+    main_box = _bbox(main)
+    for attempt in range(25):
+        lab2, m2 = _other_shape(rng, (W, H), short, (0.35, 0.6), (0.2, 0.45), (0.08, 0.92))
+        if m2.sum() < 0.003 * W * H or m2.sum() > 0.45 * main.sum():
+            continue
+        if _boxes_apart(_bbox(m2), main_box, 0.03 * short):
+            c2, p2, amp2 = _fainter(rng, img[m2].mean(0), main_contrast)
+            return [(m2, _pasted_paint(rng, img, gray, lab2, c2, p2, amp2, True))]
+    return []
+
+
+def _blend(rng: np.random.RandomState, img: np.ndarray, layers: list, feather: float) -> np.ndarray:
+    """The pasted subjects, with grain, blended over ``img`` with alpha = mask ×
+    blur(mask) (the mask itself when ``feather`` is 0)."""
+    import cv2
 
     out = img.copy()
     for m, (rows, cols, paint) in layers:
@@ -806,17 +854,7 @@ def paste_subjects(background: np.ndarray, rng: np.random.RandomState, *, size_w
         alpha = mf * cv2.GaussianBlur(mf, (0, 0), feather) if feather > 0 else mf
         a = alpha[rows, cols][..., None]
         out[rows, cols] = out[rows, cols] * (1 - a) + paint * a
-    frame = np.clip(np.round(out), 0, 255).astype(np.uint8) if subjects else photo.copy()
-
-    traits = {"pasted", pattern}
-    if kind == "person":
-        traits.add("person")
-    if len(layers) > 1:
-        traits.add("several")
-    if mask[0].any() or mask[-1].any() or mask[:, 0].any() or mask[:, -1].any():
-        traits.add("touches_border")
-    return frame, SceneTruth(boxes[0], mask, None, None, subject_boxes=tuple(boxes),
-                             subject_masks=tuple(m for m, _ in layers), traits=frozenset(traits))
+    return out
 
 
 def broken_saliency_model(kind: str) -> bytes:
