@@ -69,6 +69,7 @@ import cv2
 import numpy as np
 import scipy.fft
 
+from ..validate import check_frame
 from .pool import BlockJob, shared_pool, usable_cores
 
 __all__ = ["GBVS", "MIN_SIDE", "GBVSMaps", "compute_gbvs"]
@@ -918,24 +919,10 @@ class GBVSMaps:
 
 
 def _check_frame(frame: np.ndarray) -> np.ndarray:
-    """Validate a BGR (or gray) uint8 frame; return it as (H, W, 3)."""
-    if not isinstance(frame, np.ndarray):
-        # ValueError, not TypeError: STYLE.md has every bad argument raise it.
-        raise ValueError(  # noqa: TRY004
-            f"frame must be a numpy array, got {type(frame).__name__}"
-        )
-    if frame.dtype != np.uint8:
-        raise ValueError(
-            f"frame must be (H, W, 3) or (H, W) uint8, got {frame.shape} {frame.dtype}"
-        )
+    """Validate a BGR (or gray) uint8 frame, sides at least 2 px; return it as (H, W, 3)."""
+    frame = check_frame(frame, channels=(3,), dtypes=(np.uint8,), min_side=2)
     if frame.ndim == 2:
         frame = np.repeat(frame[:, :, None], 3, axis=2)
-    elif frame.ndim != 3 or frame.shape[2] != 3:
-        raise ValueError(
-            f"frame must be (H, W, 3) or (H, W) uint8, got {frame.shape} {frame.dtype}"
-        )
-    if frame.shape[0] < 2 or frame.shape[1] < 2:
-        raise ValueError(f"frame sides must be >= 2 px, got {frame.shape}")
     return frame
 
 
