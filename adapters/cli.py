@@ -203,8 +203,6 @@ def _check_image_args(args) -> None:
 
 
 def cmd_image(args) -> int:
-    import json as _json
-
     from engine.pipeline import Recomposer
 
     _check_image_args(args)
@@ -231,36 +229,9 @@ def cmd_image(args) -> int:
     inputs = Inputs(args.inputs, _read_picture, err)
     try:
         for path, frame in inputs:
-            try:
-                res = rec.run(frame, elements=given, width_scale=args.width_scale, size_wh=args.size,
-                              warp=not args.no_warp)
-            except ValueError as e:
-                inputs.fail(f"{path}: {e}")
-                continue
-            target = target_of[path]
-            try:
-                write_image(target, res.image)
-            except OSError as e:
-                inputs.fail(f"{target}: cannot write ({e.strerror or e})")
-                continue
-            mesh_file = None
-            if args.mesh_out and res.warp is not None:
-                mesh_path = _mesh_path(args, path)
-                try:
-                    mesh_path.parent.mkdir(parents=True, exist_ok=True)
-                    mesh_path.write_text(_json.dumps(mesh_record(res.warp)), encoding="utf-8")
-                    mesh_file = str(mesh_path)
-                except OSError as e:
-                    inputs.fail(f"--mesh-out {mesh_path}: cannot write ({e.strerror or e})")
-            line = json_line(image_record(str(path), str(target), res, mesh_file=mesh_file))
-            if json_out is None:
-                _print(line)
-                continue
-            try:
-                json_out.write(line + "\n")
-                json_out.flush()
-            except OSError as e:
-                raise _OutputFailed(f"--json {args.json}: cannot write ({e.strerror or e})") from None
+            line = _recompose_one(args, rec, inputs, path, frame, given=given, target_of=target_of)
+            if line is not None:
+                _json_out(line, json_out, args.json)
     finally:
         if json_out is not None:
             try:
@@ -268,6 +239,52 @@ def cmd_image(args) -> int:
             except OSError:
                 pass  # already reported by the write that failed
     return inputs.status
+
+
+def _recompose_one(args, rec, inputs: Inputs, path, frame, *, given, target_of) -> str | None:
+    """Recompose one picture and write it (and its meshes, when asked): its JSON line, or
+    None when it failed (one line said why; the batch goes on)."""
+    try:
+        res = rec.run(frame, elements=given, width_scale=args.width_scale, size_wh=args.size,
+                      warp=not args.no_warp)
+    except ValueError as e:
+        inputs.fail(f"{path}: {e}")
+        return None
+    target = target_of[path]
+    try:
+        write_image(target, res.image)
+    except OSError as e:
+        inputs.fail(f"{target}: cannot write ({e.strerror or e})")
+        return None
+    mesh_file = _write_mesh(args, inputs, path, res) if args.mesh_out and res.warp is not None else None
+    return json_line(image_record(str(path), str(target), res, mesh_file=mesh_file))
+
+
+def _write_mesh(args, inputs: Inputs, source, res) -> str | None:
+    """``--mesh-out``: the warp's two meshes as JSON; the file's name, or None (and one
+    line) when it cannot be written."""
+    import json as _json
+
+    mesh_path = _mesh_path(args, source)
+    try:
+        mesh_path.parent.mkdir(parents=True, exist_ok=True)
+        mesh_path.write_text(_json.dumps(mesh_record(res.warp)), encoding="utf-8")
+        return str(mesh_path)
+    except OSError as e:
+        inputs.fail(f"--mesh-out {mesh_path}: cannot write ({e.strerror or e})")
+        return None
+
+
+def _json_out(line: str, json_out, name: str) -> None:
+    """One JSON line to stdout (``json_out`` None) or to the open ``--json`` file."""
+    if json_out is None:
+        _print(line)
+        return
+    try:
+        json_out.write(line + "\n")
+        json_out.flush()
+    except OSError as e:
+        raise _OutputFailed(f"--json {name}: cannot write ({e.strerror or e})") from None
 
 
 class _Parser(argparse.ArgumentParser):
@@ -285,6 +302,16 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
+    _add_crop_parser(sub)
+    _add_elements_parser(sub)
+    _add_image_parser(sub)
+    add_stream_parsers(sub)
+    _add_demo_parser(sub)
+    return parser
+
+
+def _add_crop_parser(sub) -> None:
+    """``recompose crop``."""
     p = sub.add_parser("crop", help="optimal crop window for elements files",
                        description="Find the optimal crop window (paper §5) for each elements file. "
                                    "Prints one JSON object per file, one per line.")
@@ -296,6 +323,9 @@ def build_parser() -> argparse.ArgumentParser:
     add_detect_options(p)
     p.set_defaults(func=cmd_crop)
 
+
+def _add_elements_parser(sub) -> None:
+    """``recompose elements``."""
     p = sub.add_parser("elements", help="visual elements (objects, faces, lines) of pictures",
                        description="Find the salient objects, faces and feature lines of each picture (paper "
                                    "§4.2). Prints one JSON object per picture, one per line, in the schema "
@@ -306,6 +336,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="write each saliency map to DIR/<image stem>.png (8-bit grey, input size)")
     p.set_defaults(func=cmd_elements)
 
+
+def _add_image_parser(sub) -> None:
+    """``recompose image``."""
     p = sub.add_parser("image", help="recompose pictures: detect, crop, warp and render",
                        description="Detect the elements, find the optimal crop (§5), warp it with a triangle "
                                    "mesh (§6) and write the recomposed picture. One JSON object per input, one "
@@ -329,8 +362,9 @@ def build_parser() -> argparse.ArgumentParser:
     add_detect_options(p)
     p.set_defaults(func=cmd_image)
 
-    add_stream_parsers(sub)
 
+def _add_demo_parser(sub) -> None:
+    """``recompose demo``."""
     p = sub.add_parser("demo", help="run the main job on sample_frames/ and write pictures to out/",
                        description="Crop every elements file in the sample folder and draw the frame, "
                                    "its elements, the chosen crop with its thirds grid and the two best "
@@ -339,7 +373,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="out", metavar="DIR", help="where the pictures go (default: out/)")
     add_crop_options(p)
     p.set_defaults(func=cmd_demo)
-    return parser
 
 
 def _version() -> str:

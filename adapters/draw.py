@@ -504,11 +504,7 @@ def draw_hint_overlay(frame: np.ndarray, result, *, elements: bool = True) -> np
     box = None if quiet or good else _target_box(target, W, H)
 
     if box is not None:
-        ix0, ix1 = (int(np.clip(round(v), 0, W)) for v in (box[0], box[2]))
-        iy0, iy1 = (int(np.clip(round(v), 0, H)) for v in (box[1], box[3]))
-        keep = img[iy0:iy1, ix0:ix1].copy()
-        cv2.convertScaleAbs(img, dst=img, alpha=_SHADE)
-        img[iy0:iy1, ix0:ix1] = keep
+        _shade_outside(img, box)
     if elements and getattr(result, "elements", None) is not None:
         _draw_elements(img, result.elements)
 
@@ -541,17 +537,39 @@ def draw_hint_overlay(frame: np.ndarray, result, *, elements: bool = True) -> np
 
     text = " ".join(str(getattr(hint, "text", "") or "").split())
     if text:
-        sc = scale
-        tw = _text_layout(text, sc)[2][0]
-        if tw > 0.92 * W:  # a long hint shrinks to fit rather than run off the frame
-            sc = max(0.3, sc * 0.92 * W / tw)
-        _, _, (tw, _), base = _text_layout(text, sc)
-        # above the arrowhead a target beyond the bottom edge puts there
-        bottom = max(margin, _head_size(t) + 2) + base + int(round(4 * sc))
-        _text(img, text, (int((W - tw) / 2), H - bottom), _WHITE, sc, box=True)
+        _draw_hint_text(img, text, t, scale, margin)
     score = _finite(getattr(hint, "score", None))
     if score is not None:
-        label = f"{score:.0f}"
-        _, _, (tw, tht), _ = _text_layout(label, small)
-        _text(img, label, (W - margin - tw, margin + tht), _GOOD if good else _WHITE, small, box=True)
+        _draw_score(img, score, margin, small, good)
     return img
+
+
+def _shade_outside(img, box) -> None:
+    """Darken ``img`` outside ``box`` (x0, y0, x1, y1), in place."""
+    H, W = img.shape[:2]
+    ix0, ix1 = (int(np.clip(round(v), 0, W)) for v in (box[0], box[2]))
+    iy0, iy1 = (int(np.clip(round(v), 0, H)) for v in (box[1], box[3]))
+    keep = img[iy0:iy1, ix0:ix1].copy()
+    cv2.convertScaleAbs(img, dst=img, alpha=_SHADE)
+    img[iy0:iy1, ix0:ix1] = keep
+
+
+def _draw_hint_text(img, text: str, t: int, scale: float, margin: int) -> None:
+    """The hint's words, centred at the bottom on a dark box."""
+    H, W = img.shape[:2]
+    sc = scale
+    tw = _text_layout(text, sc)[2][0]
+    if tw > 0.92 * W:  # a long hint shrinks to fit rather than run off the frame
+        sc = max(0.3, sc * 0.92 * W / tw)
+    _, _, (tw, _), base = _text_layout(text, sc)
+    # above the arrowhead a target beyond the bottom edge puts there
+    bottom = max(margin, _head_size(t) + 2) + base + int(round(4 * sc))
+    _text(img, text, (int((W - tw) / 2), H - bottom), _WHITE, sc, box=True)
+
+
+def _draw_score(img, score: float, margin: int, small: float, good: bool) -> None:
+    """The score in the top right corner, green when the framing is good."""
+    W = img.shape[1]
+    label = f"{score:.0f}"
+    _, _, (tw, tht), _ = _text_layout(label, small)
+    _text(img, label, (W - margin - tw, margin + tht), _GOOD if good else _WHITE, small, box=True)

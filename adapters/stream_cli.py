@@ -316,18 +316,7 @@ def _video(args, err) -> int:
             return EXIT_BAD_INPUT
         try:
             err(NO_AUDIO_MESSAGE)
-            progress = Progress(info.frame_count, desc=f"recompose {Path(args.input).name}")
-            try:
-                for i, frame in reader:
-                    done = bad.process(engine, frame, i, stop, mode=args.mode, draw=True)
-                    if done is not None:
-                        out.write(*done)
-                    progress.update(1)
-                    if stop.requested:
-                        break
-            except _ForcedStop:
-                pass
-            progress.close()
+            _video_frames(args, reader, engine, out, bad, stop)
             if out.frames == 0:
                 out.abort()
                 if stop.requested:
@@ -344,6 +333,27 @@ def _video(args, err) -> int:
         except BaseException:
             out.abort()  # no temporary file is ever left behind
             raise
+    return _video_end(args, err, reader, out, bad, stop)
+
+
+def _video_frames(args, reader, engine, out: _Outputs, bad: _BadFrames, stop: _StopSignals) -> None:
+    """Every frame of ``reader`` through the engine into ``out``, until the end or a stop."""
+    progress = Progress(reader.info.frame_count, desc=f"recompose {Path(args.input).name}")
+    try:
+        for i, frame in reader:
+            done = bad.process(engine, frame, i, stop, mode=args.mode, draw=True)
+            if done is not None:
+                out.write(*done)
+            progress.update(1)
+            if stop.requested:
+                break
+    except _ForcedStop:
+        pass
+    progress.close()
+
+
+def _video_end(args, err, reader, out: _Outputs, bad: _BadFrames, stop: _StopSignals) -> int:
+    """The last line of a run that wrote frames, and its exit code."""
     corrupt = (f"{args.input}: {reader.reason}" if reader.truncated else "",
                f"skipped {reader.skipped_text}" if reader.skipped else "",
                f"skipped {bad.text()}" if bad.frames else "")
@@ -384,20 +394,12 @@ class _paced:
 
 def _live(args, err) -> int:
     """``recompose live [--camera N | --source FILE] [--out OUT] [--jsonl PATH]``."""
-    from .camera import CameraError, LatestFrame, iter_camera
+    from .camera import LatestFrame
 
     _check_paths([args.source], [("--out", args.out, VIDEO_SUFFIXES, "video"),
                                  ("--jsonl", args.jsonl, None, "JSON lines file")])
-    try:
-        if args.source:
-            source = _paced(read_frames(args.source))
-        else:
-            source = iter_camera(args.camera)
-    except CameraError as e:
-        err(f"{e}: give --source FILE to run the viewfinder on a video")
-        return EXIT_BAD_INPUT
-    except InputError as e:
-        err(str(e))
+    source = _live_source(args, err)
+    if source is None:
         return EXIT_BAD_INPUT
     engine = _engine(args, err)
     if engine is None:
@@ -416,27 +418,7 @@ def _live(args, err) -> int:
                 err(str(e))
                 return EXIT_BAD_INPUT
             latest.start()
-            try:
-                while not stop.requested:
-                    try:  # a short wait, so a signal is seen even when no frame comes
-                        i, frame = latest.get(timeout=0.1)
-                    except TimeoutError:
-                        continue
-                    except StopIteration:
-                        ended = True
-                        break
-                    except (OSError, RuntimeError, ValueError, cv2.error) as e:  # the source's, from its thread
-                        source_error = f"the source failed: {_one_line(e)}"
-                        break
-                    done = bad.process(engine, frame, i, stop, mode=args.mode, draw=out.video is not None)
-                    if done is None:
-                        continue
-                    picture, rec = done
-                    out.write(picture, live_record(rec, latest.dropped))  # the newest frame wins
-                    if out.stdout_gone or (args.frames and out.frames >= args.frames):
-                        break
-            except _ForcedStop:
-                pass
+            ended, source_error = _live_frames(args, latest, engine, out, bad, stop)
             if out.frames == 0:
                 out.abort()
             else:
@@ -452,7 +434,55 @@ def _live(args, err) -> int:
             latest.close()  # the reader thread stops and closes the camera or file
             if not latest.alive:
                 source.close()
-    secs = time.perf_counter() - t0
+    return _live_end(args, err, source, latest, out, bad, stop, secs=time.perf_counter() - t0, ended=ended,
+                     source_error=source_error)
+
+
+def _live_source(args, err):
+    """The file played at its own pace (``--source``) or the camera, or None (and one
+    line on stderr) if it cannot be opened."""
+    from .camera import CameraError, iter_camera
+
+    try:
+        if args.source:
+            return _paced(read_frames(args.source))
+        return iter_camera(args.camera)
+    except CameraError as e:
+        err(f"{e}: give --source FILE to run the viewfinder on a video")
+    except InputError as e:
+        err(str(e))
+    return None
+
+
+def _live_frames(args, latest, engine, out: _Outputs, bad: _BadFrames, stop: _StopSignals) -> tuple[bool, str]:
+    """The newest frame, again and again, through the engine into ``out``, until a stop,
+    ``--frames``, a reader gone or the source's end or failure. Returns (the source
+    ended, the source's failure or "")."""
+    try:
+        while not stop.requested:
+            try:  # a short wait, so a signal is seen even when no frame comes
+                i, frame = latest.get(timeout=0.1)
+            except TimeoutError:
+                continue
+            except StopIteration:
+                return True, ""
+            except (OSError, RuntimeError, ValueError, cv2.error) as e:  # the source's, from its thread
+                return False, f"the source failed: {_one_line(e)}"
+            done = bad.process(engine, frame, i, stop, mode=args.mode, draw=out.video is not None)
+            if done is None:
+                continue
+            picture, rec = done
+            out.write(picture, live_record(rec, latest.dropped))  # the newest frame wins
+            if out.stdout_gone or (args.frames and out.frames >= args.frames):
+                break
+    except _ForcedStop:
+        pass
+    return False, ""
+
+
+def _live_end(args, err, source, latest, out: _Outputs, bad: _BadFrames, stop: _StopSignals, *, secs: float,
+              ended: bool, source_error: str) -> int:
+    """The last line of a ``live`` run, and its exit code."""
     lost = getattr(source, "lost", False)
     reader = getattr(source, "reader", None)
     truncated = reader is not None and ended and reader.truncated
@@ -556,6 +586,35 @@ def cmd_bench(args, err) -> int:
     if engine is None:
         return EXIT_BAD_INPUT
     warmup = min(5, len(frames) // 4)
+    times, fallbacks = _time_frames(engine, frames, warmup)
+    stages = _percentiles(times)
+    fps = 1e3 / stages["frame"]["p50"] if "frame" in stages else None
+    h, w = frames[0].shape[:2]
+    report = bench_report(
+        machine={"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
+                 "cpus": os.cpu_count()},
+        versions=_versions(),
+        settings={"mode": args.mode, "saliency": args.saliency, "frames": len(frames), "warmup": warmup,
+                  "size": [w, h], "source": args.source or "generated pan"},
+        stages_ms=stages, fps=fps,
+        # frames (all, warm-up included) whose warp fell back to the crop alone; null in hints mode
+        warp_fallbacks=fallbacks if args.mode == "recompose" else None,
+        budget_ms=BUDGET_MS)
+    title = (f"recompose bench: {len(frames) - warmup} frames of {w}x{h}, mode {args.mode}, "
+             f"saliency {args.saliency}")
+    print(title)
+    print(f"  {'stage':<10} {'p50 ms':>8} {'p95 ms':>8} {'p99 ms':>8}")
+    for stage, s in stages.items():
+        print(f"  {stage:<10} {s['p50']:8.2f} {s['p95']:8.2f} {s['p99']:8.2f}")
+    print(f"  {fps:.1f} fps at the median frame")
+    if args.mode == "recompose":
+        print(f"  {_fallback_text(args.mode, fallbacks)} (of {len(frames)})")
+    return _save_bench(args, err, report, times, title)
+
+
+def _time_frames(engine, frames, warmup: int) -> tuple[dict[str, list[float]], int]:
+    """Each stage's milliseconds (and the whole frame's, as ``"frame"``) on the frames
+    after the first ``warmup``, and the count of frames (all) whose warp fell back."""
     times: dict[str, list[float]] = {}
     fallbacks = 0
     progress = Progress(len(frames), desc="bench")
@@ -570,30 +629,21 @@ def cmd_bench(args, err) -> int:
             times.setdefault("frame", []).append(wall)
         progress.update(1)
     progress.close()
+    return times, fallbacks
+
+
+def _percentiles(times: dict[str, list[float]]) -> dict[str, dict[str, float]]:
+    """p50, p95, p99 and the mean of each stage's milliseconds."""
     stages = {}
     for stage, vals in times.items():
         v = np.asarray(vals)
         stages[stage] = {"p50": float(np.percentile(v, 50)), "p95": float(np.percentile(v, 95)),
                          "p99": float(np.percentile(v, 99)), "mean": float(v.mean())}
-    fps = 1e3 / stages["frame"]["p50"] if "frame" in stages else None
-    h, w = frames[0].shape[:2]
-    report = bench_report(
-        machine={"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
-                 "cpus": os.cpu_count()},
-        versions=_versions(),
-        settings={"mode": args.mode, "saliency": args.saliency, "frames": len(frames), "warmup": warmup,
-                  "size": [w, h], "source": args.source or "generated pan"},
-        stages_ms=stages, fps=fps,
-        # frames (all, warm-up included) whose warp fell back to the crop alone; null in hints mode
-        warp_fallbacks=fallbacks if args.mode == "recompose" else None,
-        budget_ms=BUDGET_MS)
-    print(f"recompose bench: {len(frames) - warmup} frames of {w}x{h}, mode {args.mode}, saliency {args.saliency}")
-    print(f"  {'stage':<10} {'p50 ms':>8} {'p95 ms':>8} {'p99 ms':>8}")
-    for stage, s in stages.items():
-        print(f"  {stage:<10} {s['p50']:8.2f} {s['p95']:8.2f} {s['p99']:8.2f}")
-    print(f"  {fps:.1f} fps at the median frame")
-    if args.mode == "recompose":
-        print(f"  {_fallback_text(args.mode, fallbacks)} (of {len(frames)})")
+    return stages
+
+
+def _save_bench(args, err, report: dict, times: dict[str, list[float]], title: str) -> int:
+    """``--json`` and ``--plot``, when asked for."""
     if args.json:
         try:
             write_text_atomic(args.json, json.dumps(report, indent=1) + "\n")
@@ -604,8 +654,6 @@ def cmd_bench(args, err) -> int:
     if args.plot:
         from .bench import latency_plot
 
-        title = (f"recompose bench: {len(frames) - warmup} frames of {w}x{h}, mode {args.mode}, "
-                 f"saliency {args.saliency}")
         try:
             write_image(args.plot, latency_plot(times, BUDGET_MS, title=title))
         except OSError as e:
