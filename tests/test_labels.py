@@ -11,12 +11,12 @@ from pathlib import Path
 import cv2
 import pytest
 
+from adapters.files import IMAGE_SUFFIXES
 from conftest import REPO, SAMPLES
 
 LABELS = SAMPLES / "labels.json"
 BASES = {"sample_frames": REPO, "shared": REPO.parent}
 FOLDERS = ("sample_frames", "shared/photos")
-EXTS = {".png", ".jpg", ".jpeg"}
 
 DOC = json.loads(LABELS.read_text())
 PICTURES = DOC["pictures"]
@@ -41,7 +41,7 @@ def test_header():
 def test_entry_is_well_formed(key):
     e = PICTURES[key]
     assert _folder(key) in FOLDERS, key
-    assert Path(key).suffix.lower() in EXTS
+    assert Path(key).suffix.lower() in IMAGE_SUFFIXES
     assert isinstance(e["width"], int) and isinstance(e["height"], int)
     assert e["width"] > 0 and e["height"] > 0
     if e["subjects"] is None:
@@ -75,7 +75,7 @@ def test_no_picture_forgotten(folder):
     if not d.is_dir():
         pytest.skip(f"{d} is absent")
     on_disk = {f"{folder}/{p.name}" for p in d.iterdir()
-               if p.is_file() and p.suffix.lower() in EXTS}
+               if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES}
     labelled = {k for k in PICTURES if _folder(k) == folder}
     assert on_disk - labelled == set(), "pictures with no labels"
     assert labelled - on_disk == set(), "labels of no picture"

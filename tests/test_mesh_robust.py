@@ -21,6 +21,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from engine.elements import Elements, FeatureLine, SalientObject
+from engine.geometry import frame_sides
 from engine.mesh import MIN_QUALITY, MeshConfig, build_mesh, clip_segment, mesh_edges, triangle_areas, triangle_quality
 
 pytestmark = pytest.mark.slow  # the whole module (pytest -m "not slow" leaves it out)
@@ -132,6 +133,13 @@ def _mesh_batch(jobs):
 # What a valid M_S is
 # ----------------------------------------------------------------------------------
 def check_mesh(m: dict, size_wh, lines) -> None:
+    keys = _check_tiling(m, size_wh)
+    _check_line_edges(m, size_wh, lines, keys)
+
+
+def _check_tiling(m: dict, size_wh) -> np.ndarray:
+    """Valid triangles that tile the frame, the boundary mask; returns the mesh's edges
+    as keys ``i * N + j`` (i < j)."""
     W, H = size_wh
     V, T, b = m["vertices"], m["triangles"], m["boundary"]
     assert np.isfinite(V).all()
@@ -158,16 +166,22 @@ def check_mesh(m: dict, size_wh, lines) -> None:
     edges = np.stack([keys // N, keys % N], 1)
     assert count.max() <= 2
     outer = edges[count == 1]
-    p, q = V[outer[:, 0]], V[outer[:, 1]]
-    on_side = (((p[:, 0] == 0) & (q[:, 0] == 0)) | ((p[:, 0] == W) & (q[:, 0] == W))
-               | ((p[:, 1] == 0) & (q[:, 1] == 0)) | ((p[:, 1] == H) & (q[:, 1] == H)))
+    # both ends on one side of the frame
+    on_side = (frame_sides(V[outer[:, 0]], size_wh) & frame_sides(V[outer[:, 1]], size_wh)) != 0
     assert on_side.all(), "an edge with one triangle lies inside the frame: a hole"
     # the boundary bit mask agrees with the coordinates
-    want = ((V[:, 0] == 0) * 1 + (V[:, 0] == W) * 2 + (V[:, 1] == 0) * 4 + (V[:, 1] == H) * 8)
-    assert np.array_equal(b, want.astype(np.int8))
+    assert np.array_equal(b, frame_sides(V, size_wh))
     for corner in ((0, 0), (W, 0), (W, H), (0, H)):
         assert (np.all(V == corner, axis=1)).sum() == 1
-    # each line's edges are mesh edges, lie on that line and run from one end to the other
+    return keys
+
+
+def _check_line_edges(m: dict, size_wh, lines, keys: np.ndarray) -> None:
+    """Each line's edges are mesh edges (``keys``: ``i * N + j``, i < j), lie on that
+    line and run from one end to the other."""
+    W, H = size_wh
+    V = m["vertices"]
+    N = len(V)
     assert len(m["line_edges"]) == len(lines)
     tol = m["tolerance"]
     for (p0, p1), le in zip(lines, m["line_edges"]):

@@ -12,6 +12,7 @@ from adapters.cli import main
 from adapters.files import elements_files, read_elements
 from conftest import SAMPLES, load_tool, sample_photo
 from engine import CropSolver, Elements, FeatureLine, SalientObject
+from engine.geometry import frame_sides, side_targets
 from engine.mesh import MeshConfig, build_mesh, locate, mesh_edges, triangle_areas
 from engine.pipeline import Recomposer
 from engine.render import render_warp
@@ -102,8 +103,7 @@ def _boundary_sides(r) -> list:
     """Per side of I_S (left, right, top, bottom): which vertices of M_S lie on it, read
     from the source coordinates (not from the mesh's flags)."""
     Vs = r.source_vertices
-    W_S, H_S = r.source_size_wh
-    return [Vs[:, 0] == 0, Vs[:, 0] == W_S, Vs[:, 1] == 0, Vs[:, 1] == H_S]
+    return [Vs[:, axis] == value for _, axis, value in side_targets(r.source_size_wh)]
 
 
 def test_boundary_vertices_lie_exactly_on_the_output_frame(warps):
@@ -147,7 +147,7 @@ def test_the_solved_boundary_is_on_the_frame_before_the_snap(out_wh):
     W_U, H_U = out_wh
     left, right, top, bottom = _boundary_sides(r)
     assert left.sum() > 3 and right.sum() > 3 and top.sum() > 3 and bottom.sum() > 3
-    for on, axis, value in ((left, 0, 0.0), (right, 0, W_U), (top, 1, 0.0), (bottom, 1, H_U)):
+    for on, (_, axis, value) in zip((left, right, top, bottom), side_targets(out_wh)):
         assert np.abs(V[on, axis] - value).max() <= 1e-9
     assert np.abs(V - r.target_vertices).max() <= 1e-9
     # and the interior is free: it moved away from the uniform scaling
@@ -403,9 +403,7 @@ def test_stream_keeps_the_mesh_and_qp_and_agrees_with_a_fresh_solve():
     assert warm.stats["warm"] and ws.warm.qp is qp  # the same OSQP object: its factorisation kept
     assert warm.stats["iterations"] < first.stats["iterations"]
     assert (warm.source_vertices == first.source_vertices).all()  # the same mesh M_S
-    mesh = Mesh(640.0, 480.0, first.source_vertices, first.triangles,
-                ((first.source_vertices[:, 0] == 0) * 1 + (first.source_vertices[:, 0] == 640) * 2
-                 + (first.source_vertices[:, 1] == 0) * 4 + (first.source_vertices[:, 1] == 480) * 8).astype(np.int8),
+    mesh = Mesh(640.0, 480.0, first.source_vertices, first.triangles, frame_sides(first.source_vertices, (640, 480)),
                 first.line_edges, first.object_of)
     direct = WarpSolver(WarpConfig(eps=1e-7)).update(moved, (640, 480), mesh=mesh)
     assert np.abs(warm.target_vertices - direct.target_vertices).max() < 0.01 * 640  # 1 % of the frame

@@ -27,7 +27,7 @@ from engine.detect import resize_long
 from engine.elements import Elements, FeatureLine, SalientObject
 from engine.pipeline import Recomposer, crop_alone, output_size, source_size
 from engine.stream import StreamConfig, StreamEngine
-from engine.synthetic import camera_clip, make_scene
+from engine.synthetic import make_scene, pan_clip
 from engine.warp import WarpSolver
 
 pytestmark = pytest.mark.slow  # the whole module (pytest -m "not slow" leaves it out)
@@ -69,18 +69,6 @@ def pole_frames(n: int, *, step: int, x0: int):
         x = x0 + step * i
         f[:, x:x + 40] = 245
         yield f
-
-
-def pan_frames(photo: np.ndarray, n: int, *, size_wh=(640, 480), seed: int = 0) -> list:
-    """A hand-held pan from left to right over ``photo`` (engine.synthetic.camera_clip):
-    a window of 1/1.3 of the photo's fitting size, at mid-height, from the left edge to
-    80 % of the way right, resampled to ``size_wh``."""
-    H, W = photo.shape[:2]
-    w, h = size_wh
-    cw = w * min(W / (w * 1.3), H / (h * 1.3))
-    y = (H - cw * h / w) / 2
-    frames, _ = camera_clip(photo, (0.0, y, cw), (0.8 * (W - cw), y, cw), n=n, frame_wh=size_wh, seed=seed)
-    return frames
 
 
 # ----------------------------------------------------------------------------------
@@ -152,7 +140,7 @@ def _stream_pole(n: int, step: int, x0: int) -> list:
 
 
 def _stream_pan(name: str, n: int) -> list:
-    return _stream_summary(pan_frames(sample_photo(name), n))
+    return _stream_summary(pan_clip(sample_photo(name), n))
 
 
 # ----------------------------------------------------------------------------------
@@ -413,7 +401,7 @@ def test_other_errors_are_not_swallowed(monkeypatch, exc):
 
 
 def test_a_failed_frame_does_not_end_the_stream(monkeypatch):
-    frames = list(pan_frames(sample_photo("synthetic_seascape"), 8, size_wh=(320, 240)))
+    frames = list(pan_clip(sample_photo("synthetic_seascape"), 8, frame_wh=(320, 240)))
     real = warp_module.solve
     calls = {"n": 0}
 
@@ -441,7 +429,7 @@ def test_a_failed_frame_does_not_end_the_stream(monkeypatch):
 def test_a_warm_frame_that_fails_is_solved_cold_next(monkeypatch):
     """A kept QP that goes bad costs that frame's warp (the crop alone, said) and the
     state; the next frame is solved cold, not warm from the bad state."""
-    frames = list(pan_frames(sample_photo("synthetic_seascape"), 4, size_wh=(320, 240)))
+    frames = list(pan_clip(sample_photo("synthetic_seascape"), 4, frame_wh=(320, 240)))
     engine = StreamEngine(StreamConfig(mode="recompose", warp_reuse=0.0))
     assert engine.update(frames[0]).stats["warp"] == "computed"
     real = warp_module.solve
