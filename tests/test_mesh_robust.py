@@ -21,7 +21,6 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from engine.elements import Elements, FeatureLine, SalientObject
-from engine.geometry import frame_sides
 from engine.mesh import MIN_QUALITY, MeshConfig, build_mesh, clip_segment, mesh_edges, triangle_areas, triangle_quality
 
 pytestmark = pytest.mark.slow  # the whole module (pytest -m "not slow" leaves it out)
@@ -166,11 +165,15 @@ def _check_tiling(m: dict, size_wh) -> np.ndarray:
     edges = np.stack([keys // N, keys % N], 1)
     assert count.max() <= 2
     outer = edges[count == 1]
-    # both ends on one side of the frame
-    on_side = (frame_sides(V[outer[:, 0]], size_wh) & frame_sides(V[outer[:, 1]], size_wh)) != 0
+    # both ends on one side of the frame (written out here, not engine.geometry's
+    # frame_sides, which build_mesh itself uses: an independent check)
+    p, q = V[outer[:, 0]], V[outer[:, 1]]
+    on_side = (((p[:, 0] == 0) & (q[:, 0] == 0)) | ((p[:, 0] == W) & (q[:, 0] == W))
+               | ((p[:, 1] == 0) & (q[:, 1] == 0)) | ((p[:, 1] == H) & (q[:, 1] == H)))
     assert on_side.all(), "an edge with one triangle lies inside the frame: a hole"
     # the boundary bit mask agrees with the coordinates
-    assert np.array_equal(b, frame_sides(V, size_wh))
+    want = ((V[:, 0] == 0) * 1 + (V[:, 0] == W) * 2 + (V[:, 1] == 0) * 4 + (V[:, 1] == H) * 8)
+    assert np.array_equal(b, want.astype(np.int8))
     for corner in ((0, 0), (W, 0), (W, H), (0, H)):
         assert (np.all(V == corner, axis=1)).sum() == 1
     return keys
