@@ -39,6 +39,7 @@ __all__ = [
     "add_crop_options",
     "add_detect_options",
     "crop_config",
+    "bgr8_frame",
 ]
 
 EXIT_OK, EXIT_INTERNAL, EXIT_BAD_INPUT = 0, 1, 2
@@ -357,3 +358,46 @@ def crop_config(args):
     from engine import CropConfig
 
     return CropConfig(min_scale=args.min_scale, aspect_wh=args.aspect, top_k=args.top_k)
+
+
+# ----------------------------------------------------------------------------------
+# frames the adapters draw on or write
+# ----------------------------------------------------------------------------------
+def bgr8_frame(frame, *, name: str = "frame", channels: tuple[int, ...] = (1, 3, 4), min_side: int = 1,
+               convert: bool = True):
+    """``frame`` checked by :func:`engine.validate.check_frame` as a uint8 picture with
+    ``channels`` (a 2-D ``frame`` counts as 1) and sides of at least ``min_side``, then,
+    with ``convert``, made (H, W, 3) BGR by :func:`engine.validate.as_bgr8` (grey is
+    repeated, alpha dropped); without, returned as is (C-contiguous).
+
+    The adapters' one frame check: the video sink's, the hint overlay's and the check of
+    the engine's picture before it is written.
+
+    Raises
+    ------
+    ValueError
+        ``<name> must be (H, W, 3) uint8, got <shape> <dtype>`` (or the type's name).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> bgr8_frame(np.zeros((2, 3), np.uint8)).shape
+    (2, 3, 3)
+    >>> bgr8_frame(np.zeros((2, 3), np.float32))
+    Traceback (most recent call last):
+    ...
+    ValueError: frame must be (H, W, 3) uint8, got (2, 3) float32
+    """
+    import numpy as np
+
+    from engine.validate import as_bgr8, check_frame
+
+    try:
+        checked = check_frame(frame, name=name, channels=channels, dtypes=(np.uint8,), min_side=min_side)
+        ok = checked.ndim == 3 or 1 in channels  # check_frame takes any (H, W)
+    except ValueError:
+        ok = False
+    if not ok:
+        got = f"{frame.shape} {frame.dtype}" if isinstance(frame, np.ndarray) else type(frame).__name__
+        raise ValueError(f"{name} must be (H, W, 3) uint8, got {got}")
+    return as_bgr8(checked, name=name) if convert else checked

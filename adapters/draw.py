@@ -11,6 +11,8 @@ import numpy as np
 
 from engine import CropResult, CropWindow, Elements, LineKind
 
+from ._common import bgr8_frame
+
 __all__ = ["draw_crop_overlay", "draw_hint_overlay", "draw_mesh", "blank_canvas"]
 
 # BGR
@@ -486,11 +488,7 @@ def draw_hint_overlay(frame: np.ndarray, result, *, elements: bool = True) -> np
     >>> out.shape, out.dtype, bool((frame == 128).all())
     ((480, 640, 3), dtype('uint8'), True)
     """
-    if not (isinstance(frame, np.ndarray) and frame.ndim == 3 and frame.shape[2] == 3 and frame.dtype == np.uint8
-            and frame.shape[0] > 0 and frame.shape[1] > 0):
-        got = f"{frame.shape} {frame.dtype}" if isinstance(frame, np.ndarray) else type(frame).__name__
-        raise ValueError(f"frame must be (H, W, 3) uint8, got {got}")
-    img = np.ascontiguousarray(frame).copy()
+    img = bgr8_frame(frame, channels=(3,), convert=False).copy()
     H, W = img.shape[:2]
     s = min(W, H)
     t = max(1, round(s / 300))

@@ -31,8 +31,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ._common import (EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_OK, UsageError, add_detect_options, check_output_file,
-                      check_outputs, err, int_at_least, width_scale)
+from ._common import (EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_OK, UsageError, add_detect_options, bgr8_frame,
+                      check_output_file, check_outputs, err, int_at_least, width_scale)
 from .draw import draw_hint_overlay
 from .files import InputError, read_image, write_image
 from .records import bench_report, frame_record, live_record
@@ -243,11 +243,8 @@ class _BadFrames:
 
 
 def _check_picture(picture) -> None:
-    if not (isinstance(picture, np.ndarray) and picture.dtype == np.uint8 and picture.ndim in (2, 3)
-            and min(picture.shape[:2]) >= 2):
-        raise ValueError(f"the engine's picture must be (H, W, 3) uint8, got "
-                         f"{getattr(picture, 'shape', type(picture).__name__)} {getattr(picture, 'dtype', '')}"
-                         .rstrip())
+    """The engine's picture must be one the video sink takes, at least 2 x 2."""
+    bgr8_frame(picture, name="the engine's picture", min_side=2, convert=False)
 
 
 def _write_error(e: OSError, out: "_Outputs") -> str:

@@ -27,7 +27,7 @@ from typing import IO, Iterable, Iterator
 import cv2
 import numpy as np
 
-from ._common import QuietStderr
+from ._common import QuietStderr, bgr8_frame
 from .files import InputError, json_line, regular_file
 
 __all__ = [
@@ -425,19 +425,6 @@ def write_text_atomic(path: str | os.PathLike, text: str, *, kind: str = "a repo
         raise
 
 
-def _as_bgr(frame: np.ndarray) -> np.ndarray:
-    if not isinstance(frame, np.ndarray) or frame.dtype != np.uint8:
-        raise ValueError(f"frame must be (H, W, 3) uint8, got {getattr(frame, 'shape', type(frame))} "
-                         f"{getattr(frame, 'dtype', '')}".rstrip())
-    if frame.ndim == 2 or (frame.ndim == 3 and frame.shape[2] == 1):
-        return cv2.cvtColor(frame.reshape(frame.shape[:2]), cv2.COLOR_GRAY2BGR)
-    if frame.ndim == 3 and frame.shape[2] == 4:
-        return cv2.cvtColor(frame, cv2.COLOR_BGRA2BGR)
-    if frame.ndim == 3 and frame.shape[2] == 3:
-        return frame
-    raise ValueError(f"frame must be (H, W, 3) uint8, got {frame.shape} {frame.dtype}")
-
-
 class VideoSink:
     """Write frames to a video file, atomically.
 
@@ -537,7 +524,7 @@ class VideoSink:
         """Append one frame, (H, W, 3) uint8 BGR (grey and BGRA are converted)."""
         if self._closed:
             raise ValueError(f"{self.path}: the sink is closed")
-        frame = _as_bgr(frame)
+        frame = bgr8_frame(frame)
         if self._tmp is None:
             self.open()
         if self._writer is None:
