@@ -42,7 +42,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .validate import check_int, check_number
+from .config import CoachConfig
 from .crop import MAX_ASPECT, CropConfig, CropSolver, crop_energies
 from .elements import Elements, LineKind
 from .motion import Framing, Motion, translate_elements
@@ -52,83 +52,6 @@ __all__ = ["CameraHint", "CoachConfig", "Coach", "camera_hint"]
 
 STATES = ("adjust", "good", "no subject")
 _DIRECTIONS = ("left", "right", "up", "down", "in", "out")
-
-
-@dataclass(frozen=True)
-class CoachConfig:
-    """Parameters of the viewfinder coach (see the module's description).
-
-    Parameters
-    ----------
-    reach : float
-        The target may reach beyond each side of the frame by this fraction of the
-        frame's width (left, right) and height (top, bottom): at most a zoom out of
-        ``1 + 2·reach``.
-    max_zoom : float
-        The target is at least ``1 / max_zoom`` of the frame's width: a zoom in of at
-        most this per hint.
-    keep_margin : float
-        The target keeps every object this fraction of its own width clear of its edges.
-    area_doubt : float
-        How much too large a detected object's area may be (its outline is traced on a
-        coarse segmentation). E_sz jumps where an object's share of the window crosses
-        the middle of two size peaks (a *size plane*); a target on such a plane is kept
-        on its good side by this much of the area (``plane_margin`` of
-        :class:`~engine.crop.CropConfig`), and the frame is scored as the worse of its
-        energy with the areas as detected and reduced by it.
-    good_enter, good_leave : float
-        Score at which the state becomes ``'good'``, and under which it stops being so.
-    energy_floor : float
-        ``ε`` of the score, in units of the frame's long side squared.
-    edge_touch : float
-        An object this close to a side of the frame (fraction of the frame's width)
-        touches it.
-    step_back : float
-        The zoom out asked when an object touches a side.
-    searches : int
-        When the best window lies on the edge of what was searched, search again
-        around it, up to this many searches in all (so that the target is the best of
-        its own neighbourhood: a fixed point).
-    block_frames, block_share : int, float
-        A direction (left, right, up, down, zoom in, zoom out) asked on this many frames
-        in a row, in which the camera moved less than this share of what was asked, is
-        *blocked*: the target stops reaching that way (a wall behind the photographer,
-        the lens at its widest, the edge of what can be framed).
-    unblock_move : float
-        A camera seen moving a blocked way by this much in one frame (frame widths or
-        log zoom) unblocks it.
-    """
-
-    reach: float = 0.25
-    max_zoom: float = 1.5
-    keep_margin: float = 0.05
-    area_doubt: float = 0.08
-    good_enter: float = 85.0
-    good_leave: float = 75.0
-    energy_floor: float = 2e-3
-    edge_touch: float = 0.01
-    step_back: float = 1.2
-    searches: int = 3
-    block_frames: int = 15
-    block_share: float = 0.05
-    unblock_move: float = 0.03
-
-    def __post_init__(self) -> None:
-        check_number(self, "reach", 0.0, 2.0)
-        check_number(self, "max_zoom", 1.0, 10.0)
-        check_number(self, "keep_margin", 0.0, 0.2)
-        check_number(self, "area_doubt", 0.0, 0.5)
-        check_number(self, "good_enter", 0.0, 100.0)
-        check_number(self, "good_leave", 0.0, 100.0)
-        check_number(self, "energy_floor", 0.0, 1.0)
-        check_number(self, "edge_touch", 0.0, 0.2)
-        check_number(self, "step_back", 1.0, 1.0 + 2.0 * self.reach)
-        check_number(self, "block_share", 0.0, 1.0)
-        check_number(self, "unblock_move", 0.0, 1.0)
-        check_int(self, "searches", 1)
-        check_int(self, "block_frames", 1)
-        if self.good_leave > self.good_enter:
-            raise ValueError(f"good_leave ({self.good_leave}) must not exceed good_enter ({self.good_enter})")
 
 
 @dataclass(frozen=True)
@@ -307,7 +230,7 @@ class Coach:
         self.stream = stream or StreamConfig()
         base = self.stream.crop or CropConfig()
         c = self.config
-        self._crop_base = dict(top_k=2, distinct_iou=base.distinct_iou, weights=base.weights,
+        self._crop_base = dict(top_k=c.top_k, distinct_iou=base.distinct_iou, weights=base.weights,
                                size_peaks=base.size_peaks, shortcuts=base.shortcuts, exclusion=base.exclusion,
                                plane_margin=1.0 - math.sqrt(1.0 - c.area_doubt))
         self.solver = CropSolver(CropConfig(**self._crop_base))

@@ -38,8 +38,9 @@ import osqp
 import scipy.sparse as sp
 from scipy.optimize import nnls
 
+from .config import MAX_ASPECT, CropConfig, _check_aspect  # noqa: F401 - MAX_ASPECT: the old home, coach imports it
 from .elements import Elements, LineKind
-from .geometry import SIZE_PEAKS, size_peak
+from .geometry import size_peak
 from .types import CropCandidate, CropResult, CropWindow
 
 __all__ = ["CropConfig", "CropSolver", "crop_energy", "optimal_crop", "parse_aspect"]
@@ -68,10 +69,6 @@ def parse_aspect(text: str) -> tuple[float, float]:
     return (a, b)
 
 
-#: The most elongated window aspect the crop takes, either way (20:1 or 1:20).
-MAX_ASPECT = 20.0
-
-
 def kept_box(o, W: float, H: float) -> tuple[float, float, float, float]:
     """The box a window must hold of object ``o``: its own, and for a face (``extra``
     ``face`` with a ``face_box``) its estimated head and shoulders too, within the frame.
@@ -85,102 +82,6 @@ def kept_box(o, W: float, H: float) -> tuple[float, float, float, float]:
     x0, y0, x1, y1 = o.bbox
     return (min(x0, float(hs[:, 0].min())), min(y0, float(hs[:, 1].min())), max(x1, float(hs[:, 0].max())),
             max(y1, float(hs[:, 1].max())))
-
-
-def _check_aspect(aspect_wh, name: str) -> None:
-    ratio = aspect_wh[0] / aspect_wh[1]
-    if not 1.0 / MAX_ASPECT <= ratio <= MAX_ASPECT:
-        raise ValueError(f"{name} is {ratio:.3g}:1; it must lie between 1:{MAX_ASPECT:g} and {MAX_ASPECT:g}:1")
-
-
-@dataclass(frozen=True)
-class CropConfig:
-    """Parameters of the crop operator.
-
-    Parameters
-    ----------
-    min_scale : float or None
-        Smallest window width as a fraction of the widest window of the target aspect
-        that fits the frame. None takes the elements' own ``min_scale``, else 0.5.
-    max_scale : float
-        Largest window width, as the same fraction (1: the widest window).
-    aspect_wh : tuple of float or None
-        Target aspect as ``(width, height)``, e.g. ``(16, 9)``; None keeps the frame's.
-    top_k : int
-        How many alternative framings to return.
-    distinct_iou : float
-        Two windows whose IoU is at least this are the same framing.
-    weights : tuple of float
-        ``(ω_ob, ω_li, ω_vb, ω_sz)`` of eq. 5; the paper's §7 values by default.
-    size_peaks : tuple of float
-        The area fractions ``F1 < F2 < F3`` of §4.1.
-    keep_margin : float
-        Every window keeps the objects this fraction of the frame's long side clear of
-        its edges (their union box, grown by it, must fit inside).
-    plane_margin : float
-        E_sz jumps where an object's share of the window crosses the middle of two size
-        peaks (a *size plane*). An optimum on such a plane is kept this fraction of the
-        width on its good side, so that an area a few percent off (a detected outline)
-        still falls on that side; 0 keeps it just inside (the exact optimum).
-    exclusion : float or None
-        ω_ex, the weight of E_ex: the crop may leave an object out, wholly, at the cost
-        ``ω_ex · σ̄_o / Σσ̄`` (its share of the objects' saliency mass, eq. 1's σ̄ =
-        saliency × area), so a small or weak object no longer forces the window out to
-        the full frame. None keeps every object, as eq. 7 does.
-    exclusion_scale : float or None
-        The length, in pixels, that E_ex is measured in (it is ``ω_ex · share · L²``
-        in pixels squared, like E_cr): the frame's long side by default. A caller
-        that scores windows in a larger virtual frame (the coach) pins it to the real
-        frame's, so that leaving an object out costs what it costs in the crop.
-    shortcuts : bool
-        Answer a region without OSQP when an exact, certified answer is at hand: its
-        minimum with no or one active constraint (closed form), or, in a stream, the
-        active set it had last frame. False sends every region to OSQP.
-    """
-
-    min_scale: float | None = None
-    aspect_wh: tuple[float, float] | None = None
-    top_k: int = 2
-    distinct_iou: float = 0.8
-    weights: tuple[float, float, float, float] = (0.1, 0.1, 0.03, 0.01)
-    size_peaks: tuple[float, float, float] = SIZE_PEAKS
-    shortcuts: bool = True
-    keep_margin: float = 0.0
-    plane_margin: float = 0.0
-    max_scale: float = 1.0
-    exclusion: float | None = 0.02
-    exclusion_scale: float | None = None
-
-    def __post_init__(self) -> None:
-        if self.exclusion is not None and not (isinstance(self.exclusion, (int, float))
-                                               and math.isfinite(self.exclusion) and self.exclusion >= 0):
-            raise ValueError(f"exclusion must be None or a non-negative number, got {self.exclusion!r}")
-        if self.exclusion_scale is not None and not (isinstance(self.exclusion_scale, (int, float))
-                                                     and math.isfinite(self.exclusion_scale)
-                                                     and self.exclusion_scale > 0):
-            raise ValueError(f"exclusion_scale must be None or a positive number, got {self.exclusion_scale!r}")
-        if not (isinstance(self.max_scale, (int, float)) and 0.0 < self.max_scale <= 1.0):
-            raise ValueError(f"max_scale must lie in (0, 1], got {self.max_scale!r}")
-        if not (isinstance(self.plane_margin, (int, float)) and 0.0 <= self.plane_margin < 0.5):
-            raise ValueError(f"plane_margin must lie in [0, 0.5), got {self.plane_margin!r}")
-        if not (isinstance(self.keep_margin, (int, float)) and math.isfinite(self.keep_margin)
-                and 0.0 <= self.keep_margin < 0.5):
-            raise ValueError(f"keep_margin must lie in [0, 0.5), got {self.keep_margin!r}")
-        if self.min_scale is not None and not (0.0 < self.min_scale <= 1.0):
-            raise ValueError(f"min_scale must lie in (0, 1], got {self.min_scale}")
-        if self.aspect_wh is not None:
-            if len(self.aspect_wh) != 2 or not all(math.isfinite(v) and v > 0 for v in self.aspect_wh):
-                raise ValueError(f"aspect_wh must be two positive numbers, got {self.aspect_wh}")
-            _check_aspect(self.aspect_wh, "aspect_wh")
-        if not isinstance(self.top_k, int) or self.top_k < 0:
-            raise ValueError(f"top_k must be a non-negative int, got {self.top_k!r}")
-        if not 0.0 < self.distinct_iou <= 1.0:
-            raise ValueError(f"distinct_iou must lie in (0, 1], got {self.distinct_iou}")
-        if len(self.weights) != 4 or not all(math.isfinite(v) and v >= 0 for v in self.weights):
-            raise ValueError(f"weights must be four non-negative numbers, got {self.weights}")
-        f1, f2, f3 = self.size_peaks
-        if not 0.0 < f1 < f2 < f3 <= 1.0:
-            raise ValueError(f"size_peaks must satisfy 0 < F1 < F2 < F3 <= 1, got {self.size_peaks}")
 
 
 # ----------------------------------------------------------------------------------
@@ -226,6 +127,14 @@ class _Scene:
         return len(self.obj_area)
 
 
+def _min_scale(elements: Elements, config: CropConfig) -> float:
+    """The smallest window width, as a fraction of the widest: the config's, else the
+    elements', else ``default_min_scale``."""
+    if config.min_scale is not None:
+        return config.min_scale
+    return elements.min_scale if elements.min_scale is not None else config.default_min_scale
+
+
 def _object_boxes(elements: Elements, config: CropConfig) -> np.ndarray:
     """(n, 4) the box each object needs whole (:func:`kept_box`), grown by
     ``keep_margin``, in normalised units."""
@@ -251,8 +160,7 @@ def _scene(elements: Elements, config: CropConfig, kept: tuple[int, ...] | None 
     R = (config.aspect_wh[1] / config.aspect_wh[0]) if config.aspect_wh else H / W
     w_max = min(Wn, Hn / R)
     w_top = config.max_scale * w_max
-    min_scale = config.min_scale if config.min_scale is not None else (
-        elements.min_scale if elements.min_scale is not None else 0.5)
+    min_scale = _min_scale(elements, config)
     w_ob, w_li, w_vb, w_sz = config.weights
     peaks = np.asarray(config.size_peaks, dtype=np.float64)
 
@@ -379,8 +287,7 @@ def _leave_out_options(elements: Elements, config: CropConfig):
         return
     R = (config.aspect_wh[1] / config.aspect_wh[0]) if config.aspect_wh else H / W
     w_max = config.max_scale * min(Wn, Hn / R)
-    min_scale = config.min_scale if config.min_scale is not None else (
-        elements.min_scale if elements.min_scale is not None else 0.5)
+    min_scale = _min_scale(elements, config)
     w_min = min(min_scale * min(Wn, Hn / R), w_max)
     boxes = _object_boxes(elements, config)
     sbar = np.array([o.saliency * o.area for o in objs], dtype=np.float64)

@@ -12,9 +12,10 @@ profile cascades (:mod:`engine.faces`). A face belongs to the person around it: 
 objects that hold it, that lie inside its head (eyes, a mouth, an ear) or mostly within
 its head and shoulders (:func:`engine.warp_inputs.head_and_shoulders`), and the body
 below it (covering its shoulders, not rising above its head) become one object with the
-face, of saliency at least 0.95. A face with no such object becomes an object of its
-own. Either way the face's box goes along in ``extra['face_box']`` for the warp to
-protect the head and shoulders.
+face, of saliency at least ``face_saliency`` (0.95). A face with no such object becomes
+an object of its own. Either way the face's box goes along in ``extra['face_box']`` for
+the warp to protect the head and shoulders. The thresholds are ``DetectConfig``'s
+(:mod:`engine.config`).
 
 Lines: FastLineDetector segments; short fragments are dropped and collinear ones
 merged. A line's saliency combines the mean saliency along it with its edge strength
@@ -32,7 +33,8 @@ from typing import Callable
 import cv2
 import numpy as np
 
-from .validate import as_bgr8, check_int, check_number
+from .config import DetectConfig
+from .validate import as_bgr8
 from .elements import Elements, FeatureLine, SalientObject
 from .lines import detect_lines, line_detector, scene_lines
 from .lines import merge_collinear as _merge_collinear  # noqa: F401 - the old name, which tests/test_detect.py imports
@@ -41,82 +43,6 @@ from .objects import find_objects, working_size
 __all__ = ["resize_long", "DetectConfig", "DetectResult", "ElementDetector", "detect_elements", "detect_lines", "find_objects"]
 
 SaliencyFn = Callable[[np.ndarray], np.ndarray]
-
-
-@dataclass(frozen=True)
-class DetectConfig:
-    """Parameters of the element stage.
-
-    Parameters
-    ----------
-    max_side : int
-        Frames are analysed on a copy whose long side is at most this (coordinates are
-        reported in the input's pixels).
-    object_side : int
-        Long side of the copy on which objects are found (:mod:`engine.objects`).
-    min_object_area : float
-        Objects under this fraction of the frame are dropped.
-    opening : float
-        Radius, as a fraction of the short side, of the opening that cuts thin strips
-        (a horizon's glow) off the candidates.
-    backdrop_share : float
-        A colour holding this share of both the left and the right side of the frame is
-        the backdrop's (rule 2 of :mod:`engine.objects`).
-    levels : int
-        Colour-saliency levels at which candidates are cut: Otsu's and ``levels - 1``
-        more towards the peak (and half of Otsu's, always).
-    keep_ratio : float
-        Candidates scoring under this fraction of the best one are not objects.
-    enclosed_grow : bool
-        No longer used; accepted so that callers that set it keep working. It grouped a
-        plain subject's inside with its outline in the viewfinder; the colour saliency
-        of :mod:`engine.objects` does that in every mode.
-    max_objects, max_lines : int
-        At most this many of each, the most salient first.
-    elongation : float
-        An object whose principal axes differ by this ratio also gives a line; if it
-        also spans ``line_object_span`` of the frame's long side, it is a line only.
-    faces : bool
-        Run the face detector.
-    face_side : int
-        Long side of the grey copy the face detector sees.
-    line_side : int
-        Long side of the grey copy the line detector sees (320). A line found on a
-        smaller copy than the frame is placed on the frame's own pixels
-        (:func:`engine.lines.refine_segments`), so its position is the frame's to a
-        fraction of a pixel; 320 costs a quarter of 640's FastLineDetector time (about
-        1.2 against 4.6 ms) with the same closed-loop coach figures (``tools/eval_coach.py``).
-    min_line_length : float
-        Lines shorter than this fraction of the frame's long side are dropped.
-    """
-
-    max_side: int = 1024
-    object_side: int = 128
-    min_object_area: float = 0.003
-    opening: float = 0.015
-    backdrop_share: float = 0.05
-    levels: int = 4
-    keep_ratio: float = 0.25
-    enclosed_grow: bool = False
-    max_objects: int = 4
-    elongation: float = 3.0
-    line_object_span: float = 0.5
-    faces: bool = True
-    face_side: int = 320
-    lines: bool = True
-    line_side: int = 320
-    line_canny: tuple[float, float] = (100.0, 200.0)
-    min_line_length: float = 0.15
-    max_lines: int = 3
-
-    def __post_init__(self) -> None:
-        for name in ("max_side", "object_side", "face_side", "line_side"):
-            check_int(self, name, 16)
-        check_int(self, "max_objects", 0)
-        check_int(self, "max_lines", 0)
-        check_int(self, "levels", 1)
-        check_number(self, "backdrop_share", 0.0, 1.0, lo_open=True)
-        check_number(self, "keep_ratio", 0.0, 1.0)
 
 
 @dataclass(frozen=True)
@@ -151,19 +77,21 @@ def resize_long(img: np.ndarray, side: int, interpolation=cv2.INTER_AREA) -> tup
 # ----------------------------------------------------------------------------------
 # Objects (found by engine.objects.find_objects)
 # ----------------------------------------------------------------------------------
-def _outline(m: np.ndarray) -> np.ndarray | None:
-    """The largest outer contour of a uint8 mask, simplified, in pixel-corner coordinates."""
+def _outline(m: np.ndarray, tolerance: float = 0.004) -> np.ndarray | None:
+    """The largest outer contour of a uint8 mask, simplified to within ``tolerance`` of its
+    perimeter (``DetectConfig.outline_tolerance``), in pixel-corner coordinates."""
     contours, _ = cv2.findContours(m, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
     if not contours:
         return None
     c = max(contours, key=cv2.contourArea)
-    poly = cv2.approxPolyDP(c, 0.004 * cv2.arcLength(c, True), True).reshape(-1, 2).astype(np.float64)
+    poly = cv2.approxPolyDP(c, tolerance * cv2.arcLength(c, True), True).reshape(-1, 2).astype(np.float64)
     if len(poly) < 3 or cv2.contourArea(poly.astype(np.float32)) < 1.0:
         return None
     return poly + 0.5  # contour points are pixel centres
 
 
-def _mask_to_object(mask: np.ndarray, saliency: float, inv_scale, extra: dict | None = None) -> SalientObject | None:
+def _mask_to_object(mask: np.ndarray, saliency: float, inv_scale, extra: dict | None = None,
+                    tolerance: float = 0.004) -> SalientObject | None:
     """A mask's object: its outline as a simple polygon, so that the elements it goes into
     read back from JSON (which refuses polygons that touch themselves). A 1-px spike (a
     mast) or a pinch, which an outline traces twice, is opened away first; where the
@@ -171,14 +99,14 @@ def _mask_to_object(mask: np.ndarray, saliency: float, inv_scale, extra: dict | 
     s = float(np.clip(saliency, 0.0, 1.0))
     m = mask.astype(np.uint8)
     for attempt in (m, cv2.morphologyEx(m, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))):
-        poly = _outline(attempt)
+        poly = _outline(attempt, tolerance)
         if poly is None:
             continue
         try:
             return SalientObject.from_polygon(poly * inv_scale, s, extra=extra)
         except ValueError:
             continue
-    poly = _outline(m)
+    poly = _outline(m, tolerance)
     if poly is None:
         return None
     hull = cv2.convexHull(poly.astype(np.float32)).reshape(-1, 2).astype(np.float64)
@@ -226,18 +154,18 @@ def _elongated_line(mask: np.ndarray, saliency: float, inv_scale, ratio: float,
 # ----------------------------------------------------------------------------------
 # Faces
 # ----------------------------------------------------------------------------------
-def _join_person(masks, face_box, face: dict, size_wh):
+def _join_person(masks, face_box, face: dict, size_wh, cfg: DetectConfig):
     """Join a face with the objects of its person.
 
     ``face_box`` is in mask pixels. The person's objects are those that hold the face (its
     centre, or a quarter of its box, lies on the object), that lie inside the head (eyes,
-    a mouth, an ear, hair) or mostly (half or more) within the head and shoulders, and the
-    body: an object covering 30 % of the shoulders (the head-and-shoulders region below
-    the chin) that does not rise above the head (a wall behind the person does). They
-    become one object with the face box (where that is not one piece, its convex hull),
-    of saliency at least 0.95, its extra carrying ``face``. Returns the new list and
-    whether the face joined any object; if not, the face is left to be an object of its
-    own.
+    a mouth, an ear, hair) or mostly (``head_share``: half or more) within the head and
+    shoulders, and the body: an object covering ``shoulder_cover`` (30 %) of the shoulders
+    (the head-and-shoulders region below the chin) that does not rise above the head (a
+    wall behind the person does). They become one object with the face box (where that
+    is not one piece, its convex hull), of saliency at least ``face_saliency`` (0.95), its
+    extra carrying ``face``. Returns the new list and whether the face joined any
+    object; if not, the face is left to be an object of its own.
     """
     from .warp_inputs import head_and_shoulders
 
@@ -258,9 +186,9 @@ def _join_person(masks, face_box, face: dict, size_wh):
     def member(m):
         if m[cy, cx] or m[fy0:fy1, fx0:fx1].sum() >= 0.25 * (fx1 - fx0) * (fy1 - fy0) or _inside(m, head):
             return True
-        if (m & region).sum() >= 0.5 * m.sum():
+        if (m & region).sum() >= cfg.head_share * m.sum():
             return True
-        return (m & shoulders).sum() >= 0.3 * n_shoulders and np.flatnonzero(m.any(1))[0] >= head[1]
+        return (m & shoulders).sum() >= cfg.shoulder_cover * n_shoulders and np.flatnonzero(m.any(1))[0] >= head[1]
 
     members, rest = [], []
     for t in masks:
@@ -278,7 +206,7 @@ def _join_person(masks, face_box, face: dict, size_wh):
     for _, _, e in members:
         extra.update(e)
     extra.update(face)
-    return [(union > 0, max(0.95, max(ms for _, ms, _ in members)), extra)] + rest, True
+    return [(union > 0, max(cfg.face_saliency, max(ms for _, ms, _ in members)), extra)] + rest, True
 
 
 def _box_inside(a, b) -> bool:
@@ -357,7 +285,7 @@ class ElementDetector:
             return self._empty(W0, H0, work, s, f"the frame is too elongated to analyse ({W0}x{H0}, an aspect "
                                                 f"ratio of {ratio:.0f}:1; at most {cfg.max_side // 8}:1)", timings)
         gray = cv2.cvtColor(work, cv2.COLOR_BGR2GRAY)
-        if int(work.max()) - int(work.min()) < 4:
+        if int(work.max()) - int(work.min()) < cfg.min_contrast:
             return self._empty(W0, H0, work, s, "the frame is uniform: nothing stands out", timings)
 
         t0 = time.perf_counter()
@@ -397,13 +325,13 @@ class ElementDetector:
         if cfg.faces:
             t0 = time.perf_counter()
             fg, fs = resize_long(gray, cfg.face_side)
-            boxes = detect_faces(fg) / fs
+            boxes = detect_faces(fg, min_side=cfg.face_min_side) / fs
             n_faces = len(boxes)
             for box in boxes:
                 box = np.clip(box, 0, [w, h, w, h])
                 # the face's own box goes along: the warp protects the head and shoulders
                 face = {"face": True, "face_box": [float(v) for v in box * inv]}
-                masks, joined = _join_person(masks, box * [mw / w, mh / h, mw / w, mh / h], face, (mw, mh))
+                masks, joined = _join_person(masks, box * [mw / w, mh / h, mw / w, mh / h], face, (mw, mh), cfg)
                 if not joined:
                     face_only.append((box * inv, face))
             timings["faces"] = (time.perf_counter() - t0) * 1e3
@@ -412,7 +340,7 @@ class ElementDetector:
         objects: list[SalientObject] = []
         obj_masks: list[np.ndarray] = []
         for m, ms, extra in masks:
-            o = _mask_to_object(m, ms, to_input, extra)
+            o = _mask_to_object(m, ms, to_input, extra, cfg.outline_tolerance)
             if o is not None:
                 objects.append(o)
                 obj_masks.append(m)

@@ -2,9 +2,9 @@
 
 :func:`check_frame` checks a picture's layout (array, shape, channels, sides, dtype) and
 returns it as is; :func:`as_bgr8` checks one the same way and converts it to the
-``(H, W, 3)`` uint8 BGR frame the stages work on; :func:`check_number` and
-:func:`check_int` check the configs' fields. ``engine._validate`` is this module's old
-name and still imports.
+``(H, W, 3)`` uint8 BGR frame the stages work on; :func:`check_number`,
+:func:`check_int`, :func:`check_bool` and :func:`check_numbers` check the configs' fields
+(:mod:`engine.config`). ``engine._validate`` is this module's old name and still imports.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-__all__ = ["as_bgr8", "check_frame", "check_int", "check_number"]
+__all__ = ["as_bgr8", "check_bool", "check_frame", "check_int", "check_number", "check_numbers"]
 
 
 def as_bgr8(frame, *, name: str = "frame") -> np.ndarray:
@@ -118,3 +118,25 @@ def check_int(obj, name: str, lo: int) -> None:
     v = getattr(obj, name)
     if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
         raise ValueError(f"{name} must be an int >= {lo}, got {v!r}")
+
+
+def check_bool(obj, name: str) -> None:
+    """Raise ValueError unless ``obj.name`` is a bool (numpy's included)."""
+    v = getattr(obj, name)
+    if not isinstance(v, (bool, np.bool_)):
+        raise ValueError(f"{name} must be True or False, got {v!r}")
+
+
+def check_numbers(obj, name: str, count: int, lo: float, hi: float) -> None:
+    """Raise ValueError unless ``obj.name`` is a sequence of ``count`` finite numbers,
+    each in ``[lo, hi]``: the configs' check of a tuple field (weights, a pair of
+    thresholds)."""
+    v = getattr(obj, name)
+    try:
+        vals = tuple(v)
+    except TypeError:
+        vals = None
+    if (vals is None or len(vals) != count
+            or not all(not isinstance(x, bool) and isinstance(x, (int, float, np.integer, np.floating))
+                       and math.isfinite(x) and lo <= x <= hi for x in vals)):
+        raise ValueError(f"{name} must be {count} numbers in [{lo}, {hi}], got {v!r}")

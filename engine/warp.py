@@ -53,7 +53,7 @@ import numpy as np
 import osqp
 import scipy.sparse.linalg as spla
 
-from .validate import check_number
+from .config import WarpConfig
 from .distortion import Distortion, distortion
 from .elements import Elements
 from .mesh import Mesh, MeshConfig, build_mesh
@@ -80,127 +80,6 @@ NUMERICAL_ERRORS = (ArithmeticError, np.linalg.LinAlgError, spla.MatrixRankWarni
 class _Infeasible(Exception):
     """No warp meets the constraints (with retargeting: the objects' similarities and the
     bounded background cannot fill the frame together)."""
-
-
-@dataclass(frozen=True)
-class WarpConfig:
-    """Parameters of the warp operator (see the module notes on normalisation).
-
-    Parameters
-    ----------
-    edge_length : float or None
-        Average mesh edge length in I_S pixels (15–35 in the paper). None picks the
-        length that gives about ``target_vertices`` vertices (28 px at 640×480).
-    target_vertices : int
-        The mesh size aimed at when ``edge_length`` is None.
-    weights : tuple of float
-        ``(ω_ob, ω_li, ω_vb)`` of eq. 8 (ω_vb a third of the paper's, see the notes).
-    lam, mu : float
-        λ and μ of eq. 11.
-    gain : float
-        Multiplier of the (normalised) composition term.
-    background_saliency : float
-        Saliency of triangles outside every object when no saliency map is given.
-    object_stiffness : float
-        Weight of the scaling term (9) inside objects that are not rigid.
-    mesh_reuse : float
-        In a stream (``update(..., warm=True)``): the mesh and the QP are kept while no
-        element moved more than this fraction of I_S's width, nor more than half the
-        protection margin (so that each object still lies in its protected region).
-    rigid_objects : bool
-        Objects move as similarities v = β·p + τ (their triangles' J_t = G_t = β·I).
-    canny : bool
-        Mesh points on Canny edges of I_S (§6.1).
-    max_anisotropy : float
-        Bound on every deformable triangle's s1/s2. 1.2 keeps the whole picture out of
-        the "stretched" count (``Distortion.stretched_share``, s1/s2 > 1.2).
-    scale_range : tuple of float
-        Bounds on s2 and s1, against the global scale.
-    max_rotation : float
-        Bound on the rotation part q of J' (0.05: about 3°).
-    max_retarget : float
-        The largest change of aspect, max(s^x/s^y, s^y/s^x), that the warp takes on
-        (Fig. 7 shows 0.8–1.2); beyond it the result is the crop alone.
-    beta_weight : float
-        Weight of the pull of β toward eq. 13's value.
-    boundary_stiffness : float
-        Weight, relative to (9), that keeps a boundary triangle's scale along its side
-        at the frame's (the paper's hard constraint, here a heavy soft one).
-    protect_margin : float
-        An object's protected region is its shape dilated by this fraction of I_S's
-        longer side.
-    protect_faces : bool
-        A face also protects its estimated head and shoulders.
-    straight_edges : int
-        At most this many strong straight edges of I_S (besides the feature lines) stay
-        straight; 0 turns them off.
-    min_gain : float
-        The warp is shown only if it removes at least this share of the composition
-        energy that the crop alone leaves; else the result is the crop alone. (Not when
-        retargeting: there the crop alone would stretch every object.)
-    eps : float
-        OSQP's absolute and relative tolerance.
-    bound_margin : float
-        OSQP is given the bounds drawn this share of the way in toward the uniform
-        scaling, so that its iterate, within ``eps`` of them, meets the true ones.
-    """
-
-    edge_length: float | None = None
-    target_vertices: int = 350
-    weights: tuple[float, float, float] = (0.1, 0.1, 0.01)
-    lam: float = 1.0
-    mu: float = 5.0
-    gain: float = 60.0
-    background_saliency: float = 0.1
-    object_stiffness: float = 2000.0
-    mesh_reuse: float = 0.03
-    rigid_objects: bool = True
-    canny: bool = True
-    max_anisotropy: float = 1.19
-    scale_range: tuple[float, float] = (0.8, 1.25)
-    max_rotation: float = 0.05
-    max_retarget: float = 1.5
-    beta_weight: float = 1.0
-    boundary_stiffness: float = 1.0
-    protect_margin: float = 0.02
-    protect_faces: bool = True
-    straight_edges: int = 12
-    min_gain: float = 0.05
-    eps: float = 1e-3
-    bound_margin: float = 0.1
-
-    def __post_init__(self) -> None:
-        for name in ("lam", "mu", "gain", "beta_weight", "boundary_stiffness", "eps"):
-            check_number(self, name, 0.0, math.inf, lo_open=True)
-        check_number(self, "background_saliency", 0.0, 1.0)
-        if self.edge_length is not None:
-            MeshConfig(edge_length=self.edge_length)  # validates it
-        check_number(self, "target_vertices", 16, 100_000)
-        check_number(self, "max_anisotropy", 1.0, 2.0, lo_open=True)
-        lo, hi = self.scale_range
-        if not 0.0 < lo < 1.0 < hi:
-            raise ValueError(f"scale_range must be (lo, hi) with 0 < lo < 1 < hi, got {self.scale_range}")
-        for name, hi_ in (("max_rotation", 0.49), ("protect_margin", 0.49), ("min_gain", 0.99)):
-            check_number(self, name, 0.0, hi_)
-        check_number(self, "max_retarget", 1.0, 10.0)
-        check_number(self, "bound_margin", 0.0, 0.9)
-        self.bounds  # noqa: B018 - the limits must leave room around the identity
-
-    @property
-    def bounds(self):
-        """The linear bounds (:class:`engine.warp_system.Bounds`) on each triangle's
-        Jacobian that these limits imply, keeping I_S's aspect."""
-        from .warp_system import Bounds
-
-        return Bounds.of(self.max_anisotropy, self.scale_range, self.max_rotation)
-
-    def edge_for(self, width: float, height: float) -> float:
-        """The mesh edge length for an I_S of this size."""
-        if self.edge_length is not None:
-            return float(self.edge_length)
-        # a regular triangle mesh has one vertex per (√3/2)·L² of area
-        L = math.sqrt(width * height / (0.866 * self.target_vertices))
-        return float(min(max(L, 6.0), 120.0))
 
 
 @dataclass(frozen=True, eq=False)
@@ -337,7 +216,7 @@ def mesh_stage(el_s: Elements, cfg: WarpConfig, gray: np.ndarray | None, mesh: M
 def _qp(system: WarpSystem, cfg: WarpConfig) -> osqp.OSQP:
     qp = osqp.OSQP()
     qp.setup(system.P, system.q, system.C, system.l, system.h, verbose=False, polishing=False,
-             eps_abs=cfg.eps, eps_rel=cfg.eps, max_iter=4000, warm_starting=True, check_termination=10,
+             eps_abs=cfg.eps, eps_rel=cfg.eps, max_iter=cfg.max_iter, warm_starting=True, check_termination=10,
              adaptive_rho=True)
     return qp
 
