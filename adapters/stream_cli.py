@@ -14,6 +14,9 @@ and still finishes its video, ``live`` stops; both say so and exit 0.
 Other exit codes: 2 for a bad command line, input or output (refused before any frame
 is read), and for an input that is truncated or corrupt, or has frames the engine
 cannot take (each gets one line; the frames before and after are kept).
+
+:func:`make_engine` (the engine the flags ask for) and :func:`frame_picture` (what is
+written for a frame) are looked up at each use, so a test may replace either.
 """
 
 from __future__ import annotations
@@ -47,7 +50,7 @@ BUDGET_MS = 1000.0 / 30.0
 _LISTED_BAD_FRAMES = 5
 
 
-def _engine(args, err, fps: float | None = None):
+def make_engine(args, err, fps: float | None = None):
     """The engine the flags ask for, or None (and one line on stderr) if the backend fails.
     ``fps``: the source's frame rate, for every time constant of the stream (30 if unknown)."""
     from engine.saliency.registry import make_saliency
@@ -71,7 +74,9 @@ def _fallback_text(mode: str, n: int) -> str:
     return f"{n} frame{'s' if n != 1 else ''} fell back to the crop alone"
 
 
-def _picture(res, frame, mode: str) -> np.ndarray:
+def frame_picture(res, frame, mode: str) -> np.ndarray:
+    """The picture written for one frame: the recomposed image in recompose mode (when
+    the engine made one), else the viewfinder overlay on the frame."""
     if mode == "recompose" and res.image is not None:
         return res.image
     return draw_hint_overlay(frame, res)
@@ -223,7 +228,7 @@ class _BadFrames:
         stop.busy = True
         try:
             res = engine.update(frame)
-            picture = _picture(res, frame, mode) if draw else None
+            picture = frame_picture(res, frame, mode) if draw else None
             if picture is not None:
                 _check_picture(picture)
             return picture, frame_record(res, frame=index)  # the source's number, gaps and all
@@ -298,7 +303,7 @@ def _video(args, err) -> int:
     except InputError as e:
         err(str(e))
         return EXIT_BAD_INPUT
-    engine = _engine(args, err, fps=reader.info.fps)
+    engine = make_engine(args, err, fps=reader.info.fps)
     if engine is None:
         reader.close()
         return EXIT_BAD_INPUT
@@ -398,7 +403,7 @@ def _live(args, err) -> int:
     source = _live_source(args, err)
     if source is None:
         return EXIT_BAD_INPUT
-    engine = _engine(args, err)
+    engine = make_engine(args, err)
     if engine is None:
         source.close()
         return EXIT_BAD_INPUT
@@ -579,7 +584,7 @@ def cmd_bench(args, err) -> int:
     except InputError as e:
         err(str(e))
         return EXIT_BAD_INPUT
-    engine = _engine(args, err)
+    engine = make_engine(args, err)
     if engine is None:
         return EXIT_BAD_INPUT
     warmup = min(5, len(frames) // 4)

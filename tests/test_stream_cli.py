@@ -167,8 +167,8 @@ class _Engine:
 
 
 def _wrap_engine(monkeypatch, on):
-    real = stream_cli._engine
-    monkeypatch.setattr(stream_cli, "_engine", lambda args, err, **kw: _Engine(real(args, err, **kw), on))
+    real = stream_cli.make_engine
+    monkeypatch.setattr(stream_cli, "make_engine", lambda args, err, **kw: _Engine(real(args, err, **kw), on))
 
 
 def _no_hidden(folder: Path) -> bool:
@@ -193,14 +193,14 @@ def test_a_frame_the_engine_refuses_is_reported_and_the_stream_goes_on(tmp_path,
 
 
 def test_a_bad_picture_from_the_engine_skips_that_frame_only(tmp_path, capsys, monkeypatch):
-    real = stream_cli._picture
+    real = stream_cli.frame_picture
     calls = []
 
     def picture(res, frame, mode):
         calls.append(1)
         return np.zeros((4, 4, 3), np.float32) if len(calls) == 4 else real(res, frame, mode)
 
-    monkeypatch.setattr(stream_cli, "_picture", picture)
+    monkeypatch.setattr(stream_cli, "frame_picture", picture)
     clip, out, jl = _small_clip(tmp_path / "c.avi", 8), tmp_path / "o.avi", tmp_path / "o.jsonl"
     assert main(["video", str(clip), "-o", str(out), "--jsonl", str(jl), "--saliency", "spectral"]) == 2
     assert [json.loads(s)["frame"] for s in jl.read_text().splitlines()] == [0, 1, 2, 4, 5, 6, 7]
