@@ -163,7 +163,30 @@ def _scene(elements: Elements, config: CropConfig, kept: tuple[int, ...] | None 
     min_scale = _min_scale(elements, config)
     w_ob, w_li, w_vb, w_sz = config.weights
     peaks = np.asarray(config.size_peaks, dtype=np.float64)
+    obj_c, area, norm, bbox, mass = _scene_objects(elements, all_boxes[list(kept)], config.keep_margin, (Wn, Hn))
+    f1, f2, f3 = peaks
+    w12 = np.sqrt(2.0 * area / (R * (f1 + f2)))
+    w23 = np.sqrt(2.0 * area / (R * (f2 + f3)))
+    horiz, vert, diag_pos, diag_neg = _scene_lines(elements.lines, s, w_li)
+    return _Scene(
+        scale=s, width=Wn, height=Hn, aspect=R, w_max=w_top, w_min=min(min_scale * w_max, w_top), bbox=bbox,
+        obj_c=obj_c, obj_area=area, obj_ob=w_ob * norm, obj_sz=w_sz * norm, w12=w12, w23=w23, mass=mass,
+        horiz=horiz, vert=vert, diag_pos=diag_pos, diag_neg=diag_neg,
+        x_vals=np.concatenate([obj_c[:, 0], vert[0]]), x_wts=np.concatenate([w_ob * norm, vert[1]]),
+        y_vals=np.concatenate([obj_c[:, 1], horiz[0]]), y_wts=np.concatenate([w_ob * norm, horiz[1]]),
+        weights=config.weights, peaks=peaks, kept=tuple(kept), penalty=float(penalty),
+        rects=np.array([[0.0, 0.0, Wn, Hn]]) if rects is None else np.asarray(rects, dtype=np.float64).reshape(-1, 4),
+        sides=[()] if sides is None else list(sides),
+    )
 
+
+def _scene_objects(elements: Elements, boxes: np.ndarray, keep_margin: float, size_n: tuple[float, float]):
+    """The (kept) objects in normalised units: centroids ``(n, 2)``, areas, saliency
+    masses σ̄/Σσ̄ (eqs. 1 and 4), the union box of ``boxes`` (within the frame when they
+    carry a margin; ±BIG without objects) and the area-weighted mass centre (eq. 3;
+    None without objects)."""
+    s = max(elements.width, elements.height)
+    Wn, Hn = size_n
     objs = elements.objects
     n = len(objs)
     obj_c = np.array([o.centroid for o in objs], dtype=np.float64).reshape(n, 2) / s
@@ -172,19 +195,20 @@ def _scene(elements: Elements, config: CropConfig, kept: tuple[int, ...] | None 
     total = sbar.sum()
     norm = sbar / total if total > 0 else np.zeros(n)
     if n:
-        boxes = all_boxes[list(kept)]
         bbox = np.array([boxes[:, 0].min(), boxes[:, 1].min(), boxes[:, 2].max(), boxes[:, 3].max()])
-        if config.keep_margin > 0:  # the margin, as far as the frame allows
+        if keep_margin > 0:  # the margin, as far as the frame allows
             bbox = np.clip(bbox, 0.0, [Wn, Hn, Wn, Hn])
         mass = (area[:, None] * obj_c).sum(0) / area.sum()
     else:
         bbox = np.array([_BIG, _BIG, -_BIG, -_BIG])
         mass = None
-    f1, f2, f3 = peaks
-    w12 = np.sqrt(2.0 * area / (R * (f1 + f2)))
-    w23 = np.sqrt(2.0 * area / (R * (f2 + f3)))
+    return obj_c, area, norm, bbox, mass
 
-    lines = elements.lines
+
+def _scene_lines(lines, s: float, w_li: float):
+    """The lines of eq. 2 by kind, each as ``(values, weights)``: horizontal (midpoint y),
+    vertical (midpoint x), and diagonal rising and falling (midpoints ``(m, 2)``), with
+    the weights ω_li·l/Σl."""
     lw = np.array([ln.weight for ln in lines], dtype=np.float64) / s
     lw_total = lw.sum()
     lnorm = w_li * lw / lw_total if lw_total > 0 else np.zeros(len(lines))
@@ -200,19 +224,7 @@ def _scene(elements: Elements, config: CropConfig, kept: tuple[int, ...] | None 
     is_h = np.array([k is LineKind.HORIZONTAL for k in kinds], dtype=bool)
     is_v = np.array([k is LineKind.VERTICAL for k in kinds], dtype=bool)
     is_d = ~(is_h | is_v) if len(lines) else np.zeros(0, bool)
-    horiz, vert = pick(is_h, 1), pick(is_v, 0)
-    diag_pos, diag_neg = pick(is_d & (sign > 0)), pick(is_d & (sign < 0))
-
-    return _Scene(
-        scale=s, width=Wn, height=Hn, aspect=R, w_max=w_top, w_min=min(min_scale * w_max, w_top), bbox=bbox,
-        obj_c=obj_c, obj_area=area, obj_ob=w_ob * norm, obj_sz=w_sz * norm, w12=w12, w23=w23, mass=mass,
-        horiz=horiz, vert=vert, diag_pos=diag_pos, diag_neg=diag_neg,
-        x_vals=np.concatenate([obj_c[:, 0], vert[0]]), x_wts=np.concatenate([w_ob * norm, vert[1]]),
-        y_vals=np.concatenate([obj_c[:, 1], horiz[0]]), y_wts=np.concatenate([w_ob * norm, horiz[1]]),
-        weights=config.weights, peaks=peaks, kept=tuple(kept), penalty=float(penalty),
-        rects=np.array([[0.0, 0.0, Wn, Hn]]) if rects is None else np.asarray(rects, dtype=np.float64).reshape(-1, 4),
-        sides=[()] if sides is None else list(sides),
-    )
+    return pick(is_h, 1), pick(is_v, 0), pick(is_d & (sign > 0)), pick(is_d & (sign < 0))
 
 
 _SIDES = ((2, 0), (0, 2), (3, 1), (1, 3))  # (rect edge set, box edge): left of, right of, above, below
@@ -531,12 +543,35 @@ def _axis_feasible_w(planes: np.ndarray, lo_edge: np.ndarray, hi_edge: np.ndarra
 
 
 def _regions(sc: _Scene) -> _Regions:
+    """Every non-empty region Ω_ijk of eq. 6, with its quadratic (eq. 5 as zᵀGz + 2bᵀz + k),
+    its constraints (eqs. 6, 7 and min_scale, as l ≤ Az ≤ u) and a lower bound of its
+    minimum: the x, y and w parts (:func:`_axis_parts`, :func:`_size_parts`) and the
+    fixed part (:func:`_fixed_part`) summed on the regions :func:`_nonempty` keeps."""
     R = sc.aspect
     xp, x_right, Gx, bx, kx = _axis_parts(sc.x_vals, sc.x_wts, 0, R)
     yp, y_bottom, Gy, by, ky = _axis_parts(sc.y_vals, sc.y_wts, 1, R)
+    wp, peak_idx, Gw, bw, kw = _size_parts(sc)
+    G0, b0, k0 = _fixed_part(sc)
+    shape = (len(xp) - 1, len(yp) - 1, len(wp) - 1)
+    rect, idx, w_lo, w_hi = _nonempty(sc, xp, yp, wp)
+    I, J, K = idx.T
+    G = G0 + Gx[I] + Gy[J] + Gw[K]
+    b = b0 + bx[I] + by[J] + bw[K]
+    k = k0 + kx[I] + ky[J] + kw[K]
+    l, u = _region_bounds(sc, xp, yp, rect, idx, w_lo[rect, I, J, K], w_hi[rect, I, J, K])
+    lower, z_free, exact, z_exact = _lower_bounds(G, b, k, l, u, R)
+    return _Regions(shape, idx, rect, G, b, k, xp, yp, wp, x_right, y_bottom, peak_idx, lower, z_free, l, u,
+                    exact, z_exact)
 
-    # size term: w-planes w23 < w12 of every object; in interval k an object's peak is
-    # F1 if its w12 <= the interval's lower plane, F2 if its w23 is, F3 otherwise
+
+def _size_parts(sc: _Scene):
+    """Quadratic parts of E_sz (eq. 4) per w-interval, and the w-planes.
+
+    The size term's w-planes are w23 < w12 of every object; in interval k an object's
+    peak is F1 if its w12 <= the interval's lower plane, F2 if its w23 is, F3 otherwise.
+    Returns the padded planes, the peak index ``(Nw, n)`` and G, b, k per interval.
+    """
+    R = sc.aspect
     wvals = np.sort(np.concatenate([sc.w12, sc.w23]))
     wp = np.concatenate([[-_BIG], wvals, [_BIG]])
     low = wp[:-1, None]
@@ -548,8 +583,13 @@ def _regions(sc: _Scene) -> _Regions:
     Gw[:, 2, 2] = sc.obj_sz.sum()
     bw[:, 2] = -(ws @ sc.obj_sz)
     kw = (ws * ws) @ sc.obj_sz
+    return wp, peak_idx, Gw, bw, kw
 
-    # terms fixed in every region: visual balance (eq. 3) and diagonal lines (eq. 2)
+
+def _fixed_part(sc: _Scene):
+    """G, b, k of the terms that are the same in every region: visual balance (eq. 3)
+    and the diagonal lines (eq. 2)."""
+    R = sc.aspect
     rows_g, rows_h, rows_c = [], [], []
     if sc.mass is not None:
         rows_g += [[-1.0, 0.0, -0.5], [0.0, -1.0, -R / 2]]
@@ -567,38 +607,41 @@ def _regions(sc: _Scene) -> _Regions:
     g = np.asarray(rows_g, dtype=np.float64).reshape(-1, 3)
     h = np.asarray(rows_h, dtype=np.float64)
     c = np.asarray(rows_c, dtype=np.float64)
-    G0 = (g.T * c) @ g
-    b0 = (c * h) @ g
-    k0 = float((c * h * h).sum())
+    return (g.T * c) @ g, (c * h) @ g, float((c * h * h).sum())
 
-    # exact emptiness: the w-range of each region (x and y decouple once w is fixed)
+
+def _nonempty(sc: _Scene, xp: np.ndarray, yp: np.ndarray, wp: np.ndarray):
+    """Exact emptiness of every region in every rectangle: the w-range of each (x and y
+    decouple once w is fixed). Returns the rectangle ``(F,)`` and ``(i, j, k)`` ``(F, 3)``
+    of the F non-empty regions, and the w-ranges ``(m, Nx, Ny, Nw)`` of all."""
     x0, y0, x1, y1 = sc.bbox
     rects = sc.rects
     wx_lo, wx_hi = _axis_feasible_w(xp, rects[:, 0], rects[:, 2], x0, x1, 1.0)
-    wy_lo, wy_hi = _axis_feasible_w(yp, rects[:, 1], rects[:, 3], y0, y1, R)
+    wy_lo, wy_hi = _axis_feasible_w(yp, rects[:, 1], rects[:, 3], y0, y1, sc.aspect)
     ww_lo = np.maximum(wp[:-1], sc.w_min)
     ww_hi = np.minimum(wp[1:], sc.w_max)
     # intervals of zero width (two elements on one plane) are faces of their neighbours
     wx_lo[:, np.diff(xp) <= 0] = np.inf
     wy_lo[:, np.diff(yp) <= 0] = np.inf
     ww_lo[np.diff(wp) <= 0] = np.inf
-    shape = (len(xp) - 1, len(yp) - 1, Nw)
     w_lo = np.maximum(np.maximum(wx_lo[:, :, None, None], wy_lo[:, None, :, None]), ww_lo[None, None, None, :])
     w_hi = np.minimum(np.minimum(wx_hi[:, :, None, None], wy_hi[:, None, :, None]), ww_hi[None, None, None, :])
     full = np.argwhere(w_lo <= w_hi + _FEAS_TOL)  # (F, 4): only these are assembled
-    rect, idx = full[:, 0], full[:, 1:]
-    I, J, K = idx.T
-    G = G0 + Gx[I] + Gy[J] + Gw[K]
-    b = b0 + bx[I] + by[J] + bw[K]
-    k = k0 + kx[I] + ky[J] + kw[K]
+    return full[:, 0], full[:, 1:], w_lo, w_hi
 
-    # l <= A z <= u per region, rows as in _a_dense
+
+def _region_bounds(sc: _Scene, xp, yp, rect, idx, w_lo, w_hi):
+    """``l <= A z <= u`` per region ``(F, 7)``, rows as in :func:`_a_dense`: the centre's
+    interval (eq. 6), the w-range, and the frame (or rectangle) and objects (eq. 7)."""
+    x0, y0, x1, y1 = sc.bbox
+    rects = sc.rects
+    I, J = idx[:, 0], idx[:, 1]
     F = len(idx)
     l = np.empty((F, _ROWS))
     u = np.empty((F, _ROWS))
     l[:, 0], u[:, 0] = xp[I], xp[I + 1]
     l[:, 1], u[:, 1] = yp[J], yp[J + 1]
-    l[:, 2], u[:, 2] = w_lo[rect, I, J, K], w_hi[rect, I, J, K]
+    l[:, 2], u[:, 2] = w_lo, w_hi
     l[:, 3], u[:, 3] = rects[rect, 0], x0
     l[:, 4], u[:, 4] = rects[rect, 1], y0
     l[:, 5], u[:, 5] = x1, rects[rect, 2]
@@ -606,12 +649,23 @@ def _regions(sc: _Scene) -> _Regions:
     # a region judged non-empty within the tolerance may have l a hair above u: OSQP
     # refuses such data (and says so on stderr), so close the gap
     np.maximum(u, l, out=u)
+    return l, u
 
-    # Lower bounds. The unconstrained minimum of a sum of squares is z = −G⁺b,
-    # E = k + bᵀz (G may be singular, e.g. with horizontal lines only, but b lies in
-    # its range). Over the slab l_r <= a_rᵀz <= u_r the minimum is
-    # E + dist(a_rᵀz, [l_r, u_r])² / (a_rᵀG⁺a_r) when a_r is in the range of G, and
-    # E otherwise; each slab holds the region, so the largest is a bound too.
+
+def _lower_bounds(G, b, k, l, u, R: float):
+    """A lower bound of each region's minimum, the unconstrained minimiser, and where
+    the bound is the exact minimum (and its point).
+
+    The unconstrained minimum of a sum of squares is z = −G⁺b, E = k + bᵀz (G may be
+    singular, e.g. with horizontal lines only, but b lies in its range). Over the slab
+    l_r <= a_rᵀz <= u_r the minimum is E + dist(a_rᵀz, [l_r, u_r])² / (a_rᵀG⁺a_r) when
+    a_r is in the range of G, and E otherwise; each slab holds the region, so the
+    largest is a bound too.
+
+    The bound is the exact minimum where its point is feasible: the unconstrained
+    minimiser, or its projection onto one violated row's bound (KKT with that row
+    active; its multiplier has the right sign because the row was violated).
+    """
     A = _a_dense(R)
     try:  # with objects every region's G is positive definite
         Gp = np.linalg.inv(G)
@@ -631,9 +685,6 @@ def _regions(sc: _Scene) -> _Regions:
     slab = np.where(ok, gap * gap / np.where(ok, curv, 1.0), 0.0)
     lower = free + slab.max(-1)
 
-    # The bound is the exact minimum where its point is feasible: the unconstrained
-    # minimiser, or its projection onto one violated row's bound (KKT with that row
-    # active; its multiplier has the right sign because the row was violated).
     tol = _FEAS_TOL
     free_ok = (gap <= tol).all(-1)
     viol = az - np.clip(az, l, u)
@@ -642,10 +693,9 @@ def _regions(sc: _Scene) -> _Regions:
     feas1 = ok & (gap > tol) & ((AZ1 >= l[:, None, :] - tol) & (AZ1 <= u[:, None, :] + tol)).all(-1)
     exact = free_ok | feas1.any(-1)
     pick = np.argmax(feas1, axis=-1)
-    z_exact = np.where(free_ok[:, None], z_free, Z1[np.arange(len(idx)), pick])
+    z_exact = np.where(free_ok[:, None], z_free, Z1[np.arange(len(z_free)), pick])
     lower = np.where(feas1.any(-1) & ~free_ok, free + np.take_along_axis(slab, pick[:, None], -1)[:, 0], lower)
-    return _Regions(shape, idx, rect, G, b, k, xp, yp, wp, x_right, y_bottom, peak_idx, lower, z_free, l, u,
-                    exact, z_exact)
+    return lower, z_free, exact, z_exact
 
 
 # ----------------------------------------------------------------------------------

@@ -229,6 +229,86 @@ def detect_faces(gray: np.ndarray, *, min_side: int = 28) -> np.ndarray:
     return faces(gray, min_side=min_side)
 
 
+@dataclass(frozen=True, eq=False)
+class _Sizes:
+    """The sizes one frame is worked on at."""
+
+    size_wh: tuple[int, int]  # the input's
+    work_wh: tuple[int, int]  # the analysed copy's (saliency, faces and lines)
+    mask_wh: tuple[int, int]  # the object masks' (engine.objects' working size)
+    scale: float  # analysed pixels per input pixel
+    to_input: np.ndarray  # (2,) mask pixels -> input pixels
+
+
+def _find_objects(work, sal, sz: _Sizes, cfg: DetectConfig, timings: dict):
+    """The objects' masks, ``(mask, saliency, extra)``; the elongated objects spanning much
+    of the frame (a road, a fence), which are feature lines instead; and each kept
+    object's fitted line (or None) by ``id(mask)``, with the mask, which keeps the id
+    its own for the whole frame."""
+    t0 = time.perf_counter()
+    found = find_objects(work, sal, config=cfg)
+    W0, H0 = sz.size_wh
+    object_lines = []
+    masks = []  # (mask, saliency, extra)
+    fitted = {}  # id(mask) -> (mask, its fitted line or None), for the lines stage
+    for m, ms in found:
+        ln = _elongated_line(m, ms, sz.to_input, cfg.elongation, (W0, H0))
+        if ln is not None and ln.length >= cfg.line_object_span * max(W0, H0):
+            object_lines.append(ln)
+        else:
+            masks.append((m, ms, {}))
+            fitted[id(m)] = (m, ln)
+    timings["objects"] = (time.perf_counter() - t0) * 1e3
+    return masks, object_lines, fitted
+
+
+def _find_faces(gray, masks, sz: _Sizes, cfg: DetectConfig, timings: dict):
+    """Join each face found with its person's objects (:func:`_join_person`). Returns
+    the new masks, the faces no object holds (``(box in input pixels, extra)``) and how
+    many faces were found."""
+    t0 = time.perf_counter()
+    (w, h), (mw, mh), inv = sz.work_wh, sz.mask_wh, 1.0 / sz.scale
+    fg, fs = resize_long(gray, cfg.face_side)
+    boxes = detect_faces(fg, min_side=cfg.face_min_side) / fs
+    face_only = []
+    for box in boxes:
+        box = np.clip(box, 0, [w, h, w, h])
+        # the face's own box goes along: the warp protects the head and shoulders
+        face = {"face": True, "face_box": [float(v) for v in box * inv]}
+        masks, joined = _join_person(masks, box * [mw / w, mh / h, mw / w, mh / h], face, (mw, mh), cfg)
+        if not joined:
+            face_only.append((box * inv, face))
+    timings["faces"] = (time.perf_counter() - t0) * 1e3
+    return masks, face_only, len(boxes)
+
+
+def _objects_of(masks, face_only, sz: _Sizes, cfg: DetectConfig, timings: dict):
+    """The salient objects of the masks and of the faces no object holds, without
+    fragments, the ``max_objects`` most salient (area-weighted) first; and their masks
+    (a face alone has an empty one)."""
+    t0 = time.perf_counter()
+    mw, mh = sz.mask_wh
+    objects: list[SalientObject] = []
+    obj_masks: list[np.ndarray] = []
+    for m, ms, extra in masks:
+        o = _mask_to_object(m, ms, sz.to_input, extra, cfg.outline_tolerance)
+        if o is not None:
+            objects.append(o)
+            obj_masks.append(m)
+    for box, face in face_only:
+        objects.append(SalientObject.from_bbox(box, 1.0, extra=face))
+        obj_masks.append(np.zeros((mh, mw), bool))
+    # no fragments: an object (not a face) whose box lies inside another's is part of it
+    # (once a person has joined their face, or a road is a line, that may be new)
+    keep = [i for i, o in enumerate(objects) if o.extra.get("face") or not any(
+        j != i and _box_inside(o.bbox, p.bbox) and (p.area, -j) > (o.area, -i) for j, p in enumerate(objects))]
+    objects = [objects[i] for i in keep]
+    obj_masks = [obj_masks[i] for i in keep]
+    timings["objects"] += (time.perf_counter() - t0) * 1e3
+    order = sorted(range(len(objects)), key=lambda k: -objects[k].weight)[: cfg.max_objects]
+    return [objects[k] for k in order], [obj_masks[k] for k in order]
+
+
 # ----------------------------------------------------------------------------------
 # The whole stage
 # ----------------------------------------------------------------------------------
@@ -260,7 +340,7 @@ class ElementDetector:
         self._fld_side = None
 
     def detect(self, frame: np.ndarray, *, saliency_map: np.ndarray | None = None) -> DetectResult:
-        """Find the elements of one frame.
+        """Find the elements of one frame: saliency, then objects, faces and lines.
 
         Parameters
         ----------
@@ -275,7 +355,6 @@ class ElementDetector:
         H0, W0 = img.shape[:2]
         timings = {}
         work, s = resize_long(img, cfg.max_side)
-        inv = 1.0 / s
         h, w = work.shape[:2]
         if min(H0, W0) < 8:
             return self._empty(W0, H0, work, s, f"the frame is too small to analyse ({W0}x{H0}, under 8 px)",
@@ -287,7 +366,27 @@ class ElementDetector:
         gray = cv2.cvtColor(work, cv2.COLOR_BGR2GRAY)
         if int(work.max()) - int(work.min()) < cfg.min_contrast:
             return self._empty(W0, H0, work, s, "the frame is uniform: nothing stands out", timings)
+        mh, mw = working_size(work.shape, cfg.object_side)
+        sz = _Sizes((W0, H0), (w, h), (mw, mh), s, np.array([w / mw, h / mh]) * (1.0 / s))
 
+        sal = self._saliency(work, saliency_map, timings)
+        masks, object_lines, fitted = _find_objects(work, sal, sz, cfg, timings)
+        n_faces, face_only = 0, []
+        if cfg.faces:
+            masks, face_only, n_faces = _find_faces(gray, masks, sz, cfg, timings)
+        objects, obj_masks = _objects_of(masks, face_only, sz, cfg, timings)
+        lines: list[FeatureLine] = []
+        if cfg.lines:
+            lines = self._lines(gray, sal, objects, obj_masks, object_lines, fitted, sz, timings)
+
+        elements = Elements(W0, H0, objects=tuple(objects), lines=tuple(lines))
+        timings["elements"] = (time.perf_counter() - t_all) * 1e3
+        reason = None if (objects or lines) else "nothing salient was found"
+        return DetectResult(elements, sal, s, reason, n_faces, timings)
+
+    def _saliency(self, work: np.ndarray, saliency_map: np.ndarray | None, timings: dict) -> np.ndarray:
+        """The saliency map at the working size, in [0, 1]: the backend's, or ``saliency_map``."""
+        h, w = work.shape[:2]
         t0 = time.perf_counter()
         if saliency_map is None:
             sal = np.asarray(self.saliency(work), dtype=np.float32)
@@ -302,88 +401,31 @@ class ElementDetector:
         if lo < 0.0 or hi > 1.0:
             sal = np.clip(sal, 0.0, 1.0)
         timings["saliency"] = (time.perf_counter() - t0) * 1e3
+        return sal
 
+    def _lines(self, gray, sal, objects, obj_masks, object_lines, fitted, sz: _Sizes, timings) -> list[FeatureLine]:
+        """The feature lines: the scene's segments (short ones dropped, collinear ones
+        merged), the elongated objects' lines, and the line fitted along each object
+        that has one."""
+        cfg = self.config
         t0 = time.perf_counter()
-        found = find_objects(work, sal, config=cfg)
-        mh, mw = working_size(work.shape, cfg.object_side)
-        to_input = np.array([w / mw, h / mh]) * inv  # mask pixels -> input pixels
-        # an elongated object spanning much of the frame (a road, a fence) is a feature line
-        object_lines = []
-        masks = []  # (mask, saliency, extra)
-        fitted = {}  # id(mask) -> its fitted line (or None), for the lines stage
-        for m, ms in found:
-            ln = _elongated_line(m, ms, to_input, cfg.elongation, (W0, H0))
-            if ln is not None and ln.length >= cfg.line_object_span * max(W0, H0):
-                object_lines.append(ln)
-            else:
-                masks.append((m, ms, {}))
-                fitted[id(m)] = ln
-        timings["objects"] = (time.perf_counter() - t0) * 1e3
-
-        n_faces = 0
-        face_only = []  # faces no object holds: (box in input pixels, extra)
-        if cfg.faces:
-            t0 = time.perf_counter()
-            fg, fs = resize_long(gray, cfg.face_side)
-            boxes = detect_faces(fg, min_side=cfg.face_min_side) / fs
-            n_faces = len(boxes)
-            for box in boxes:
-                box = np.clip(box, 0, [w, h, w, h])
-                # the face's own box goes along: the warp protects the head and shoulders
-                face = {"face": True, "face_box": [float(v) for v in box * inv]}
-                masks, joined = _join_person(masks, box * [mw / w, mh / h, mw / w, mh / h], face, (mw, mh), cfg)
-                if not joined:
-                    face_only.append((box * inv, face))
-            timings["faces"] = (time.perf_counter() - t0) * 1e3
-
-        t0 = time.perf_counter()
-        objects: list[SalientObject] = []
-        obj_masks: list[np.ndarray] = []
-        for m, ms, extra in masks:
-            o = _mask_to_object(m, ms, to_input, extra, cfg.outline_tolerance)
-            if o is not None:
-                objects.append(o)
-                obj_masks.append(m)
-        for box, face in face_only:
-            objects.append(SalientObject.from_bbox(box, 1.0, extra=face))
-            obj_masks.append(np.zeros((mh, mw), bool))
-        # no fragments: an object (not a face) whose box lies inside another's is part of it
-        # (once a person has joined their face, or a road is a line, that may be new)
-        keep = [i for i, o in enumerate(objects) if o.extra.get("face") or not any(
-            j != i and _box_inside(o.bbox, p.bbox) and (p.area, -j) > (o.area, -i) for j, p in enumerate(objects))]
-        objects = [objects[i] for i in keep]
-        obj_masks = [obj_masks[i] for i in keep]
-        timings["objects"] += (time.perf_counter() - t0) * 1e3
-
-        # the most salient objects, by area-weighted saliency
-        order = sorted(range(len(objects)), key=lambda k: -objects[k].weight)[: cfg.max_objects]
-        objects = [objects[k] for k in order]
-        obj_masks = [obj_masks[k] for k in order]
-
-        lines: list[FeatureLine] = []
-        if cfg.lines:
-            t0 = time.perf_counter()
-            lg, ls = resize_long(gray, cfg.line_side)
-            if self._fld is None or self._fld_side != max(lg.shape):
-                self._fld = line_detector(max(lg.shape), cfg.line_canny)
-                self._fld_side = max(lg.shape)
-            fine = gray if ls < 1.0 else None  # lines found on a smaller copy are placed on the frame's pixels
-            lines = scene_lines(lg, sal, obj_masks, to_input=to_input, to_frame=1.0 / (ls * s), size_wh=(W0, H0),
-                                fine=fine, to_fine=1.0 / ls,
-                                min_length=cfg.min_line_length, max_lines=cfg.max_lines, detector=self._fld)
-            lines.extend(object_lines)
-            for o, m in zip(objects, obj_masks):
-                if m.any():
-                    ln = fitted[id(m)] if id(m) in fitted else _elongated_line(m, o.saliency, to_input,
-                                                                               cfg.elongation, (W0, H0))
-                    if ln is not None:
-                        lines.append(FeatureLine.from_points(ln.p0, ln.p1, o.saliency, extra=dict(ln.extra)))
-            timings["lines"] = (time.perf_counter() - t0) * 1e3
-
-        elements = Elements(W0, H0, objects=tuple(objects), lines=tuple(lines))
-        timings["elements"] = (time.perf_counter() - t_all) * 1e3
-        reason = None if (objects or lines) else "nothing salient was found"
-        return DetectResult(elements, sal, s, reason, n_faces, timings)
+        lg, ls = resize_long(gray, cfg.line_side)
+        if self._fld is None or self._fld_side != max(lg.shape):
+            self._fld = line_detector(max(lg.shape), cfg.line_canny)
+            self._fld_side = max(lg.shape)
+        fine = gray if ls < 1.0 else None  # lines found on a smaller copy are placed on the frame's pixels
+        lines = scene_lines(lg, sal, obj_masks, to_input=sz.to_input, to_frame=1.0 / (ls * sz.scale),
+                            size_wh=sz.size_wh, fine=fine, to_fine=1.0 / ls,
+                            min_length=cfg.min_line_length, max_lines=cfg.max_lines, detector=self._fld)
+        lines.extend(object_lines)
+        for o, m in zip(objects, obj_masks):
+            if m.any():
+                ln = fitted[id(m)][1] if id(m) in fitted else _elongated_line(m, o.saliency, sz.to_input,
+                                                                              cfg.elongation, sz.size_wh)
+                if ln is not None:
+                    lines.append(FeatureLine.from_points(ln.p0, ln.p1, o.saliency, extra=dict(ln.extra)))
+        timings["lines"] = (time.perf_counter() - t0) * 1e3
+        return lines
 
     __call__ = detect
 
