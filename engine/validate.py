@@ -4,7 +4,7 @@
 returns it as is; :func:`as_bgr8` checks one the same way and converts it to the
 ``(H, W, 3)`` uint8 BGR frame the stages work on; :func:`check_number`,
 :func:`check_int`, :func:`check_bool` and :func:`check_numbers` check the configs' fields
-(:mod:`engine.config`). ``engine._validate`` is this module's old name and still imports.
+(:mod:`engine.config`).
 """
 
 from __future__ import annotations
