@@ -61,10 +61,11 @@ from .crop import CropConfig, CropSolver
 from .detect import DetectConfig, ElementDetector, resize_long, detect_faces
 from .elements import Elements, SalientObject
 from .geometry import box_iou
-from .motion import Framing, Motion, estimate_similarity, shift_elements, shift_line, shift_object
+from .motion import Framing, Motion, estimate_similarity, shift_elements
 from .distortion import distortion
 from .mesh import locate
 from .pipeline import crop_alone, output_size, pixel_cover, render_or_crop, source_size
+from .tracks import Tracks
 from .types import CropResult, CropWindow
 from .warp import NUMERICAL_ERRORS, WarpConfig, WarpResult, WarpSolver, elements_in_window
 
@@ -191,6 +192,20 @@ class StreamConfig:
         Detections a lost object or line is still reported, moved with the camera.
     track_memory : int
         Detections a lost track's id is remembered (so that it comes back).
+    track_iou : float
+        A detected object continues a track whose box (moved with the camera) it
+        overlaps by at least this IoU ...
+    track_distance : float
+        ... or whose centroid is nearer than this fraction of the frame width (the
+        nearer, the better the match).
+    track_angle_deg : float
+        A detected line continues a track (moved with the camera) whose direction
+        differs by less than this many degrees, ...
+    track_offset : float
+        ... whose line its midpoint lies off by less than this fraction of the frame
+        width ...
+    track_along : float
+        ... and whose midpoint is nearer than this fraction of the frame width.
     pan_deadzone : float
         The hint says nothing about a pan under this fraction of the frame.
     zoom_deadzone : float
@@ -224,6 +239,11 @@ class StreamConfig:
     track_confirm: int = 2
     track_hold: int = 2
     track_memory: int = 6
+    track_iou: float = 0.3
+    track_distance: float = 0.06
+    track_angle_deg: float = 8.0
+    track_offset: float = 0.04
+    track_along: float = 0.3
     pan_deadzone: float = 0.02
     zoom_deadzone: float = 1.03
     tilt_min_deg: float = 1.0
@@ -254,6 +274,10 @@ class StreamConfig:
         check_number(self, "zoom_deadzone", 1.0, 1e3)
         check_number(self, "tilt_min_deg", 0.0, 90.0)
         check_number(self, "horizon_weight", 0.0, 1e3)
+        check_number(self, "track_iou", 0.0, 1.0, lo_open=True)
+        check_number(self, "track_angle_deg", 0.0, 90.0, lo_open=True)
+        for name in ("track_distance", "track_offset", "track_along"):
+            check_number(self, name, 0.0, 1.0, lo_open=True)
         for name, lo in (("face_every", 0), ("saliency_every", 1), ("detect_every", 1),
                         ("track_confirm", 1), ("track_hold", 0), ("track_memory", 0)):
             check_int(self, name, lo)
@@ -333,124 +357,10 @@ class FrameResult:
 # ----------------------------------------------------------------------------------
 # Pieces of state
 # ----------------------------------------------------------------------------------
-class _Tracks:
-    """Element identities across frames, and their persistence.
-
-    After the camera motion, detected objects are matched to the tracks by box overlap
-    or centroid distance, lines by angle, offset and midpoint distance (greedy, best
-    pairs first). A new element counts once it has been detected ``confirm`` times
-    (right after a reset at once); a lost one is still reported, moved with the
-    camera, for ``hold`` detections, and its id is remembered for ``memory``
-    detections. This keeps one flickering segment from throwing the crop around.
-    """
-
-    def __init__(self, *, confirm: int, hold: int, memory: int) -> None:
-        self.confirm, self.hold, self.memory = confirm, hold, max(memory, hold)
-        self.reset()
-
-    def reset(self) -> None:
-        self.next_id = 0
-        self.fresh = True
-        self.objects: dict[int, dict] = {}  # id -> {el, d (camera motion since), hits, missed}
-        self.lines: dict[int, dict] = {}
-
-    def shift(self, d: np.ndarray) -> None:
-        for t in (*self.objects.values(), *self.lines.values()):
-            t["d"] = t["d"] + d
-
-    def _new(self) -> int:
-        self.next_id += 1
-        return self.next_id - 1
-
-    @staticmethod
-    def _greedy(scores: list[tuple[float, int, int]]) -> dict[int, int]:
-        out, used = {}, set()
-        for _, i, tid in sorted(scores, key=lambda s: -s[0]):
-            if i in out or tid in used:
-                continue
-            out[i] = tid
-            used.add(tid)
-        return out
-
-    @staticmethod
-    def _angle(ln) -> float:
-        return math.atan2(ln.p1[1] - ln.p0[1], ln.p1[0] - ln.p0[0]) % math.pi
-
-    def _match_objects(self, objects, W) -> dict[int, int]:
-        scores = []
-        for i, o in enumerate(objects):
-            box, c = np.asarray(o.bbox), np.asarray(o.centroid)
-            for tid, t in self.objects.items():
-                tbox = np.asarray(t["el"].bbox) + np.tile(t["d"], 2)
-                iou = box_iou(box, tbox)
-                dist = float(np.hypot(*(c - np.asarray(t["el"].centroid) - t["d"]))) / W
-                if iou >= 0.3 or dist < 0.06:
-                    scores.append((iou + max(0.0, 0.06 - dist), i, tid))
-        return self._greedy(scores)
-
-    def _match_lines(self, lines, W) -> dict[int, int]:
-        scores = []
-        for i, ln in enumerate(lines):
-            ang = self._angle(ln)
-            mid = np.asarray(ln.midpoint)
-            for tid, t in self.lines.items():
-                q0, q1 = np.asarray(t["el"].p0) + t["d"], np.asarray(t["el"].p1) + t["d"]
-                dang = abs(ang - self._angle(t["el"]))
-                dang = min(dang, math.pi - dang)
-                e = q1 - q0
-                n = np.array([-e[1], e[0]]) / max(1e-9, float(np.hypot(*e)))
-                off = abs(float((mid - q0) @ n)) / W
-                along = float(np.hypot(*(mid - (q0 + q1) / 2))) / W
-                if dang < math.radians(8.0) and off < 0.04 and along < 0.3:
-                    scores.append((-(dang / math.radians(8.0) + off / 0.04 + along / 0.3), i, tid))
-        return self._greedy(scores)
-
-    def _update(self, tracks: dict, found, match: dict[int, int]) -> None:
-        seen = set()
-        for i, e in enumerate(found):
-            tid = match.get(i)
-            if tid is None:
-                tid = self._new()
-                tracks[tid] = {"hits": 0}
-            t = tracks[tid]
-            t.update(el=e, d=np.zeros(2), hits=t["hits"] + 1, missed=0)
-            seen.add(tid)
-        for tid in list(tracks):
-            if tid not in seen:
-                tracks[tid]["missed"] += 1
-                if tracks[tid]["missed"] > self.memory:
-                    del tracks[tid]
-
-    def _live(self, tracks: dict, W, H, shift):
-        out = []
-        for tid, t in tracks.items():
-            if t["missed"] > self.hold or t["hits"] < (1 if self.fresh_ok(t) else self.confirm):
-                continue
-            e = shift(t["el"], t["d"], W, H) if np.any(t["d"]) else t["el"]
-            if e is not None:
-                out.append(replace(e, extra={**e.extra, "id": tid}))
-        return out
-
-    def fresh_ok(self, t: dict) -> bool:
-        return t.get("fresh", False)
-
-    def assign(self, el: Elements) -> Elements:
-        """The tracked elements after one detection ``el``."""
-        W, H = el.width, el.height
-        self._update(self.objects, el.objects, self._match_objects(el.objects, W))
-        self._update(self.lines, el.lines, self._match_lines(el.lines, W))
-        if self.fresh:  # right after a reset, what is detected counts at once
-            for t in (*self.objects.values(), *self.lines.values()):
-                t["fresh"] = True
-            self.fresh = False
-        objects = sorted(self._live(self.objects, W, H, shift_object), key=lambda o: -o.weight)
-        lines = sorted(self._live(self.lines, W, H, shift_line), key=lambda ln: -ln.weight)
-        return Elements(W, H, objects=tuple(objects), lines=tuple(lines), min_scale=el.min_scale, extra=el.extra)
-
-
-def _merge_faces(el: Elements, faces: np.ndarray, max_objects: int) -> Elements:
+def _merge_faces(el: Elements, faces: np.ndarray, max_objects: int, *, face_saliency: float) -> Elements:
     """Faces into the objects, as :class:`ElementDetector` does (a face inside an object
-    raises its saliency; elsewhere it is an object of its own)."""
+    raises its saliency to at least ``face_saliency``, its detector config's; elsewhere it is an object of its
+    own)."""
     if len(faces) == 0:
         return el
     objects = list(el.objects)
@@ -472,7 +382,7 @@ def _merge_faces(el: Elements, faces: np.ndarray, max_objects: int) -> Elements:
         face = {"face": True, "face_box": [float(v) for v in box]}  # the warp protects its head and shoulders
         if hit is not None:
             o = objects[hit]
-            objects[hit] = replace(o, saliency=max(o.saliency, 0.95), extra={**o.extra, **face})
+            objects[hit] = replace(o, saliency=max(o.saliency, face_saliency), extra={**o.extra, **face})
         else:
             objects.insert(0, SalientObject.from_bbox(tuple(box), 1.0, extra=face))
     objects = sorted(objects, key=lambda o: -o.weight)[:max_objects]
@@ -537,7 +447,7 @@ class StreamEngine:
 
         self.renderer = WarpRenderer() if self.config.mode == "recompose" else None
         c = self.config
-        self._tracks = _Tracks(confirm=c.track_confirm, hold=c.track_hold, memory=c.track_memory)
+        self._tracks = Tracks(c)
         self._framing = Framing(c.smoothing or SmoothingConfig(), hysteresis=c.hysteresis, match_iou=c.match_iou)
         self.coach = Coach(c.coach, c)
         self._hann = None
@@ -641,7 +551,7 @@ class StreamEngine:
         if self._face_age is None or self._face_age >= cfg.face_every:
             gray = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
             fg, fs = resize_long(gray, self.detector.config.face_side)
-            self._faces = detect_faces(fg) / fs
+            self._faces = detect_faces(fg, min_side=self.detector.config.face_min_side) / fs
             self._face_age = 0
             stats["faces"] = "computed"
         else:
@@ -743,7 +653,7 @@ class StreamEngine:
             faces = self._faces_now(img, stats)
             if len(faces):
                 max_obj = det_cfg.max_objects if det_cfg is not None else 4
-                elements = _merge_faces(elements, faces, max_obj)
+                elements = _merge_faces(elements, faces, max_obj, face_saliency=det_cfg.face_saliency)
             timings["faces"] += (time.perf_counter() - t0) * 1e3
             elements = self._tracks.assign(elements)
         self._elements = elements
