@@ -425,7 +425,31 @@ def write_text_atomic(path: str | os.PathLike, text: str, *, kind: str = "a repo
         raise
 
 
-class VideoSink:
+class _Sink:
+    """An output written whole or not at all: ``with`` opens it, closes it (finished) on a
+    normal exit and aborts it (nothing left behind) on an exception."""
+
+    def open(self):
+        raise NotImplementedError
+
+    def close(self) -> None:
+        raise NotImplementedError
+
+    def abort(self) -> None:
+        raise NotImplementedError
+
+    def __enter__(self):
+        return self.open()
+
+    def __exit__(self, exc_type, exc, tb) -> bool:
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()
+        return False
+
+
+class VideoSink(_Sink):
     """Write frames to a video file, atomically.
 
     Parameters
@@ -573,16 +597,6 @@ class VideoSink:
             Path(self._tmp).unlink(missing_ok=True)
             self._tmp = None
 
-    def __enter__(self) -> "VideoSink":
-        return self.open()
-
-    def __exit__(self, exc_type, exc, tb) -> bool:
-        if exc_type is None:
-            self.close()
-        else:
-            self.abort()
-        return False
-
 
 def _is_device(p: Path) -> bool:
     try:
@@ -591,7 +605,7 @@ def _is_device(p: Path) -> bool:
         return False
 
 
-class JsonlSink:
+class JsonlSink(_Sink):
     """Write one JSON object per line to a file (atomically, like :class:`VideoSink`)
     or to stdout for ``"-"`` (flushed after every line, for a reader downstream).
 
@@ -716,16 +730,6 @@ class JsonlSink:
         if self._tmp is not None:
             Path(self._tmp).unlink(missing_ok=True)
             self._tmp = None
-
-    def __enter__(self) -> "JsonlSink":
-        return self.open()
-
-    def __exit__(self, exc_type, exc, tb) -> bool:
-        if exc_type is None:
-            self.close()
-        else:
-            self.abort()
-        return False
 
 
 # ----------------------------------------------------------------------------------
