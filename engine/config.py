@@ -110,8 +110,9 @@ class DetectConfig:
         Long side of the grey copy the line detector sees (320); at least 16. A line
         found on a smaller copy than the frame is placed on the frame's own pixels
         (:func:`engine.lines.refine_segments`), so its position is the frame's to a
-        fraction of a pixel; 320 costs a quarter of 640's FastLineDetector time (about
-        1.2 against 4.6 ms) with the same closed-loop coach figures (``tools/eval_coach.py``).
+        fraction of a pixel; 320 costs half of 640's FastLineDetector time (a median of
+        1.7 against 3.4 ms on one core, the shared photos at 640 × 480) with the same
+        closed-loop coach figures (``tools/eval_coach.py``).
     line_canny : tuple of float
         The low and high hysteresis thresholds of the Canny step inside the line
         detector (grey levels, 0–1000).
