@@ -389,6 +389,14 @@ def _merge_faces(el: Elements, faces: np.ndarray, max_objects: int, *, face_sali
     return Elements(W, H, objects=tuple(objects), lines=el.lines, min_scale=el.min_scale, extra=el.extra)
 
 
+def _timed(timings: dict, stage: str, fn, *args):
+    """``fn(*args)``, its milliseconds in ``timings[stage]``."""
+    t0 = time.perf_counter()
+    out = fn(*args)
+    timings[stage] = (time.perf_counter() - t0) * 1e3
+    return out
+
+
 def _clamp_window(v: np.ndarray, W: float, H: float, R: float, w_min: float) -> CropWindow:
     w_max = min(W, H / R)
     w = float(np.clip(v[2] * W, min(w_min, w_max), w_max))
@@ -577,12 +585,33 @@ class StreamEngine:
             On a malformed frame (wrong shape or dtype, NaN or infinite values).
         """
         t_all = time.perf_counter()
-        cfg = self.config
         img = as_bgr8(frame)
         H, W = img.shape[:2]
         timings = dict.fromkeys(_STAGES, 0.0)
         stats: dict = {}
+        reset, reason, motion, change = self._observe(img, stats)
+        d = self._move(motion, W, H, stats)
+        elements = self._elements_now(img, d, change, timings, stats)
+        raw = _timed(timings, "crop", self.crop_solver.update, elements)
+        crop = _timed(timings, "filter", self._window, raw, W, H)
+        hint = _timed(timings, "hint", self.coach.update, elements)
+        image, warp = None, None
+        if self.config.mode == "recompose":
+            image, failed, warp = self._recompose(img, elements, crop, timings, stats)
+            if failed:
+                reason = f"{reason}; {failed}" if reason else failed
+        index = self._index
+        self._index += 1
+        timings["total"] = (time.perf_counter() - t_all) * 1e3
+        return FrameResult(index, elements, crop, raw, self._framing.region, hint, image, reset, timings, stats, reason,
+                           warp)
 
+    # -- the frame's steps -------------------------------------------------------------
+    def _observe(self, img: np.ndarray, stats: dict):
+        """This frame against the last: why the state is reset (a new size, a scene cut,
+        the first frame; None), why nothing can be measured (None), the camera's motion
+        and the change of the picture after it (inf when not measured)."""
+        H, W = img.shape[:2]
         grey, hist, ts = self._thumbnail(img)
         reset = None
         if self._size is not None and self._size != (W, H):
@@ -591,7 +620,7 @@ class StreamEngine:
         elif self._hist is not None:
             dist = float(cv2.compareHist(self._hist, hist, cv2.HISTCMP_BHATTACHARYYA))
             stats["scene_distance"] = dist
-            if dist > cfg.scene_cut:
+            if dist > self.config.scene_cut:
                 self._clear()
                 reset = "scene cut"
         if self._pending_reset is not None:
@@ -607,24 +636,31 @@ class StreamEngine:
             motion, change = self._motion(grey, ts)
         else:
             motion, change = Motion(), math.inf
-        # elements, faces and maps move by the displacement at the frame's centre; the
-        # framings (scene-locked windows) by the whole similarity
-        d = motion.displacement((W / 2.0, H / 2.0))
         self._size, self._thumb, self._hist = (W, H), grey, hist
+        return reset, reason, motion, change
+
+    def _move(self, motion: Motion, W: int, H: int, stats: dict) -> np.ndarray:
+        """Move what is kept with the camera; returns the displacement at the frame's
+        centre, by which elements, faces and maps move (the framings, scene-locked
+        windows, move by the whole similarity)."""
+        d = motion.displacement((W / 2.0, H / 2.0))
         stats["motion_px"] = (float(d[0]), float(d[1]))
         stats["motion_scale"] = motion.scale
         stats["motion_method"] = motion.method
-        stats["change"] = change
         self._tracks.shift(d)
         self._faces = self._faces + np.tile(d, 2)
         if self._face_age is not None:
             self._face_age += 1
         self._framing.move(motion, W)
         self.coach.move(motion, W, H)
+        return d
 
-        # elements: carried with the camera, or detected
-        det_cfg = getattr(self.detector, "config", None)
-        if (self._elements is not None and change < cfg.detect_reuse and self._el_age + 1 < cfg.detect_every):
+    def _elements_now(self, img: np.ndarray, d: np.ndarray, change: float, timings: dict, stats: dict) -> Elements:
+        """The frame's tracked elements: the last ones carried with the camera while the
+        picture changes little (``detect_reuse``, ``detect_every``), else detected."""
+        cfg = self.config
+        stats["change"] = change
+        if self._elements is not None and change < cfg.detect_reuse and self._el_age + 1 < cfg.detect_every:
             elements = shift_elements(self._elements, d)
             self._el_age += 1
             stats["elements"] = "reused"
@@ -632,60 +668,49 @@ class StreamEngine:
                 self._sal_age += 1  # moved lazily, when it is used again
                 self._sal_pending = self._sal_pending + d * self._sal_scale
         else:
-            max_side = det_cfg.max_side if det_cfg is not None else 1024
-            work, ws = resize_long(img, max_side)
-            t0 = time.perf_counter()
-            self._sal_scale = ws
-            sal = self._saliency_map(work, self._sal_pending + d * ws, change, stats)
-            self._sal_pending = np.zeros(2)
-            timings["saliency"] = (time.perf_counter() - t0) * 1e3
-            det = self.detector.detect(img, saliency_map=sal) if sal is not None else self.detector.detect(img)
-            if sal is None and self.saliency is not None:
-                self._sal = None
-            for k in ("objects", "faces", "lines"):
-                timings[k] = float(det.timings_ms.get(k, 0.0))
-            elements = det.elements
-            self._el_age = 0
-            stats["elements"] = "computed"
-            if det.saliency is not None and det.saliency.shape == work.shape[:2] and self.saliency is None:
-                self._sal = det.saliency
-            t0 = time.perf_counter()
-            faces = self._faces_now(img, stats)
-            if len(faces):
-                max_obj = det_cfg.max_objects if det_cfg is not None else 4
-                elements = _merge_faces(elements, faces, max_obj, face_saliency=det_cfg.face_saliency)
-            timings["faces"] += (time.perf_counter() - t0) * 1e3
-            elements = self._tracks.assign(elements)
+            elements = self._tracks.assign(self._detect(img, d, change, timings, stats))
         self._elements = elements
+        return elements
 
+    def _detect(self, img: np.ndarray, d: np.ndarray, change: float, timings: dict, stats: dict) -> Elements:
+        """The elements detected on this frame (on a reused or new saliency map), the
+        stream's own faces merged in."""
+        det_cfg = getattr(self.detector, "config", None)
+        max_side = det_cfg.max_side if det_cfg is not None else 1024
+        work, ws = resize_long(img, max_side)
         t0 = time.perf_counter()
-        raw = self.crop_solver.update(elements)
-        timings["crop"] = (time.perf_counter() - t0) * 1e3
+        self._sal_scale = ws
+        sal = self._saliency_map(work, self._sal_pending + d * ws, change, stats)
+        self._sal_pending = np.zeros(2)
+        timings["saliency"] = (time.perf_counter() - t0) * 1e3
+        det = self.detector.detect(img, saliency_map=sal) if sal is not None else self.detector.detect(img)
+        if sal is None and self.saliency is not None:
+            self._sal = None
+        for k in ("objects", "faces", "lines"):
+            timings[k] = float(det.timings_ms.get(k, 0.0))
+        elements = det.elements
+        self._el_age = 0
+        stats["elements"] = "computed"
+        if det.saliency is not None and det.saliency.shape == work.shape[:2] and self.saliency is None:
+            self._sal = det.saliency
+        t0 = time.perf_counter()
+        faces = self._faces_now(img, stats)
+        if len(faces):
+            max_obj = det_cfg.max_objects if det_cfg is not None else 4
+            elements = _merge_faces(elements, faces, max_obj, face_saliency=det_cfg.face_saliency)
+        timings["faces"] += (time.perf_counter() - t0) * 1e3
+        return elements
 
-        t0 = time.perf_counter()
+    def _window(self, raw: CropResult, W: int, H: int) -> CropWindow:
+        """The window shown: the framing chosen with the hysteresis, then in
+        ``'recompose'`` mode moved no more than the camera did (a video), else locked
+        to the scene and glided (the viewfinder's proposal)."""
         target = self._framing.choose(raw)
         R = raw.window.h / raw.window.w
         w_min = min(raw.window.w, *(c.window.w for c in raw.alternatives)) if raw.alternatives else raw.window.w
-        if cfg.mode == "recompose":  # a video: the window moves no more than the camera did
-            crop = self._framing.follow(target, W, H, R, min(w_min, 0.5 * W))
-        else:  # the viewfinder's proposal: locked to the scene, glided
-            crop = _clamp_window(self._framing.smooth(target, W), W, H, R, min(w_min, 0.5 * W))
-        timings["filter"] = (time.perf_counter() - t0) * 1e3
-
-        t0 = time.perf_counter()
-        hint = self.coach.update(elements)
-        timings["hint"] = (time.perf_counter() - t0) * 1e3
-
-        image, warp = None, None
-        if cfg.mode == "recompose":
-            image, failed, warp = self._recompose(img, elements, crop, timings, stats)
-            if failed:
-                reason = f"{reason}; {failed}" if reason else failed
-        index = self._index
-        self._index += 1
-        timings["total"] = (time.perf_counter() - t_all) * 1e3
-        return FrameResult(index, elements, crop, raw, self._framing.region, hint, image, reset, timings, stats, reason,
-                           warp)
+        if self.config.mode == "recompose":
+            return self._framing.follow(target, W, H, R, min(w_min, 0.5 * W))
+        return _clamp_window(self._framing.smooth(target, W), W, H, R, min(w_min, 0.5 * W))
 
     # -- 'recompose' mode --------------------------------------------------------------
     @staticmethod
