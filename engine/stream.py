@@ -450,32 +450,38 @@ class StreamEngine:
         self.detector = detector
         self.saliency = saliency if saliency is not None else getattr(detector, "saliency", None)
         self.crop_solver = CropSolver(self.config.crop or CropConfig(top_k=2))
-        self.warp_solver = WarpSolver(self.config.warp) if self.config.mode == "recompose" else None
-        from .render import WarpRenderer
-
-        self.renderer = WarpRenderer() if self.config.mode == "recompose" else None
+        self._recomposition = _Recomposition(self.config) if self.config.mode == "recompose" else None
         c = self.config
         self._tracks = Tracks(c)
         self._framing = Framing(c.smoothing or SmoothingConfig(), hysteresis=c.hysteresis, match_iou=c.match_iou)
         self.coach = Coach(c.coach, c)
         self._hann = None
         self._index = 0
-        self._fallbacks = 0  # frames ('recompose') whose warp fell back to the crop alone, since the reset
         self._clear()
+
+    @property
+    def warp_solver(self) -> WarpSolver | None:
+        """The :class:`~engine.warp.WarpSolver` (``'recompose'`` mode; else None)."""
+        return self._recomposition.warp_solver if self._recomposition is not None else None
+
+    @property
+    def renderer(self):
+        """The :class:`~engine.render.WarpRenderer` (``'recompose'`` mode; else None)."""
+        return self._recomposition.renderer if self._recomposition is not None else None
 
     # -- state -----------------------------------------------------------------------
     def reset(self) -> None:
         """Forget everything about the stream (the next frame is a first frame)."""
         self._index = 0
-        self._fallbacks = 0
+        if self._recomposition is not None:
+            self._recomposition.fallbacks = 0
         self._framing.region = -1
         self._clear()
 
     def _clear(self) -> None:
         self.crop_solver.reset()
-        if self.warp_solver is not None:
-            self.warp_solver.reset()
-            self.renderer.reset()
+        if self._recomposition is not None:
+            self._recomposition.clear()
         self._tracks.reset()
         self._framing.clear()
         self.coach.reset()
@@ -490,9 +496,6 @@ class StreamEngine:
         self._el_age = 0
         self._faces = np.zeros((0, 4))
         self._face_age = None  # frames since the face detector ran
-        self._warp = None  # (WarpResult, signature of I_S elements it was solved for, (I_S size, out size))
-        self._shown = None  # _Shown: the last frame's picture ('recompose'), None since the reset
-        self._blend = None  # the blend running from it to the last solved warp, or None
         self._pending_reset = "first frame"
 
     # -- helpers -----------------------------------------------------------------------
@@ -597,7 +600,7 @@ class StreamEngine:
         hint = _timed(timings, "hint", self.coach.update, elements)
         image, warp = None, None
         if self.config.mode == "recompose":
-            image, failed, warp = self._recompose(img, elements, crop, timings, stats)
+            image, failed, warp = self._recomposition.update(img, elements, crop, timings, stats, self._saliency_now)
             if failed:
                 reason = f"{reason}; {failed}" if reason else failed
         index = self._index
@@ -713,6 +716,195 @@ class StreamEngine:
         return _clamp_window(self._framing.smooth(target, W), W, H, R, min(w_min, 0.5 * W))
 
     # -- 'recompose' mode --------------------------------------------------------------
+    def _saliency_now(self) -> np.ndarray | None:
+        """The last saliency map, moved with the camera up to this frame (None if none
+        is kept): what a new warp mesh is weighted by."""
+        if self._sal is None:
+            return None
+        self._sal = self._moved(self._sal, self._sal_pending)
+        self._sal_pending = np.zeros(2)
+        return self._sal
+
+    def _solve(self, img, el_s, win: CropWindow, size_s, size_u):
+        """:meth:`_Recomposition.solve` with the stream's saliency map."""
+        return self._recomposition.solve(img, el_s, win, size_s, size_u, self._saliency_now)
+
+
+# ----------------------------------------------------------------------------------
+# 'recompose' mode: the picture shown, and blends between warps
+# ----------------------------------------------------------------------------------
+_REUSE_IOU = 0.9  # a reused warp's objects overlap the current ones by at least this
+_BLEND_MIN_PX = 0.5  # a new warp that moves no sample by more than this (I_S px) is shown at once
+_BLEND_SLACK = 0.02  # a blend may be this much more anisotropic than the worse of its ends
+_NO_DISTORTION = distortion(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 3), int))  # the crop alone
+# a failure of one frame's warp or render, whatever raised it, costs that frame's warp only
+_FRAME_ERRORS = (*NUMERICAL_ERRORS, ValueError, IndexError, RuntimeError, cv2.error)
+
+
+def _failure(stage: str, e: BaseException) -> str:
+    why = (str(e).strip().splitlines() or [""])[0][:200]
+    return f"the {stage} failed on this frame ({type(e).__name__}: {why}); the crop is shown alone"
+
+
+def _smoothstep(t: float) -> float:
+    t = min(max(float(t), 0.0), 1.0)
+    return t * t * (3.0 - 2.0 * t)
+
+
+def _area2(V: np.ndarray, T: np.ndarray) -> np.ndarray:
+    a, b, c = V[T[:, 0]], V[T[:, 1]], V[T[:, 2]]
+    return (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
+
+
+def _flipped(src: np.ndarray, dst: np.ndarray, triangles: np.ndarray) -> bool:
+    """Whether any triangle is flattened or turned over between the two meshes."""
+    T = np.asarray(triangles, np.int64)
+    return bool(np.any(_area2(np.asarray(src, np.float64), T) * _area2(np.asarray(dst, np.float64), T) <= 0))
+
+
+def _locate(V: np.ndarray, T: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`engine.mesh.locate`, testing only the triangles of the 8 nearest centroids
+    (the exact search, over all triangles, for the few points that none holds)."""
+    pts = np.asarray(points, np.float64).reshape(-1, 2)
+    a, b, c = V[T[:, 0]], V[T[:, 1]], V[T[:, 2]]
+    k = min(8, len(T))
+    _, cand = cKDTree((a + b + c) / 3.0).query(pts, k=k)
+    cand = np.asarray(cand).reshape(len(pts), k)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        v0, v1, d = b[cand] - a[cand], c[cand] - a[cand], pts[:, None, :] - a[cand]
+        det = v0[..., 0] * v1[..., 1] - v0[..., 1] * v1[..., 0]
+        l1 = (d[..., 0] * v1[..., 1] - d[..., 1] * v1[..., 0]) / det
+        l2 = (v0[..., 0] * d[..., 1] - v0[..., 1] * d[..., 0]) / det
+        l0 = 1.0 - l1 - l2
+        worst = np.nan_to_num(np.minimum(np.minimum(l0, l1), l2), nan=-np.inf)
+    j = np.argmax(worst, axis=1)
+    idx = np.arange(len(pts))
+    tri = cand[idx, j]
+    bary = np.stack([l0[idx, j], l1[idx, j], l2[idx, j]], 1)
+    miss = worst[idx, j] < -1e-9
+    if miss.any():
+        with np.errstate(divide="ignore", invalid="ignore"):
+            tri[miss], bary[miss] = locate(V, T, pts[miss])
+    return tri, bary
+
+
+def _crop_alone_on(shown: "_Shown", result):
+    """``result`` (the crop alone) on the mesh of the picture shown: every output vertex
+    samples I_S where the crop alone does, so rendered it is the crop alone, and a blend
+    from the shown picture to it is a blend from that warp to the crop."""
+    W_S, H_S = result.source_size_wh
+    W_U, H_U = result.size_wh
+    return replace(result, source_vertices=shown.dst * [W_S, H_S], target_vertices=shown.dst * [W_U, H_U],
+                   triangles=shown.triangles.astype(np.int32), object_of=np.full(len(shown.triangles), -1),
+                   rigid=None)
+
+
+class _Recomposition:
+    """``'recompose'`` mode's state and steps: the :class:`~engine.warp.WarpSolver`, the
+    :class:`~engine.render.WarpRenderer`, the kept warp, the picture shown on the last
+    frame, the blend running from it and the count of frames that fell back to the crop
+    alone. :class:`StreamEngine` holds one and gives it each frame's window.
+    """
+
+    def __init__(self, config: StreamConfig) -> None:
+        from .render import WarpRenderer
+
+        self.config = config
+        self.warp_solver = WarpSolver(config.warp)
+        self.renderer = WarpRenderer()
+        self.fallbacks = 0  # frames whose warp fell back to the crop alone, since the stream's reset
+        self._warp = None  # (WarpResult, signature of I_S elements it was solved for, (I_S size, out size))
+        self._shown = None  # _Shown: the last frame's picture, None since the reset
+        self._blend = None  # the blend running from it to the last solved warp, or None
+
+    def clear(self) -> None:
+        """Forget the warp, the picture shown and the blend (a reset of the stream; the
+        count of fallbacks is the stream's to reset)."""
+        self.warp_solver.reset()
+        self.renderer.reset()
+        self._warp, self._shown, self._blend = None, None, None
+
+    def update(self, img, elements, win: CropWindow, timings, stats, saliency):
+        """I_U of this frame, why it is the crop alone (None when it is warped), and the
+        warp rendered (None for the crop alone).
+
+        A warp or render that fails on this frame, by its numbers or by raising, gives
+        the crop alone for this frame and forgets the kept warp, so that the next frame
+        solves afresh (and blends in from the crop). A newly solved warp is blended in
+        from the picture shown before (:meth:`_blended`). ``saliency()`` gives the
+        stream's saliency map moved to this frame, or None (:meth:`solve`).
+        """
+        cfg = self.config
+        H, W = img.shape[:2]
+        size_s = source_size((W, H), win)
+        sizes = (size_s, output_size(size_s, width_scale=cfg.width_scale, size_wh=cfg.out_size_wh))
+        t0 = time.perf_counter()
+        result, failed = self._warp_now(img, elements, win, sizes, stats, saliency)
+        timings["warp"] = (time.perf_counter() - t0) * 1e3
+        t0 = time.perf_counter()
+        out, failed, shown = self._render(img, result, failed, win, sizes, stats)
+        timings["render"] = (time.perf_counter() - t0) * 1e3
+        return out, failed, shown
+
+    def _warp_now(self, img, elements, win: CropWindow, sizes, stats: dict, saliency):
+        """This frame's warp (the kept one while :meth:`_reusable`, else solved; None
+        when the solve raised) and why it failed (None); kept for the next frames
+        unless it failed."""
+        size_s, size_u = sizes
+        el_s = elements_in_window(elements, win, size_s)
+        sig = self._signature(el_s)
+        if self._reusable(sig, sizes):
+            stats["warp"] = "reused"
+            return self._warp[0], None
+        result, failed = None, None
+        try:
+            result = self.solve(img, el_s, win, size_s, size_u, saliency)
+        except _FRAME_ERRORS as e:  # the solver's own guard missed it: still one frame only
+            failed = _failure("warp", e)
+        else:
+            stats["warp"] = "warm" if result.stats.get("warm") else "computed"
+            if not result.ok:
+                failed = result.reason or "the warp failed on this frame; the crop is shown alone"
+            elif result.fallback is not None and self._shown is not None and len(self._shown.triangles) > 2:
+                # the crop alone after a warp: as the uniform map on the shown mesh, so
+                # that the warp blends out instead of jumping
+                result = _crop_alone_on(self._shown, result)
+        self._warp = (result, sig, sizes) if failed is None else None
+        return result, failed
+
+    def _render(self, img, result, failed, win: CropWindow, sizes, stats: dict):
+        """The picture of this frame (the warp, blended in, or the crop alone), why it
+        is the crop alone (None) and the warp rendered (None); the picture is kept as
+        what the next new warp blends in from, and ``stats`` say what was shown."""
+        size_s, size_u = sizes
+        shown, alpha = None, None
+        if failed is None:
+            shown, alpha = self._blended(result, stats["warp"] != "reused", stats)
+            try:
+                out, failed = render_or_crop(self.renderer, img, shown, win, size_u, size_s)
+            except _FRAME_ERRORS as e:
+                failed = _failure("render", e)
+        if failed is not None:
+            out = crop_alone(img, win, size_u)
+            self._warp, self._blend, shown, alpha = None, None, None, None
+            self.warp_solver.reset()
+            self.renderer.reset()
+            stats["warp"] = "failed"
+            stats["warp_failed"] = failed
+        # what the next new warp blends in from: this frame's picture
+        self._shown = _Shown.of(shown) if shown is not None else _Shown.crop()
+        # a blend out toward the crop alone is still a warp on screen: not a fallback yet
+        fallback = failed or (result.fallback if result is not None and shown is result else None)
+        self.fallbacks += fallback is not None
+        d = shown.distortion if shown is not None else _NO_DISTORTION
+        stats["warp_blend"] = alpha
+        stats["warp_fallback"] = fallback
+        stats["warp_fallbacks"] = self.fallbacks
+        stats["warp_distortion"] = {"max_anisotropy": d.to_dict()["max_anisotropy"],
+                                    "stretched_share": float(d.stretched_share)}
+        return out, failed, shown
+
+
     @staticmethod
     def _signature(el_s: Elements) -> dict:
         """What a warp was solved for: each object's box and centroid, each line's ends (I_S px)."""
@@ -744,7 +936,10 @@ class StreamEngine:
                 return False
         return True
 
-    def _solve(self, img, el_s, win: CropWindow, size_s, size_u):
+    def solve(self, img, el_s, win: CropWindow, size_s, size_u, saliency):
+        """The warp of I_S's elements ``el_s`` into the output, warm on the kept mesh and
+        QP when the solver keeps them; a new mesh is weighted by ``saliency()`` (the
+        stream's map moved to this frame, or None), cut to the window."""
         H, W = img.shape[:2]
         x0, y0, x1, y1 = pixel_cover(win, (W, H))
         gray = None  # I_S in grey, for a new mesh only (Canny points, straight edges)
@@ -752,80 +947,14 @@ class StreamEngine:
             gray = cv2.cvtColor(cv2.resize(img[y0:y1, x0:x1], size_s, interpolation=cv2.INTER_AREA),
                                 cv2.COLOR_BGR2GRAY)
         sal_s = None
-        if self._sal is not None and gray is not None:  # the kept QP keeps its weights too
-            self._sal = sal = self._moved(self._sal, self._sal_pending)
-            self._sal_pending = np.zeros(2)
+        sal = saliency() if gray is not None else None  # the kept QP keeps its weights too
+        if sal is not None:
             sh, sw = sal.shape
             kx, ky = sw / W, sh / H
             sal_s = sal[int(y0 * ky):max(int(y0 * ky) + 1, int(np.ceil(y1 * ky))),
                         int(x0 * kx):max(int(x0 * kx) + 1, int(np.ceil(x1 * kx)))]
         # warm: the last mesh and QP kept (OSQP's factorisation, only the targets move)
         return self.warp_solver.update(el_s, size_u, gray=gray, saliency=sal_s, warm=True)
-
-    def _recompose(self, img, elements, win: CropWindow, timings, stats):
-        """I_U of this frame, why it is the crop alone (None when it is warped), and the
-        warp rendered (None for the crop alone).
-
-        A warp or render that fails on this frame, by its numbers or by raising, gives
-        the crop alone for this frame and forgets the kept warp, so that the next frame
-        solves afresh (and blends in from the crop). A newly solved warp is blended in
-        from the picture shown before (:meth:`_blended`).
-        """
-        cfg = self.config
-        H, W = img.shape[:2]
-        size_s = source_size((W, H), win)
-        size_u = output_size(size_s, width_scale=cfg.width_scale, size_wh=cfg.out_size_wh)
-        t0 = time.perf_counter()
-        el_s = elements_in_window(elements, win, size_s)
-        sig = self._signature(el_s)
-        result, failed = None, None
-        if self._reusable(sig, (size_s, size_u)):
-            result = self._warp[0]
-            stats["warp"] = "reused"
-        else:
-            try:
-                result = self._solve(img, el_s, win, size_s, size_u)
-            except _FRAME_ERRORS as e:  # the solver's own guard missed it: still one frame only
-                failed = _failure("warp", e)
-            else:
-                stats["warp"] = "warm" if result.stats.get("warm") else "computed"
-                if not result.ok:
-                    failed = result.reason or "the warp failed on this frame; the crop is shown alone"
-                elif result.fallback is not None and self._shown is not None and len(self._shown.triangles) > 2:
-                    # the crop alone after a warp: as the uniform map on the shown mesh, so
-                    # that the warp blends out instead of jumping
-                    result = _crop_alone_on(self._shown, result)
-            self._warp = (result, sig, (size_s, size_u)) if failed is None else None
-        timings["warp"] = (time.perf_counter() - t0) * 1e3
-
-        t0 = time.perf_counter()
-        shown, alpha = None, None
-        if failed is None:
-            shown, alpha = self._blended(result, stats["warp"] != "reused", stats)
-            try:
-                out, failed = render_or_crop(self.renderer, img, shown, win, size_u, size_s)
-            except _FRAME_ERRORS as e:
-                failed = _failure("render", e)
-        if failed is not None:
-            out = crop_alone(img, win, size_u)
-            self._warp, self._blend, shown, alpha = None, None, None, None
-            self.warp_solver.reset()
-            self.renderer.reset()
-            stats["warp"] = "failed"
-            stats["warp_failed"] = failed
-        # what the next new warp blends in from: this frame's picture
-        self._shown = _Shown.of(shown) if shown is not None else _Shown.crop()
-        # a blend out toward the crop alone is still a warp on screen: not a fallback yet
-        fallback = failed or (result.fallback if result is not None and shown is result else None)
-        self._fallbacks += fallback is not None
-        d = shown.distortion if shown is not None else _NO_DISTORTION
-        stats["warp_blend"] = alpha
-        stats["warp_fallback"] = fallback
-        stats["warp_fallbacks"] = self._fallbacks
-        stats["warp_distortion"] = {"max_anisotropy": d.to_dict()["max_anisotropy"],
-                                    "stretched_share": float(d.stretched_share)}
-        timings["render"] = (time.perf_counter() - t0) * 1e3
-        return out, failed, shown
 
     @property
     def _blend_frames(self) -> int:
@@ -918,75 +1047,6 @@ class StreamEngine:
         W_S, H_S = result.source_size_wh
         W_U, H_U = result.size_wh
         return distortion(src0, result.target_vertices, result.triangles, (W_U / W_S, H_U / H_S)).max_anisotropy
-
-
-# ----------------------------------------------------------------------------------
-# 'recompose' mode: the picture shown, and blends between warps
-# ----------------------------------------------------------------------------------
-_REUSE_IOU = 0.9  # a reused warp's objects overlap the current ones by at least this
-_BLEND_MIN_PX = 0.5  # a new warp that moves no sample by more than this (I_S px) is shown at once
-_BLEND_SLACK = 0.02  # a blend may be this much more anisotropic than the worse of its ends
-_NO_DISTORTION = distortion(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 3), int))  # the crop alone
-# a failure of one frame's warp or render, whatever raised it, costs that frame's warp only
-_FRAME_ERRORS = (*NUMERICAL_ERRORS, ValueError, IndexError, RuntimeError, cv2.error)
-
-
-def _failure(stage: str, e: BaseException) -> str:
-    why = (str(e).strip().splitlines() or [""])[0][:200]
-    return f"the {stage} failed on this frame ({type(e).__name__}: {why}); the crop is shown alone"
-
-
-def _smoothstep(t: float) -> float:
-    t = min(max(float(t), 0.0), 1.0)
-    return t * t * (3.0 - 2.0 * t)
-
-
-def _area2(V: np.ndarray, T: np.ndarray) -> np.ndarray:
-    a, b, c = V[T[:, 0]], V[T[:, 1]], V[T[:, 2]]
-    return (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
-
-
-def _flipped(src: np.ndarray, dst: np.ndarray, triangles: np.ndarray) -> bool:
-    """Whether any triangle is flattened or turned over between the two meshes."""
-    T = np.asarray(triangles, np.int64)
-    return bool(np.any(_area2(np.asarray(src, np.float64), T) * _area2(np.asarray(dst, np.float64), T) <= 0))
-
-
-def _locate(V: np.ndarray, T: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`engine.mesh.locate`, testing only the triangles of the 8 nearest centroids
-    (the exact search, over all triangles, for the few points that none holds)."""
-    pts = np.asarray(points, np.float64).reshape(-1, 2)
-    a, b, c = V[T[:, 0]], V[T[:, 1]], V[T[:, 2]]
-    k = min(8, len(T))
-    _, cand = cKDTree((a + b + c) / 3.0).query(pts, k=k)
-    cand = np.asarray(cand).reshape(len(pts), k)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        v0, v1, d = b[cand] - a[cand], c[cand] - a[cand], pts[:, None, :] - a[cand]
-        det = v0[..., 0] * v1[..., 1] - v0[..., 1] * v1[..., 0]
-        l1 = (d[..., 0] * v1[..., 1] - d[..., 1] * v1[..., 0]) / det
-        l2 = (v0[..., 0] * d[..., 1] - v0[..., 1] * d[..., 0]) / det
-        l0 = 1.0 - l1 - l2
-        worst = np.nan_to_num(np.minimum(np.minimum(l0, l1), l2), nan=-np.inf)
-    j = np.argmax(worst, axis=1)
-    idx = np.arange(len(pts))
-    tri = cand[idx, j]
-    bary = np.stack([l0[idx, j], l1[idx, j], l2[idx, j]], 1)
-    miss = worst[idx, j] < -1e-9
-    if miss.any():
-        with np.errstate(divide="ignore", invalid="ignore"):
-            tri[miss], bary[miss] = locate(V, T, pts[miss])
-    return tri, bary
-
-
-def _crop_alone_on(shown: "_Shown", result):
-    """``result`` (the crop alone) on the mesh of the picture shown: every output vertex
-    samples I_S where the crop alone does, so rendered it is the crop alone, and a blend
-    from the shown picture to it is a blend from that warp to the crop."""
-    W_S, H_S = result.source_size_wh
-    W_U, H_U = result.size_wh
-    return replace(result, source_vertices=shown.dst * [W_S, H_S], target_vertices=shown.dst * [W_U, H_U],
-                   triangles=shown.triangles.astype(np.int32), object_of=np.full(len(shown.triangles), -1),
-                   rigid=None)
 
 
 @dataclass(frozen=True, eq=False)
