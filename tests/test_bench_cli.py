@@ -13,6 +13,8 @@ import pytest
 
 from adapters.cli import main
 
+pytestmark = pytest.mark.slow  # runs the command line on the sample frames (pytest -m "not slow" leaves it out)
+
 ROOT = Path(__file__).resolve().parents[1]
 DOC = (ROOT / "docs" / "schema.md").read_text(encoding="utf-8")
 

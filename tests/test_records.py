@@ -18,6 +18,8 @@ import pytest
 from adapters.cli import main
 from adapters.records import SCHEMA
 
+pytestmark = pytest.mark.slow  # runs the command line on the sample frames (pytest -m "not slow" leaves it out)
+
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "schema.md"
 SAMPLES = ROOT / "sample_frames"
