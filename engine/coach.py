@@ -48,7 +48,7 @@ from .elements import Elements, LineKind
 from .motion import Framing, Motion, translate_elements
 from .types import CropResult, CropWindow
 
-__all__ = ["CameraHint", "CoachConfig", "Coach", "camera_hint"]
+__all__ = ["CameraHint", "CoachConfig", "Coach", "at_least_a_dead_zone", "camera_hint"]
 
 STATES = ("adjust", "good", "no subject")
 _DIRECTIONS = ("left", "right", "up", "down", "in", "out")
@@ -161,7 +161,7 @@ def camera_hint(window: CropWindow, elements: Elements, *, config=None) -> Camer
                       None if tilt is None else float(tilt), ", ".join(words) if words else "hold still")
 
 
-def _at_least_a_dead_zone(target: CropWindow, W: float, H: float, cfg) -> CropWindow:
+def at_least_a_dead_zone(target: CropWindow, W: float, H: float, cfg) -> CropWindow:
     """``target``'s move from the frame, scaled so that its largest part (relative to
     its dead zone) just reaches the dead zone."""
     cx, cy = target.center
@@ -423,7 +423,7 @@ class Coach:
         if not self.good and not _asks_a_move(hint, scfg):
             # advice that asks nothing cannot be followed: the same move, made just large
             # enough to be asked (a person then overshoots it a little, and rests)
-            target = _at_least_a_dead_zone(target, W, H, scfg)
+            target = at_least_a_dead_zone(target, W, H, scfg)
             hint = camera_hint(target, elements, config=scfg)
         self._asked = {} if self.good else _asked_moves(hint, scfg)
         if self.good:

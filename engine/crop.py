@@ -43,7 +43,8 @@ from .elements import Elements, LineKind
 from .geometry import size_peak
 from .types import CropCandidate, CropResult, CropWindow
 
-__all__ = ["CropConfig", "CropSolver", "crop_energy", "optimal_crop", "parse_aspect"]
+__all__ = ["CropConfig", "CropSolver", "axis_parts", "crop_energy", "crop_regions", "crop_scene", "effective_min_scale",
+           "kept_sets", "optimal_crop", "parse_aspect"]
 
 _BIG = 1e6  # "infinity" in normalised units (the frame is at most 1 × 1)
 _FEAS_TOL = 1e-10  # normalised units: a point this close to a constraint is on it
@@ -127,7 +128,7 @@ class _Scene:
         return len(self.obj_area)
 
 
-def _min_scale(elements: Elements, config: CropConfig) -> float:
+def effective_min_scale(elements: Elements, config: CropConfig) -> float:
     """The smallest window width, as a fraction of the widest: the config's, else the
     elements', else ``default_min_scale``."""
     if config.min_scale is not None:
@@ -144,8 +145,8 @@ def _object_boxes(elements: Elements, config: CropConfig) -> np.ndarray:
     return boxes / max(W, H) + np.array([-m, -m, m, m])
 
 
-def _scene(elements: Elements, config: CropConfig, kept: tuple[int, ...] | None = None, penalty: float = 0.0,
-           rects: np.ndarray | None = None, sides: list | None = None) -> _Scene:
+def crop_scene(elements: Elements, config: CropConfig, kept: tuple[int, ...] | None = None, penalty: float = 0.0,
+               rects: np.ndarray | None = None, sides: list | None = None) -> _Scene:
     """The crop problem of the objects ``kept`` (all by default) and every line, for
     windows inside one of ``rects`` (the frame by default)."""
     W, H = elements.width, elements.height
@@ -160,7 +161,7 @@ def _scene(elements: Elements, config: CropConfig, kept: tuple[int, ...] | None 
     R = (config.aspect_wh[1] / config.aspect_wh[0]) if config.aspect_wh else H / W
     w_max = min(Wn, Hn / R)
     w_top = config.max_scale * w_max
-    min_scale = _min_scale(elements, config)
+    min_scale = effective_min_scale(elements, config)
     w_ob, w_li, w_vb, w_sz = config.weights
     peaks = np.asarray(config.size_peaks, dtype=np.float64)
     obj_c, area, norm, bbox, mass = _scene_objects(elements, all_boxes[list(kept)], config.keep_margin, (Wn, Hn))
@@ -242,7 +243,7 @@ def _exclusion_weight(elements: Elements, config: CropConfig) -> float:
 MAX_DECIDED_GROUPS = 12
 
 
-def _kept_sets(boxes: np.ndarray, share: np.ndarray) -> np.ndarray:
+def kept_sets(boxes: np.ndarray, share: np.ndarray) -> np.ndarray:
     """The kept sets worth trying, ``(m, n)`` of 0/1 (1: kept), none of them empty.
 
     Two objects whose boxes overlap are kept together or left out together: a window
@@ -299,12 +300,12 @@ def _leave_out_options(elements: Elements, config: CropConfig):
         return
     R = (config.aspect_wh[1] / config.aspect_wh[0]) if config.aspect_wh else H / W
     w_max = config.max_scale * min(Wn, Hn / R)
-    min_scale = _min_scale(elements, config)
+    min_scale = effective_min_scale(elements, config)
     w_min = min(min_scale * min(Wn, Hn / R), w_max)
     boxes = _object_boxes(elements, config)
     sbar = np.array([o.saliency * o.area for o in objs], dtype=np.float64)
     share = sbar / sbar.sum() if sbar.sum() > 0 else np.full(n, 1.0 / n)
-    bits = _kept_sets(boxes, share)
+    bits = kept_sets(boxes, share)
     penalty = _exclusion_weight(elements, config) * ((1 - bits) * share).sum(1)
     # the kept objects' box of every set; a left-out box that overlaps it cannot be missed
     held_all = bits.astype(bool)
@@ -451,7 +452,7 @@ def crop_energies(elements: Elements, windows, *, config: CropConfig | None = No
         rows = (held == pattern).all(1)
         kept = tuple(int(i) for i in np.flatnonzero(pattern))
         penalty = 0.0 if config.exclusion is None else _exclusion_weight(elements, config) * float(share[~pattern].sum())
-        sc = _scene(elements, config, kept, penalty)
+        sc = crop_scene(elements, config, kept, penalty)
         terms = _energy_terms(sc, *(win[rows] / s).T)
         out[rows] = (sum(terms.values()) + penalty) * s * s
     return out
@@ -493,7 +494,7 @@ def _a_dense(R: float) -> np.ndarray:
     return np.array([[1, 0, 0.5], [0, 1, R / 2], [0, 0, 1], [1, 0, 0], [0, 1, 0], [1, 0, 1], [0, 1, R]], float)
 
 
-def _axis_parts(vals: np.ndarray, wts: np.ndarray, axis: int, R: float):
+def axis_parts(vals: np.ndarray, wts: np.ndarray, axis: int, R: float):
     """Quadratic parts of the residuals ``v − t − a·c·w`` along one axis, per interval.
 
     ``t`` is x (axis 0) or y (axis 1), ``c`` is 1 or R, and ``a`` is 1/3 or 2/3 as the
@@ -542,14 +543,14 @@ def _axis_feasible_w(planes: np.ndarray, lo_edge: np.ndarray, hi_edge: np.ndarra
     return w_lo, w_hi
 
 
-def _regions(sc: _Scene) -> _Regions:
+def crop_regions(sc: _Scene) -> _Regions:
     """Every non-empty region Ω_ijk of eq. 6, with its quadratic (eq. 5 as zᵀGz + 2bᵀz + k),
     its constraints (eqs. 6, 7 and min_scale, as l ≤ Az ≤ u) and a lower bound of its
-    minimum: the x, y and w parts (:func:`_axis_parts`, :func:`_size_parts`) and the
+    minimum: the x, y and w parts (:func:`axis_parts`, :func:`_size_parts`) and the
     fixed part (:func:`_fixed_part`) summed on the regions :func:`_nonempty` keeps."""
     R = sc.aspect
-    xp, x_right, Gx, bx, kx = _axis_parts(sc.x_vals, sc.x_wts, 0, R)
-    yp, y_bottom, Gy, by, ky = _axis_parts(sc.y_vals, sc.y_wts, 1, R)
+    xp, x_right, Gx, bx, kx = axis_parts(sc.x_vals, sc.x_wts, 0, R)
+    yp, y_bottom, Gy, by, ky = axis_parts(sc.y_vals, sc.y_wts, 1, R)
     wp, peak_idx, Gw, bw, kw = _size_parts(sc)
     G0, b0, k0 = _fixed_part(sc)
     shape = (len(xp) - 1, len(yp) - 1, len(wp) - 1)
@@ -846,7 +847,7 @@ class CropSolver:
                      pruned=0, kept_sets=0)
         self.stats = stats
         if not elements.objects and not elements.lines:
-            return self._fallback(_scene(elements, cfg), "no visual elements: the full frame is kept", ok=True)
+            return self._fallback(crop_scene(elements, cfg), "no visual elements: the full frame is kept", ok=True)
 
         found: list[tuple[_Scene, _Regions, int, tuple, np.ndarray, float]] = []
         threshold = math.inf
@@ -854,11 +855,11 @@ class CropSolver:
         for kept, penalty, rects, sides in _leave_out_options(elements, cfg):
             if penalty >= threshold * (1 + 1e-12):
                 break  # the options come cheapest first: no later one can beat what was found
-            sc = _scene(elements, cfg, kept, penalty, rects, sides)
+            sc = crop_scene(elements, cfg, kept, penalty, rects, sides)
             x0, y0, x1, y1 = sc.bbox
             if sc.n_objects and (x1 - x0 > sc.w_max + _FEAS_TOL or y1 - y0 > sc.aspect * sc.w_max + _FEAS_TOL):
                 continue
-            reg = _regions(sc)
+            reg = crop_regions(sc)
             stats["kept_sets"] += 1
             stats["regions"] += int(np.prod(reg.shape)) * len(rects)
             stats["feasible"] += len(reg.idx)
@@ -866,8 +867,9 @@ class CropSolver:
                 A = _a_dense(sc.aspect)
             threshold = self._search(sc, reg, A, cfg, found, threshold)
         if not found:
-            return self._fallback(_scene(elements, cfg), "the objects do not fit in any window of the target aspect; "
-                                                         "the largest window centred on them is given", ok=False)
+            return self._fallback(crop_scene(elements, cfg),
+                                  "the objects do not fit in any window of the target aspect; "
+                                  "the largest window centred on them is given", ok=False)
 
         # score every optimum with the exact energy, conventions and all
         Z = np.array([f[4] for f in found])

@@ -37,7 +37,6 @@ from .config import DetectConfig
 from .validate import as_bgr8
 from .elements import Elements, FeatureLine, SalientObject
 from .lines import detect_lines, line_detector, scene_lines
-from .lines import merge_collinear as _merge_collinear  # noqa: F401 - the old name, which tests/test_detect.py imports
 from .objects import find_objects, working_size
 
 __all__ = ["resize_long", "DetectConfig", "DetectResult", "ElementDetector", "detect_elements", "detect_lines", "find_objects"]

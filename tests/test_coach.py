@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 
 from engine import CropWindow, Elements, FeatureLine, SalientObject, crop_energy
-from engine.coach import CameraHint, Coach, CoachConfig, _at_least_a_dead_zone, camera_hint
+from engine.coach import CameraHint, Coach, CoachConfig, at_least_a_dead_zone, camera_hint
 from engine.motion import Motion
 from engine.stream import StreamConfig
 
@@ -241,11 +241,11 @@ def test_a_direction_the_camera_does_not_follow_becomes_a_limit():
 def test_a_move_inside_the_dead_zones_is_made_just_large_enough_to_be_asked():
     cfg = StreamConfig()
     t = CropWindow(6.4, 0.0, 640.0, 480.0)  # 1% right: inside the 2% dead zone
-    b = _at_least_a_dead_zone(t, 640.0, 480.0, cfg)
+    b = at_least_a_dead_zone(t, 640.0, 480.0, cfg)
     h = camera_hint(b, Elements(*VIEW), config=cfg)
     assert h.pan[0] == pytest.approx(cfg.pan_deadzone, rel=1e-3) and h.text == "move right"
     z = CropWindow(320 - 320 / 1.01, 240 - 240 / 1.01, 640 / 1.01, 480 / 1.01)  # zoom in 1.01x
-    hz = camera_hint(_at_least_a_dead_zone(z, 640.0, 480.0, cfg), Elements(*VIEW), config=cfg)
+    hz = camera_hint(at_least_a_dead_zone(z, 640.0, 480.0, cfg), Elements(*VIEW), config=cfg)
     assert hz.zoom == pytest.approx(cfg.zoom_deadzone, rel=1e-3) and hz.text.startswith("zoom in")
 
 

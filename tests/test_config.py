@@ -165,7 +165,7 @@ def test_tunables_reach_the_stages():
     window."""
     import numpy as np
 
-    from engine.crop import _min_scale
+    from engine.crop import effective_min_scale
     from engine.detect import ElementDetector
     from engine.elements import Elements
 
@@ -174,7 +174,7 @@ def test_tunables_reach_the_stages():
     res = ElementDetector(lambda f: np.zeros(f.shape[:2], np.float32), DetectConfig(min_contrast=20)).detect(frame)
     assert res.reason == "the frame is uniform: nothing stands out"
     el = Elements(640, 480)
-    assert _min_scale(el, CropConfig()) == 0.5
-    assert _min_scale(el, CropConfig(default_min_scale=0.8)) == 0.8
-    assert _min_scale(el, CropConfig(min_scale=0.3, default_min_scale=0.8)) == 0.3
+    assert effective_min_scale(el, CropConfig()) == 0.5
+    assert effective_min_scale(el, CropConfig(default_min_scale=0.8)) == 0.8
+    assert effective_min_scale(el, CropConfig(min_scale=0.3, default_min_scale=0.8)) == 0.3
     assert WarpConfig().edge_for(640, 480) == math.sqrt(640 * 480 / (0.866 * 350))  # about 32 px

@@ -13,7 +13,7 @@ from reference_energy import feasible_ranges, reference_energy
 from scipy.optimize import minimize
 
 from engine import CropConfig, CropSolver, Elements, FeatureLine, SalientObject, crop_energy, optimal_crop
-from engine.crop import _regions, _scene
+from engine.crop import crop_regions, crop_scene
 from engine.synthetic import jitter_elements, random_elements
 
 
@@ -327,7 +327,7 @@ def test_every_feasible_window_lies_in_an_assembled_region_with_its_energy(seed,
     rng = np.random.RandomState(seed)
     el = random_elements(rng)
     cfg = CropConfig(exclusion=None, aspect_wh=aspect)
-    sc = _scene(el, cfg)
+    sc = crop_scene(el, cfg)
     R = sc.aspect
     w_lo, w_max, xr, yr = feasible_ranges(el, R, el.min_scale)
     if w_lo > w_max:
@@ -335,7 +335,7 @@ def test_every_feasible_window_lies_in_an_assembled_region_with_its_energy(seed,
     w = w_lo + t[0] * (w_max - w_lo)
     (a, b), (c, d) = xr(w), yr(w)
     x, y = a + t[1] * (b - a), c + t[2] * (d - c)
-    reg = _regions(sc)
+    reg = crop_regions(sc)
     s = sc.scale
     z = np.array([x, y, w]) / s
     i = np.searchsorted(reg.xp, z[0] + z[2] / 2, side="right") - 1
@@ -357,10 +357,10 @@ def test_every_feasible_window_lies_in_an_assembled_region_with_its_energy(seed,
 def test_axis_assignment_matches_the_nearest_rule(vals, c):
     """In the x-interval holding a centre c, an element is on the right power point
     exactly when it is right of c (ties go either way: both distances are equal)."""
-    from engine.crop import _axis_parts
+    from engine.crop import axis_parts
 
     v = np.array(vals)
-    planes, after, *_ = _axis_parts(v, np.ones_like(v), 0, 0.75)
+    planes, after, *_ = axis_parts(v, np.ones_like(v), 0, 0.75)
     i = np.searchsorted(planes, c, side="right") - 1
     for e in range(len(v)):
         if v[e] != c:

@@ -219,7 +219,7 @@ def test_overlapping_objects_are_kept_or_left_out_together():
     """A pair of overlapping weak objects in a corner goes out together (a window that
     holds one box and misses a box overlapping it does not exist), and a chain of
     overlaps (a–b, b–c, a and c apart) is one group: 2 options for 4 objects."""
-    from engine.crop import _kept_sets
+    from engine.crop import kept_sets
 
     subject = SalientObject.from_bbox((300, 180, 400, 300), 0.9)
     a = SalientObject.from_bbox((10, 10, 40, 40), 0.1)
@@ -231,14 +231,14 @@ def test_overlapping_objects_are_kept_or_left_out_together():
     brute = _brute_force(el, R, 0.3, 0.02)
     assert brute >= res.energy * (1 - 1e-4)
     boxes = np.array([[0, 0, 2, 2], [1, 1, 3, 3], [2.5, 2.5, 4, 4], [10, 10, 11, 11]], float)
-    sets = _kept_sets(boxes, np.full(4, 0.25))
+    sets = kept_sets(boxes, np.full(4, 0.25))
     assert len(sets) == 3  # {abc}, {d}, {abc, d}: the chain decides as one
     assert all(len(set(s[:3])) == 1 for s in sets)
 
 
 def test_a_pile_of_many_objects_is_one_choice():
     """64 overlapping boxes (the elements file's limit) are one group: solved at once."""
-    from engine.crop import _kept_sets
+    from engine.crop import kept_sets
 
     rng = np.random.RandomState(5)
     objs = []
@@ -247,6 +247,6 @@ def test_a_pile_of_many_objects_is_one_choice():
         objs.append(SalientObject.from_bbox((x, y, x + rng.uniform(20, 100), y + rng.uniform(20, 70)), 0.5))
     el = Elements(640, 480, objects=tuple(objs))
     boxes = np.array([o.bbox for o in objs])
-    assert len(_kept_sets(boxes, np.full(64, 1 / 64))) == 1
+    assert len(kept_sets(boxes, np.full(64, 1 / 64))) == 1
     res = CropSolver().update(el)
     assert res.ok and res.kept == tuple(range(64))

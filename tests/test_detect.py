@@ -10,7 +10,8 @@ import pytest
 
 from conftest import load_tool, sample_photo
 from engine import LineKind
-from engine.detect import DetectConfig, ElementDetector, _merge_collinear, detect_lines
+from engine.detect import DetectConfig, ElementDetector, detect_lines
+from engine.lines import merge_collinear
 from engine.saliency.registry import make_saliency
 from engine.synthetic import make_scene
 
@@ -55,7 +56,7 @@ def test_bright_sky_dark_ground_horizon_is_strong():
 def test_collinear_fragments_merge_and_short_ones_drop():
     segs = np.array([[10, 50, 100, 50], [110, 50.5, 200, 51], [205, 51, 300, 51.5],  # one line, gaps
                      [50, 100, 53, 140]])  # a short vertical fragment
-    merged = _merge_collinear(segs, angle_tol_deg=2.5, dist_tol=2.0, gap_tol=15)
+    merged = merge_collinear(segs, angle_tol_deg=2.5, dist_tol=2.0, gap_tol=15)
     longest = merged[np.argmax(np.hypot(merged[:, 2] - merged[:, 0], merged[:, 3] - merged[:, 1]))]
     assert min(longest[0], longest[2]) == pytest.approx(10, abs=1) and max(longest[0], longest[2]) == pytest.approx(300, abs=1)
     g = np.zeros((200, 320), np.uint8)

@@ -11,7 +11,7 @@ import pytest
 
 import engine.faces as faces
 from conftest import PHOTOS_DIR, SAMPLES
-from engine.faces import _merge, detect_faces, face_backend, yunet_runtime
+from engine.faces import detect_faces, face_backend, merge_face_boxes, yunet_runtime
 from engine.geometry import box_iou
 
 TWO_PEOPLE = PHOTOS_DIR / "two_people_grey.png"
@@ -112,9 +112,9 @@ def test_the_rebuilt_network_finds_what_the_library_finds():
         for side in (160, 480):
             pics[f"{name}@{side}"] = _small(img, side)
     for name, img in pics.items():
-        session = faces._session(1 if img.ndim == 2 else 3)
-        ours = faces._yunet_onnx_detect(img, session)
-        lib = faces._yunet_library_detect(img)
+        session = faces.yunet_session(1 if img.ndim == 2 else 3)
+        ours = faces.yunet_onnx_detect(img, session)
+        lib = faces.yunet_library_detect(img)
         assert len(ours) == len(lib), (name, ours, lib)
         ours, lib = ours[np.argsort(-ours[:, 4])], lib[np.argsort(-lib[:, 4])]
         assert np.abs(ours[:, :4] - lib[:, :4]).max(initial=0) < 2.5, (name, ours, lib)
@@ -124,9 +124,9 @@ def test_the_rebuilt_network_finds_what_the_library_finds():
 @needs_onnx_yunet
 def test_the_rebuilt_graph_is_a_valid_onnx_model():
     onnx = pytest.importorskip("onnx")
-    faces._session(1)
+    faces.yunet_session(1)
     for channels in (1, 3):
-        model = onnx.load_from_string(faces._yunet_onnx(faces._STATE["weights"], channels))
+        model = onnx.load_from_string(faces.yunet_onnx_model(faces._STATE["weights"], channels))
         onnx.checker.check_model(model, full_check=True)
         assert [i.name for i in model.graph.input] == ["image"]
         assert [o.name for o in model.graph.output] == ["s8", "s16", "s32"]
@@ -160,12 +160,12 @@ def test_empty_and_bad_pictures():
 
 def test_overlapping_boxes_are_one_face():
     boxes = np.array([[10, 10, 50, 50], [14, 12, 52, 48], [100, 100, 130, 130]], float)
-    got = _merge(boxes)
+    got = merge_face_boxes(boxes)
     assert len(got) == 2 and [100, 100, 130, 130] in got.tolist()
-    assert _merge(boxes[:1]).tolist() == boxes[:1].tolist()
+    assert merge_face_boxes(boxes[:1]).tolist() == boxes[:1].tolist()
 
 
 def test_overlapping_yunet_boxes_keep_the_higher_score():
     d = np.array([[10, 10, 50, 50, 60], [12, 10, 52, 50, 90], [100, 100, 130, 130, 55]], float)
-    got = faces._nms(d)
+    got = faces.yunet_nms(d)
     assert got[:, 4].tolist() == [90, 55]
