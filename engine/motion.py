@@ -5,6 +5,8 @@
   by pyramidal Lucas–Kanade, fitted by ``cv2.estimateAffinePartial2D`` with RANSAC;
   phase correlation (translation only) when the picture has too little texture to
   track.
+- :class:`MotionEstimator`: a stream's grey thumbnail and colour histogram of the last
+  frame, the camera's similarity and the change of the picture after it.
 - :func:`shift_elements`: objects and lines carried with the camera between detections.
 - :class:`Framing`: a shown framing kept across frames, locked to the scene: the
   window that won, the hysteresis that keeps it against near-equal rivals, and the
@@ -24,10 +26,11 @@ from dataclasses import replace
 import cv2
 import numpy as np
 
+from .detect import resize_long
 from .elements import Elements, FeatureLine, SalientObject
 from .types import CropResult, CropWindow
 
-__all__ = ["Framing", "Motion", "OneEuro", "estimate_similarity", "shift_elements"]
+__all__ = ["Framing", "Motion", "MotionEstimator", "OneEuro", "estimate_similarity", "shift_elements"]
 
 _MIN_TRACKS = 8  # tracked corners a similarity fit needs, else phase correlation
 _MAX_STEP = 0.25  # a motion over this fraction of the frame (or a zoom beyond 1 ± this) is not believed
@@ -151,6 +154,57 @@ def _as_u8(img: np.ndarray) -> np.ndarray:
     if img.dtype == np.uint8:
         return img
     return np.clip(img, 0, 255).astype(np.uint8)
+
+
+class MotionEstimator:
+    """What a stream keeps of its last frame to measure the camera on the next: the frame
+    size, a float32 grey thumbnail (long side ``side``) and its 8×8×8 colour histogram
+    (L1-normalised).
+
+    :meth:`thumbnail` makes a frame's, :meth:`measure` gives the camera's similarity from
+    the kept thumbnail to it and the change of the picture after that motion,
+    :meth:`keep` makes it the last frame's; :meth:`clear` forgets it.
+    """
+
+    def __init__(self, side: int = 160) -> None:
+        self.side = side
+        self._hann = None  # the phase correlation's window, for the thumbnail's size
+        self.clear()
+
+    def clear(self) -> None:
+        self.size = None  # (W, H) of the last frame
+        self.grey = None  # float32 grey thumbnail of the last frame
+        self.hist = None  # its colour histogram
+
+    def thumbnail(self, img: np.ndarray):
+        """The grey thumbnail of ``img`` (BGR uint8), its colour histogram and the scale."""
+        small, s = resize_long(img, self.side)
+        grey = cv2.cvtColor(small, cv2.COLOR_BGR2GRAY).astype(np.float32)
+        hist = cv2.calcHist([small], [0, 1, 2], None, [8, 8, 8], [0, 256, 0, 256, 0, 256])
+        cv2.normalize(hist, hist, 1.0, 0.0, cv2.NORM_L1)
+        return grey, hist, s
+
+    def keep(self, size, grey: np.ndarray, hist: np.ndarray) -> None:
+        self.size, self.grey, self.hist = size, grey, hist
+
+    def measure(self, grey: np.ndarray, s: float) -> tuple[Motion, float]:
+        """The camera's similarity (frame pixels, the thumbnail being ``s`` times the
+        frame) from the kept thumbnail to ``grey``, and the change of the picture left
+        after it (mean absolute grey difference, away from the borders it uncovers)."""
+        prev = self.grey
+        if self._hann is None or self._hann.shape != grey.shape:
+            self._hann = cv2.createHanningWindow(grey.shape[::-1], cv2.CV_32F)
+        motion = estimate_similarity(prev, grey, hann=self._hann)
+        h, w = grey.shape
+        moved = cv2.warpAffine(prev, np.float32(motion.matrix), (w, h), flags=cv2.INTER_LINEAR,
+                               borderMode=cv2.BORDER_REPLICATE)
+        corners = np.array([[0, 0], [w, 0], [0, h], [w, h]], float)
+        m = int(math.ceil(np.abs(motion.apply(corners) - corners).max())) + 2
+        if 2 * m < min(h, w):
+            change = float(np.abs(moved[m:h - m, m:w - m] - grey[m:h - m, m:w - m]).mean())
+        else:
+            change = float(np.abs(moved - grey).mean())
+        return motion.scaled(1.0 / s), change
 
 
 # ----------------------------------------------------------------------------------

@@ -61,7 +61,7 @@ from .crop import CropConfig, CropSolver
 from .detect import DetectConfig, ElementDetector, resize_long, detect_faces
 from .elements import Elements, SalientObject
 from .geometry import box_iou
-from .motion import Framing, Motion, estimate_similarity, shift_elements
+from .motion import Framing, Motion, MotionEstimator, shift_elements
 from .distortion import distortion
 from .mesh import locate
 from .pipeline import crop_alone, output_size, pixel_cover, render_or_crop, source_size
@@ -406,6 +406,122 @@ def _clamp_window(v: np.ndarray, W: float, H: float, R: float, w_min: float) -> 
     return CropWindow(x, y, w, h)
 
 
+class _SaliencyReuse:
+    """The stream's last saliency map (the detector's working size), moved with the
+    camera: reused while the picture changes under ``saliency_reuse`` and the map is
+    under ``saliency_every`` frames old. The camera's motion on frames whose elements
+    are carried is kept pending (work pixels) and applied when the map is used again.
+    """
+
+    def __init__(self, config: StreamConfig) -> None:
+        self.config = config
+        self.clear()
+
+    def clear(self) -> None:
+        self.map = None  # last saliency map (detector's working size), moved with the camera
+        self.age = 0
+        self.scale = 1.0  # work pixels per frame pixel
+        self.pending = np.zeros(2)  # camera motion not yet applied to it (work pixels)
+
+    @staticmethod
+    def _moved(sal: np.ndarray, d: np.ndarray) -> np.ndarray:
+        if not np.any(d):
+            return sal
+        h, w = sal.shape
+        return cv2.warpAffine(sal, np.float32([[1, 0, d[0]], [0, 1, d[1]]]), (w, h), flags=cv2.INTER_LINEAR,
+                              borderMode=cv2.BORDER_REPLICATE)
+
+    def carry(self, d: np.ndarray) -> None:
+        """A frame whose elements are carried by ``d`` (frame px): the map ages, and is
+        moved lazily, when it is used again."""
+        if self.map is not None:
+            self.age += 1
+            self.pending = self.pending + d * self.scale
+
+    def for_detection(self, backend, work: np.ndarray, ws: float, d: np.ndarray, change: float,
+                      stats: dict) -> np.ndarray | None:
+        """The map to detect on at the working size ``work`` (``ws`` times the frame):
+        the kept one moved by the camera (``d``, frame px, and what is pending) while it
+        may be reused, else ``backend``'s; None without a backend or on a uniform or
+        tiny frame."""
+        self.scale = ws
+        sal = self._map(backend, work, self.pending + d * ws, change, stats)
+        self.pending = np.zeros(2)
+        return sal
+
+    def _map(self, backend, work: np.ndarray, d_work: np.ndarray, change: float, stats: dict) -> np.ndarray | None:
+        cfg = self.config
+        if backend is None:
+            return None
+        if (self.map is not None and self.map.shape == work.shape[:2] and change < cfg.saliency_reuse
+                and self.age + 1 < cfg.saliency_every):
+            self.map = self._moved(self.map, d_work)
+            self.age += 1
+            stats["saliency"] = "reused"
+            return self.map
+        if int(work.max()) - int(work.min()) < 4 or min(work.shape[:2]) < _MIN_MOTION_SIDE:
+            return None  # the detector gives up on a uniform frame, and on one under 8 px
+        self.map = np.clip(np.asarray(backend(work), dtype=np.float32), 0.0, 1.0)
+        if self.map.shape != work.shape[:2]:
+            self.map = cv2.resize(self.map, (work.shape[1], work.shape[0]), interpolation=cv2.INTER_LINEAR)
+        self.age = 0
+        stats["saliency"] = "computed"
+        return self.map
+
+    def detected(self, backend, sal, det_saliency, work_shape) -> None:
+        """After the detection on ``sal`` (None: on the detector's own map,
+        ``det_saliency``): without a map of its own the stream keeps the detector's."""
+        if sal is None and backend is not None:
+            self.map = None
+        if det_saliency is not None and det_saliency.shape == work_shape and backend is None:
+            self.map = det_saliency
+
+    def now(self) -> np.ndarray | None:
+        """The last saliency map, moved with the camera up to this frame (None if none
+        is kept): what a new warp mesh is weighted by."""
+        if self.map is None:
+            return None
+        self.map = self._moved(self.map, self.pending)
+        self.pending = np.zeros(2)
+        return self.map
+
+
+class _FaceSchedule:
+    """The stream's own face detector (when the engine built its detector, and
+    ``face_every`` > 0): run every ``face_every`` frames, on a frame whose elements are
+    detected; its boxes (frame px) are moved with the camera on every frame."""
+
+    def __init__(self, config: StreamConfig, own: bool) -> None:
+        self.config = config
+        self.own = own
+        self.clear()
+
+    def clear(self) -> None:
+        self.boxes = np.zeros((0, 4))
+        self.age = None  # frames since the face detector ran
+
+    def move(self, d: np.ndarray) -> None:
+        self.boxes = self.boxes + np.tile(d, 2)
+        if self.age is not None:
+            self.age += 1
+
+    def now(self, img: np.ndarray, detector, stats: dict) -> np.ndarray:
+        """Face boxes: detected when ``face_every`` frames have passed since the last
+        run, else the last ones moved with the camera."""
+        cfg = self.config
+        if not self.own or cfg.face_every == 0:
+            return np.zeros((0, 4))
+        if self.age is None or self.age >= cfg.face_every:
+            gray = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
+            fg, fs = resize_long(gray, detector.config.face_side)
+            self.boxes = detect_faces(fg, min_side=detector.config.face_min_side) / fs
+            self.age = 0
+            stats["faces"] = "computed"
+        else:
+            stats["faces"] = "reused"
+        return self.boxes
+
+
 # ----------------------------------------------------------------------------------
 # The engine
 # ----------------------------------------------------------------------------------
@@ -440,7 +556,7 @@ class StreamEngine:
             saliency = make_saliency(saliency)
         if saliency is not None and not callable(saliency):
             raise ValueError(f"saliency must be a callable or a backend name, got {type(saliency).__name__}")
-        self._own_faces = detector is None
+        own_faces = detector is None
         if detector is None:
             # the viewfinder groups a plain subject's inside with its outline, at any zoom
             detector = ElementDetector(saliency, DetectConfig(faces=False,
@@ -455,7 +571,9 @@ class StreamEngine:
         self._tracks = Tracks(c)
         self._framing = Framing(c.smoothing or SmoothingConfig(), hysteresis=c.hysteresis, match_iou=c.match_iou)
         self.coach = Coach(c.coach, c)
-        self._hann = None
+        self._camera = MotionEstimator(_THUMB_SIDE)
+        self._saliency = _SaliencyReuse(c)
+        self._faces = _FaceSchedule(c, own_faces)
         self._index = 0
         self._clear()
 
@@ -485,89 +603,12 @@ class StreamEngine:
         self._tracks.reset()
         self._framing.clear()
         self.coach.reset()
-        self._size = None
-        self._thumb = None  # float32 grey thumbnail of the last frame
-        self._hist = None
-        self._sal = None  # last saliency map (detector's working size), moved with the camera
-        self._sal_age = 0
-        self._sal_scale = 1.0
-        self._sal_pending = np.zeros(2)  # camera motion not yet applied to it (work pixels)
+        self._camera.clear()
+        self._saliency.clear()
         self._elements = None  # last frame's elements (with ids)
         self._el_age = 0
-        self._faces = np.zeros((0, 4))
-        self._face_age = None  # frames since the face detector ran
+        self._faces.clear()
         self._pending_reset = "first frame"
-
-    # -- helpers -----------------------------------------------------------------------
-    @staticmethod
-    def _thumbnail(img: np.ndarray):
-        small, s = resize_long(img, _THUMB_SIDE)
-        grey = cv2.cvtColor(small, cv2.COLOR_BGR2GRAY).astype(np.float32)
-        hist = cv2.calcHist([small], [0, 1, 2], None, [8, 8, 8], [0, 256, 0, 256, 0, 256])
-        cv2.normalize(hist, hist, 1.0, 0.0, cv2.NORM_L1)
-        return grey, hist, s
-
-    def _motion(self, grey: np.ndarray, s: float) -> tuple[Motion, float]:
-        """The camera's similarity (frame pixels) and the change of the picture left
-        after it (mean absolute grey difference, away from the borders it uncovers)."""
-        prev = self._thumb
-        if self._hann is None or self._hann.shape != grey.shape:
-            self._hann = cv2.createHanningWindow(grey.shape[::-1], cv2.CV_32F)
-        motion = estimate_similarity(prev, grey, hann=self._hann)
-        h, w = grey.shape
-        moved = cv2.warpAffine(prev, np.float32(motion.matrix), (w, h), flags=cv2.INTER_LINEAR,
-                               borderMode=cv2.BORDER_REPLICATE)
-        corners = np.array([[0, 0], [w, 0], [0, h], [w, h]], float)
-        m = int(math.ceil(np.abs(motion.apply(corners) - corners).max())) + 2
-        if 2 * m < min(h, w):
-            change = float(np.abs(moved[m:h - m, m:w - m] - grey[m:h - m, m:w - m]).mean())
-        else:
-            change = float(np.abs(moved - grey).mean())
-        return motion.scaled(1.0 / s), change
-
-    @staticmethod
-    def _moved(sal: np.ndarray, d: np.ndarray) -> np.ndarray:
-        if not np.any(d):
-            return sal
-        h, w = sal.shape
-        return cv2.warpAffine(sal, np.float32([[1, 0, d[0]], [0, 1, d[1]]]), (w, h), flags=cv2.INTER_LINEAR,
-                              borderMode=cv2.BORDER_REPLICATE)
-
-    def _saliency_map(self, work: np.ndarray, d_work: np.ndarray, change: float, stats: dict) -> np.ndarray | None:
-        cfg = self.config
-        if self.saliency is None:
-            return None
-        if (self._sal is not None and self._sal.shape == work.shape[:2] and change < cfg.saliency_reuse
-                and self._sal_age + 1 < cfg.saliency_every):
-            self._sal = self._moved(self._sal, d_work)
-            self._sal_age += 1
-            stats["saliency"] = "reused"
-            return self._sal
-        if int(work.max()) - int(work.min()) < 4 or min(work.shape[:2]) < _MIN_MOTION_SIDE:
-            return None  # the detector gives up on a uniform frame, and on one under 8 px
-        self._sal = np.clip(np.asarray(self.saliency(work), dtype=np.float32), 0.0, 1.0)
-        if self._sal.shape != work.shape[:2]:
-            self._sal = cv2.resize(self._sal, (work.shape[1], work.shape[0]), interpolation=cv2.INTER_LINEAR)
-        self._sal_age = 0
-        stats["saliency"] = "computed"
-        return self._sal
-
-    def _faces_now(self, img: np.ndarray, stats: dict) -> np.ndarray:
-        """Face boxes: detected when ``face_every`` frames have passed since the last
-        run (on a frame whose elements are detected), else the last ones moved with the
-        camera (``_faces`` is moved on every frame)."""
-        cfg = self.config
-        if not self._own_faces or cfg.face_every == 0:
-            return np.zeros((0, 4))
-        if self._face_age is None or self._face_age >= cfg.face_every:
-            gray = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
-            fg, fs = resize_long(gray, self.detector.config.face_side)
-            self._faces = detect_faces(fg, min_side=self.detector.config.face_min_side) / fs
-            self._face_age = 0
-            stats["faces"] = "computed"
-        else:
-            stats["faces"] = "reused"
-        return self._faces
 
     # -- the frame -----------------------------------------------------------------------
     def update(self, frame: np.ndarray) -> FrameResult:
@@ -600,7 +641,7 @@ class StreamEngine:
         hint = _timed(timings, "hint", self.coach.update, elements)
         image, warp = None, None
         if self.config.mode == "recompose":
-            image, failed, warp = self._recomposition.update(img, elements, crop, timings, stats, self._saliency_now)
+            image, failed, warp = self._recomposition.update(img, elements, crop, timings, stats, self._saliency.now)
             if failed:
                 reason = f"{reason}; {failed}" if reason else failed
         index = self._index
@@ -615,13 +656,14 @@ class StreamEngine:
         the first frame; None), why nothing can be measured (None), the camera's motion
         and the change of the picture after it (inf when not measured)."""
         H, W = img.shape[:2]
-        grey, hist, ts = self._thumbnail(img)
+        cam = self._camera
+        grey, hist, ts = cam.thumbnail(img)
         reset = None
-        if self._size is not None and self._size != (W, H):
+        if cam.size is not None and cam.size != (W, H):
             self._clear()
             reset = "frame size changed"
-        elif self._hist is not None:
-            dist = float(cv2.compareHist(self._hist, hist, cv2.HISTCMP_BHATTACHARYYA))
+        elif cam.hist is not None:
+            dist = float(cv2.compareHist(cam.hist, hist, cv2.HISTCMP_BHATTACHARYYA))
             stats["scene_distance"] = dist
             if dist > self.config.scene_cut:
                 self._clear()
@@ -635,11 +677,11 @@ class StreamEngine:
             reason = (f"the frame is too small to analyse ({W}x{H}, under {_MIN_MOTION_SIDE} px across at "
                       f"{_THUMB_SIDE} px long at most): no camera motion is measured and nothing is reused")
             stats["motion"] = "not measured"
-        if self._thumb is not None and reason is None:
-            motion, change = self._motion(grey, ts)
+        if cam.grey is not None and reason is None:
+            motion, change = cam.measure(grey, ts)
         else:
             motion, change = Motion(), math.inf
-        self._size, self._thumb, self._hist = (W, H), grey, hist
+        cam.keep((W, H), grey, hist)
         return reset, reason, motion, change
 
     def _move(self, motion: Motion, W: int, H: int, stats: dict) -> np.ndarray:
@@ -651,9 +693,7 @@ class StreamEngine:
         stats["motion_scale"] = motion.scale
         stats["motion_method"] = motion.method
         self._tracks.shift(d)
-        self._faces = self._faces + np.tile(d, 2)
-        if self._face_age is not None:
-            self._face_age += 1
+        self._faces.move(d)
         self._framing.move(motion, W)
         self.coach.move(motion, W, H)
         return d
@@ -667,9 +707,7 @@ class StreamEngine:
             elements = shift_elements(self._elements, d)
             self._el_age += 1
             stats["elements"] = "reused"
-            if self._sal is not None:
-                self._sal_age += 1  # moved lazily, when it is used again
-                self._sal_pending = self._sal_pending + d * self._sal_scale
+            self._saliency.carry(d)
         else:
             elements = self._tracks.assign(self._detect(img, d, change, timings, stats))
         self._elements = elements
@@ -682,22 +720,17 @@ class StreamEngine:
         max_side = det_cfg.max_side if det_cfg is not None else 1024
         work, ws = resize_long(img, max_side)
         t0 = time.perf_counter()
-        self._sal_scale = ws
-        sal = self._saliency_map(work, self._sal_pending + d * ws, change, stats)
-        self._sal_pending = np.zeros(2)
+        sal = self._saliency.for_detection(self.saliency, work, ws, d, change, stats)
         timings["saliency"] = (time.perf_counter() - t0) * 1e3
         det = self.detector.detect(img, saliency_map=sal) if sal is not None else self.detector.detect(img)
-        if sal is None and self.saliency is not None:
-            self._sal = None
         for k in ("objects", "faces", "lines"):
             timings[k] = float(det.timings_ms.get(k, 0.0))
         elements = det.elements
         self._el_age = 0
         stats["elements"] = "computed"
-        if det.saliency is not None and det.saliency.shape == work.shape[:2] and self.saliency is None:
-            self._sal = det.saliency
+        self._saliency.detected(self.saliency, sal, det.saliency, work.shape[:2])
         t0 = time.perf_counter()
-        faces = self._faces_now(img, stats)
+        faces = self._faces.now(img, self.detector, stats)
         if len(faces):
             max_obj = det_cfg.max_objects if det_cfg is not None else 4
             elements = _merge_faces(elements, faces, max_obj, face_saliency=det_cfg.face_saliency)
@@ -716,18 +749,9 @@ class StreamEngine:
         return _clamp_window(self._framing.smooth(target, W), W, H, R, min(w_min, 0.5 * W))
 
     # -- 'recompose' mode --------------------------------------------------------------
-    def _saliency_now(self) -> np.ndarray | None:
-        """The last saliency map, moved with the camera up to this frame (None if none
-        is kept): what a new warp mesh is weighted by."""
-        if self._sal is None:
-            return None
-        self._sal = self._moved(self._sal, self._sal_pending)
-        self._sal_pending = np.zeros(2)
-        return self._sal
-
     def _solve(self, img, el_s, win: CropWindow, size_s, size_u):
         """:meth:`_Recomposition.solve` with the stream's saliency map."""
-        return self._recomposition.solve(img, el_s, win, size_s, size_u, self._saliency_now)
+        return self._recomposition.solve(img, el_s, win, size_s, size_u, self._saliency.now)
 
 
 # ----------------------------------------------------------------------------------
