@@ -175,7 +175,9 @@ def test_block_job_runs_every_block_once_on_its_own():
 
     BlockJob(23, make_worker).run(shared_pool(3), n_workers=3)
     assert counts == [1] * 23
-    assert 1 <= len(workers) <= 3  # who ran what is up to the scheduler
+    # how many threads took part is up to the scheduler (a fast one may run every block),
+    # but no thread made two workers and at most the 3 asked for took part
+    assert 1 <= len(workers) == len(set(workers)) <= 3
     workers.clear()
     BlockJob(23, make_worker).run(_DroppingExecutor(), n_workers=3)
     assert counts == [2] * 23

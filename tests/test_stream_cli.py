@@ -347,7 +347,12 @@ def test_live_camera_failing_mid_stream_keeps_the_frames_and_releases_it(tmp_pat
     assert main(["live", "--jsonl", str(jl), "--saliency", "spectral"]) == 2
     last = capsys.readouterr().err.strip().splitlines()[-1]
     assert "the source failed: the driver fell over" in last
-    assert 1 <= len(jl.read_text().splitlines()) <= 3 and cam.released and _no_hidden(tmp_path)
+    # the newest frame wins the hand-over, so a stale one may be dropped: what is kept is
+    # whole records of the 3 frames read, in order, and the last line counts them
+    frames = [json.loads(line)["frame"] for line in jl.read_text().splitlines()]
+    assert frames and frames == sorted(set(frames)) and set(frames) <= {0, 1, 2}
+    assert f"({len(frames)} line" in last
+    assert cam.released and _no_hidden(tmp_path)
 
 
 def test_live_camera_stopped_by_ctrl_c_is_released(tmp_path, capsys, monkeypatch):
