@@ -238,9 +238,9 @@ def evaluate_labels(saliency: str = "gbvs", side: int = 640) -> dict:
         # the least window of the crop's aspect that holds every marked subject: a
         # subject that fills the frame (a close-up) leaves no smaller composition
         u = _union(truth)
-        r_ = win.h / win.w
-        need = min(W, max(u[2] - u[0], (u[3] - u[1]) / r_))
-        row["needs_full"] = need * min(H, r_ * need) / (W * H) >= 0.95
+        aspect = win.h / win.w
+        need = min(W, max(u[2] - u[0], (u[3] - u[1]) / aspect))
+        row["needs_full"] = need * min(H, aspect * need) / (W * H) >= 0.95
         x0, y0, x1, y1 = win.x, win.y, win.x + win.w, win.y + win.h
         tol = 0.01 * max(W, H)
         overlaps = [t[2] > x0 and t[0] < x1 and t[3] > y0 and t[1] < y1 for t in truth]
