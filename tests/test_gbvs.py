@@ -71,7 +71,7 @@ def test_working_size_matches_reference_sizes():
     for entry in MANIFEST["entries"]:
         w, h = entry["input_size"]
         mw, mh = entry["map_size"]
-        assert gb._working_size(h, w) == (mh, mw), entry["image"]
+        assert gb.working_size(h, w) == (mh, mw), entry["image"]
 
 
 # ---------------------------------------------------------------------------
@@ -83,11 +83,11 @@ def test_working_size_matches_reference_sizes():
 def test_closed_form_equilibrium_matches_power_iteration(size_hw):
     rng = _rng()
     h, w = size_hw
-    falloff = gb._falloff_matrix(h, w)
-    maps = gb._rescale_maps(rng.rand(3, h * w))
-    closed = gb._equilibrium(maps, falloff)
+    falloff = gb.falloff_matrix(h, w)
+    maps = gb.rescale_maps(rng.rand(3, h * w))
+    closed = gb.equilibrium(maps, falloff)
     for a, c in zip(maps, closed):
-        v, iterations = gb._power_iteration_equilibrium(a, falloff, tol=1e-14)
+        v, iterations = gb.power_iteration_equilibrium(a, falloff, tol=1e-14)
         assert iterations < 100_000  # converged, not stopped by the cap
         np.testing.assert_allclose(c, v, rtol=1e-9, atol=0)
         assert abs(c.sum() - 1.0) < 1e-12
@@ -97,20 +97,20 @@ def test_closed_form_matches_power_iteration_on_smooth_map():
     h, w = 24, 32
     rr, cc = np.mgrid[0:h, 0:w]
     blob = np.exp(-((rr - 8.0) ** 2 + (cc - 20.0) ** 2) / (2 * 5.0**2)).ravel()[None]
-    falloff = gb._falloff_matrix(h, w)
-    a = gb._rescale_maps(blob)
-    v, _ = gb._power_iteration_equilibrium(a[0], falloff, tol=1e-14)
-    np.testing.assert_allclose(gb._equilibrium(a, falloff)[0], v, rtol=1e-9, atol=0)
+    falloff = gb.falloff_matrix(h, w)
+    a = gb.rescale_maps(blob)
+    v, _ = gb.power_iteration_equilibrium(a[0], falloff, tol=1e-14)
+    np.testing.assert_allclose(gb.equilibrium(a, falloff)[0], v, rtol=1e-9, atol=0)
 
 
 def test_float32_threaded_path_matches_float64():
     rng = _rng()
     h, w = 24, 32
-    f64 = gb._falloff_matrix(h, w)
-    maps = gb._rescale_maps(rng.rand(24, h * w))
-    ref = gb._equilibrium(maps, f64)
+    f64 = gb.falloff_matrix(h, w)
+    maps = gb.rescale_maps(rng.rand(24, h * w))
+    ref = gb.equilibrium(maps, f64)
     pool = shared_pool(2)
-    got = gb._equilibrium(
+    got = gb.equilibrium(
         maps.astype(np.float32), f64.astype(np.float32), executor=pool, n_workers=2
     )
     assert got.dtype == np.float32
@@ -133,7 +133,7 @@ def test_weighted_degrees_brute_force():
         ]
     )
     np.testing.assert_allclose(
-        gb._weighted_degrees(maps, falloff, block=3), expected, rtol=1e-12
+        gb.weighted_degrees(maps, falloff, block=3), expected, rtol=1e-12
     )
 
 
@@ -147,12 +147,12 @@ class _DroppingExecutor:
 def test_weighted_degrees_do_not_wait_for_unscheduled_workers():
     rng = _rng()
     maps = rng.rand(4, 96).astype(np.float32)
-    falloff = gb._falloff_matrix(8, 12, np.float32)
-    alone = gb._weighted_degrees(maps, falloff, block=7)
-    dropped = gb._weighted_degrees(
+    falloff = gb.falloff_matrix(8, 12, np.float32)
+    alone = gb.weighted_degrees(maps, falloff, block=7)
+    dropped = gb.weighted_degrees(
         maps, falloff, block=7, executor=_DroppingExecutor(), n_workers=3
     )
-    shared = gb._weighted_degrees(
+    shared = gb.weighted_degrees(
         maps, falloff, block=7, executor=shared_pool(2), n_workers=2
     )
     np.testing.assert_array_equal(dropped, alone)
@@ -211,14 +211,14 @@ def test_shared_pool_grows_and_is_shared():
 
 def test_constant_map_falls_back_to_uniform():
     h, w = 12, 16
-    falloff = gb._falloff_matrix(h, w)
-    const = gb._rescale_maps(np.full((2, h * w), 0.7))
-    zeros = gb._rescale_maps(np.zeros((1, h * w)))  # +1e-12, still constant
-    act = gb._equilibrium(np.vstack([const, zeros]), falloff)
+    falloff = gb.falloff_matrix(h, w)
+    const = gb.rescale_maps(np.full((2, h * w), 0.7))
+    zeros = gb.rescale_maps(np.zeros((1, h * w)))  # +1e-12, still constant
+    act = gb.equilibrium(np.vstack([const, zeros]), falloff)
     assert np.all(np.isfinite(act))
     np.testing.assert_array_equal(act, np.full_like(act, 1.0 / (h * w)))
     # Harel's iteration hits 0/0 and returns its previous (uniform) vector.
-    v, _ = gb._power_iteration_equilibrium(const[0], falloff)
+    v, _ = gb.power_iteration_equilibrium(const[0], falloff)
     np.testing.assert_allclose(v, 1.0 / (h * w))
 
 
@@ -259,21 +259,21 @@ def _decimate_reference(x: np.ndarray) -> np.ndarray:
 def test_decimate_matches_truncated_tap_reference(shape):
     x = _rng().rand(*shape).astype(np.float32)
     expected = _decimate_reference(_decimate_reference(x.astype(np.float64)).T).T
-    got = gb._decimate(x)
+    got = gb.decimate(x)
     assert got.shape == (shape[0] // 2, shape[1] // 2)
     np.testing.assert_allclose(got, expected, rtol=1e-5, atol=1e-6)
 
 
 def test_decimate_leaves_small_images_unchanged():
     x = _rng().rand(10, 30).astype(np.float32)
-    np.testing.assert_array_equal(gb._decimate(x), x)
+    np.testing.assert_array_equal(gb.decimate(x), x)
 
 
 def test_decimate_from_uint8_folds_scale():
     x = (_rng().rand(20, 24, 3) * 255).astype(np.uint8)
     np.testing.assert_allclose(
-        gb._decimate(x, 1.0 / 255.0),
-        gb._decimate(x.astype(np.float32) / 255.0),
+        gb.decimate(x, 1.0 / 255.0),
+        gb.decimate(x.astype(np.float32) / 255.0),
         atol=1e-6,
     )
 
@@ -281,14 +281,14 @@ def test_decimate_from_uint8_folds_scale():
 def test_imresize_matches_matlab_without_antialiasing():
     # Octave/MATLAB: imresize(reshape(0:15,4,4)', 0.5, 'bicubic', 'Antialiasing', false)
     img = np.arange(16, dtype=np.float64).reshape(4, 4)
-    ry = gb._imresize_matrix(4, 2, antialias=False)
+    ry = gb.imresize_matrix(4, 2, antialias=False)
     out = ry @ img @ ry.T
     np.testing.assert_allclose(out, [[2.1875, 4.3125], [10.6875, 12.8125]], atol=1e-12)
 
 
 def test_imresize_upscale_reproduces_linear_ramp_inside():
     ramp = np.arange(10, dtype=np.float64)
-    up = gb._imresize_matrix(10, 40) @ ramp
+    up = gb.imresize_matrix(10, 40) @ ramp
     # Output pixel centres map to (x + 0.5) / 4 - 0.5 in input coordinates;
     # cubic kernels reproduce linear functions away from the mirrored border.
     x = (np.arange(40) + 0.5) / 4.0 - 0.5
@@ -324,14 +324,14 @@ def test_dkl_matches_rgb2dkl_formula():
 
     rgb = np.zeros((1, 2, 3), np.float32)
     rgb[0, 1] = 1.0
-    got = gb._dkl_maps(rgb)
+    got = gb.dkl_maps(rgb)
     assert got.shape == (3, 1, 2)
     np.testing.assert_allclose(got[:, 0, 0], expected(lut0), rtol=1e-5, atol=1e-6)
     np.testing.assert_allclose(got[:, 0, 1], expected(lut254), rtol=1e-5, atol=1e-6)
 
 
 def test_dkl_table_is_monotone_and_complete():
-    lut = gb._dkl_lut()
+    lut = gb.dkl_lut()
     assert lut.shape == (256, 3)
     assert np.all(np.diff(lut, axis=0) > 0)
     np.testing.assert_array_equal(lut[-1], [1.0, 1.0, 1.0])
@@ -339,28 +339,28 @@ def test_dkl_table_is_monotone_and_complete():
 
 def test_dkl_table_file_loads_the_same_numbers():
     # sha256 of the table as it stood in gbvs.py's source (float64, little-endian)
-    lut = gb._dkl_lut()
-    assert gb._DKL_LUT_PATH.is_file()
+    lut = gb.dkl_lut()
+    assert gb.DKL_LUT_PATH.is_file()
     assert lut.dtype == np.float64 and not lut.flags.writeable
     digest = hashlib.sha256(lut.astype("<f8").tobytes()).hexdigest()
     assert digest == "00be592dce79b1d351a36e4755f0f8b8623170dce777186735ff36d10a9d2e85"
-    assert gb._dkl_lut() is lut  # read once
-    np.testing.assert_array_equal(gb._dkl_lut_flat32(), lut.T.ravel().astype(np.float32))
+    assert gb.dkl_lut() is lut  # read once
+    np.testing.assert_array_equal(gb.dkl_lut_flat32(), lut.T.ravel().astype(np.float32))
 
 
 def test_dkl_table_missing_or_malformed_fails_clearly(tmp_path):
     with pytest.raises(FileNotFoundError, match="colour table .* is missing"):
-        gb._load_dkl_lut(tmp_path / "dkl_lut.txt")
+        gb.load_dkl_lut(tmp_path / "dkl_lut.txt")
     short = tmp_path / "short.txt"
     short.write_text("# header\n0.1 0.2 0.3\n0.4 0.5 0.6\n")
     with pytest.raises(ValueError, match=r"256 rows of 3 numbers, got \(2, 3\)"):
-        gb._load_dkl_lut(short)
+        gb.load_dkl_lut(short)
 
 
 def test_gabor_kernels_are_27px_zero_mean_unit_norm():
-    assert gb._GABOR_KERNELS.shape == (8, 27, 27)
-    np.testing.assert_allclose(gb._GABOR_KERNELS.sum(axis=(1, 2)), 0.0, atol=1e-12)
-    np.testing.assert_allclose((gb._GABOR_KERNELS**2).sum(axis=(1, 2)), 1.0, atol=1e-12)
+    assert gb.GABOR_KERNELS.shape == (8, 27, 27)
+    np.testing.assert_allclose(gb.GABOR_KERNELS.sum(axis=(1, 2)), 0.0, atol=1e-12)
+    np.testing.assert_allclose((gb.GABOR_KERNELS**2).sum(axis=(1, 2)), 1.0, atol=1e-12)
 
 
 @pytest.mark.parametrize("horizontal", [True, False])
@@ -370,7 +370,7 @@ def test_orientation_maps_select_stripe_direction(horizontal):
     coord = rr if horizontal else cc
     stripes = (0.5 + 0.5 * np.cos(2.0 * coord)).astype(np.float32)  # period pi px
     out = np.empty((4, h, w), np.float32)
-    gb._orientation_maps(stripes, gb._gabor_spectra(h, w), out)
+    gb.orientation_maps(stripes, gb.gabor_spectra(h, w), out)
     centre = out[:, 20:44, 25:55].mean(axis=(1, 2))  # angles 0, 45, 90, 135
     best = int(np.argmax(centre))
     assert best == (0 if horizontal else 2), centre
@@ -379,11 +379,11 @@ def test_orientation_maps_select_stripe_direction(horizontal):
 def test_orientation_maps_match_direct_replicated_convolution():
     x = _rng().rand(30, 41).astype(np.float32)
     out = np.empty((4, 30, 41), np.float32)
-    gb._orientation_maps(x, gb._gabor_spectra(30, 41), out)
+    gb.orientation_maps(x, gb.gabor_spectra(30, 41), out)
     pad = np.pad(x.astype(np.float64), 13, mode="edge")
     for i in range(4):
         resp = []
-        for k in gb._GABOR_KERNELS[2 * i : 2 * i + 2]:
+        for k in gb.GABOR_KERNELS[2 * i : 2 * i + 2]:
             kf = k[::-1, ::-1]  # MATLAB conv2 flips the kernel
             r = np.zeros((30, 41))
             for dy in range(27):
@@ -394,7 +394,7 @@ def test_orientation_maps_match_direct_replicated_convolution():
 
 
 def test_border_mask_follows_attenuate_borders():
-    mask = gb._border_mask(30, 40, 13)
+    mask = gb.border_mask(30, 40, 13)
     np.testing.assert_allclose(mask[15, :13], np.arange(1, 14) / 14)
     np.testing.assert_allclose(mask[15, -13:], np.arange(13, 0, -1) / 14)
     assert mask[13:17, 13:27].min() == 1.0
@@ -448,7 +448,7 @@ def test_compute_returns_both_maps():
     frame = _textured_background(120, 200, _rng())
     maps = GBVS().compute(frame)
     assert isinstance(maps, GBVSMaps)
-    assert maps.master_map.shape == gb._working_size(120, 200) == (19, 32)
+    assert maps.master_map.shape == gb.working_size(120, 200) == (19, 32)
     assert maps.master_map_resized.shape == (120, 200)
     np.testing.assert_array_equal(
         maps.master_map, compute_gbvs(frame, output="working")

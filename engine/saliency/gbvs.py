@@ -72,7 +72,37 @@ import scipy.fft
 from ..validate import check_frame
 from .pool import BlockJob, shared_pool, usable_cores
 
-__all__ = ["GBVS", "MIN_SIDE", "GBVSMaps", "compute_gbvs"]
+# The public API is the backend (GBVS, GBVSMaps, compute_gbvs). The steps of
+# the algorithm below it are public too, each documented with the part of
+# Harel's code it follows, so that tests and readers can check one step alone.
+__all__ = [
+    "GBVS",
+    "MIN_SIDE",
+    "GBVSMaps",
+    "compute_gbvs",
+    # step 1: the pyramid
+    "decimate",
+    # step 2: feature maps (DKL colour, Gabor orientation)
+    "DKL_LUT_PATH",
+    "load_dkl_lut",
+    "dkl_lut",
+    "dkl_lut_flat32",
+    "dkl_maps",
+    "GABOR_KERNELS",
+    "gabor_spectra",
+    "orientation_maps",
+    # step 3: the working size and MATLAB imresize
+    "working_size",
+    "imresize_matrix",
+    # step 4: the graph and its equilibrium
+    "rescale_maps",
+    "falloff_matrix",
+    "weighted_degrees",
+    "equilibrium",
+    "power_iteration_equilibrium",
+    # step 5: the border taper
+    "border_mask",
+]
 
 #: Frames whose shorter side is below this are upscaled before processing.
 MIN_SIDE = 16
@@ -107,11 +137,12 @@ _GEMM_MAX_MNK = 400_000
 # R, G, B channel; RGB -> LMS matrix; background LMS; LMS -> DKL matrix and
 # per-axis scales). Table row k (0-based) is looked up for the 1-based index
 # ceil(255 * v) clamped to 1..256. The table (256 x 3) ships with the package
-# as text, data/dkl_lut.txt, and is read on first use (_dkl_lut).
-_DKL_LUT_PATH = Path(__file__).resolve().parent / "data" / "dkl_lut.txt"
+# as text, data/dkl_lut.txt, and is read on first use (dkl_lut).
+#: Where Harel's rgb2dkl gamma table ships (256 rows of R, G, B gamma values).
+DKL_LUT_PATH = Path(__file__).resolve().parent / "data" / "dkl_lut.txt"
 
 
-def _load_dkl_lut(path: Path) -> np.ndarray:
+def load_dkl_lut(path: Path) -> np.ndarray:
     """Read the (256, 3) float64 gamma table; a clear error if it is absent."""
     try:
         lut = np.loadtxt(path, dtype=np.float64, comments="#", ndmin=2)
@@ -130,15 +161,15 @@ def _load_dkl_lut(path: Path) -> np.ndarray:
 
 
 @functools.cache
-def _dkl_lut() -> np.ndarray:
+def dkl_lut() -> np.ndarray:
     """Harel's rgb2dkl gamma table, (256, 3) float64, read-only, loaded once."""
-    return _load_dkl_lut(_DKL_LUT_PATH)
+    return load_dkl_lut(DKL_LUT_PATH)
 
 
 @functools.cache
-def _dkl_lut_flat32() -> np.ndarray:
+def dkl_lut_flat32() -> np.ndarray:
     """The table flat, float32: entry ``c * 256 + k`` is row k of channel c."""
-    flat = np.ascontiguousarray(_dkl_lut().T.ravel(), dtype=np.float32)
+    flat = np.ascontiguousarray(dkl_lut().T.ravel(), dtype=np.float32)
     flat.flags.writeable = False
     return flat
 
@@ -175,7 +206,7 @@ _DKL_MATRIX, _DKL_OFFSET = _dkl_affine()
 _DKL_AFFINE32 = np.hstack([_DKL_MATRIX, _DKL_OFFSET[:, None]]).astype(np.float32)
 
 
-def _dkl_maps(rgb: np.ndarray) -> np.ndarray:
+def dkl_maps(rgb: np.ndarray) -> np.ndarray:
     """DKL luminance and two chromatic maps of one pyramid level.
 
     Parameters
@@ -193,7 +224,7 @@ def _dkl_maps(rgb: np.ndarray) -> np.ndarray:
     np.clip(idx, 1.0, 256.0, out=idx)
     idx = idx.astype(np.intp)
     idx += np.array([-1, 255, 511], dtype=np.intp)  # channel offsets, -1 for 0-based
-    lin = _dkl_lut_flat32()[idx]
+    lin = dkl_lut_flat32()[idx]
     dkl = cv2.transform(lin, _DKL_AFFINE32)
     return np.ascontiguousarray(dkl.transpose(2, 0, 1))
 
@@ -251,14 +282,16 @@ def _gabor_kernel(
     return g
 
 
-# Kernels stacked as (g0, g90) per angle: shape (8, 27, 27).
-_GABOR_KERNELS = np.stack(
+#: Harel's Gabor kernels (initGBVS.m), stacked as (g0, g90) per angle of
+#: ``_GABOR_ANGLES``: shape (8, 27, 27), float64, read-only.
+GABOR_KERNELS = np.stack(
     [_gabor_kernel(a, ph) for a in _GABOR_ANGLES for ph in (0.0, 90.0)]
 )
-_GABOR_HALF = _GABOR_KERNELS.shape[1] // 2
+GABOR_KERNELS.flags.writeable = False
+_GABOR_HALF = GABOR_KERNELS.shape[1] // 2
 
 
-def _gabor_spectra(h: int, w: int) -> np.ndarray:
+def gabor_spectra(h: int, w: int) -> np.ndarray:
     """FFT of the 8 Gabor kernels for correlation with an (h, w) map.
 
     The map is edge-padded by 13 px (myconv2 / padImage) to (h + 26, w + 26)
@@ -276,17 +309,17 @@ def _gabor_spectra(h: int, w: int) -> np.ndarray:
     fw = scipy.fft.next_fast_len(w + pad, real=True)
     # rfft2 of the kernels zero-padded to (fh, fw), one axis at a time: the
     # first pass transforms only the kernels' own 27 rows (the rest are zero).
-    rows = scipy.fft.rfft(_GABOR_KERNELS.astype(np.float32), n=fw, axis=2)
+    rows = scipy.fft.rfft(GABOR_KERNELS.astype(np.float32), n=fw, axis=2)
     return np.conj(scipy.fft.fft(rows, n=fh, axis=1, overwrite_x=True))
 
 
-def _orientation_maps(inten: np.ndarray, spectra: np.ndarray, out: np.ndarray) -> None:
+def orientation_maps(inten: np.ndarray, spectra: np.ndarray, out: np.ndarray) -> None:
     """``|I * g0| + |I * g90|`` for the 4 angles, edge replication.
 
     Parameters
     ----------
     inten : ndarray of shape (h, w), float32
-    spectra : ndarray from :func:`_gabor_spectra` for (h, w)
+    spectra : ndarray from :func:`gabor_spectra` for (h, w)
     out : ndarray of shape (4, h, w), float32
         Receives the maps (before the border taper).
     """
@@ -314,12 +347,12 @@ def _matlab_round(x: float) -> int:
     return math.floor(x + 0.5)
 
 
-def _working_size(h: int, w: int) -> tuple[int, int]:
+def working_size(h: int, w: int) -> tuple[int, int]:
     """``round([h w] * 32 / max(h, w))`` (initGBVS.m), each side >= 1.
 
     Examples
     --------
-    >>> _working_size(480, 640), _working_size(300, 451), _working_size(500, 741)
+    >>> working_size(480, 640), working_size(300, 451), working_size(500, 741)
     ((24, 32), (21, 32), (22, 32))
     """
     s = _SALMAP_MAX_SIDE / max(h, w)
@@ -336,12 +369,12 @@ def _taper(n: int, border: int) -> np.ndarray:
     return t
 
 
-def _border_mask(h: int, w: int, border: int) -> np.ndarray:
+def border_mask(h: int, w: int, border: int) -> np.ndarray:
     """Multiplicative mask of attenuateBordersGBVS(map, border).
 
     Examples
     --------
-    >>> _border_mask(3, 4, 1)
+    >>> border_mask(3, 4, 1)
     array([[0.25, 0.5 , 0.5 , 0.25],
            [0.5 , 1.  , 1.  , 0.5 ],
            [0.25, 0.5 , 0.5 , 0.25]])
@@ -366,7 +399,7 @@ def _cubic(x: np.ndarray) -> np.ndarray:
     ) * ((ax > 1) & (ax <= 2))
 
 
-def _imresize_matrix(n_in: int, n_out: int, *, antialias: bool = True) -> np.ndarray:
+def imresize_matrix(n_in: int, n_out: int, *, antialias: bool = True) -> np.ndarray:
     """1-D resampling matrix of MATLAB ``imresize(..., 'bicubic')``.
 
     When shrinking with antialiasing (MATLAB's default), the kernel is
@@ -387,10 +420,10 @@ def _imresize_matrix(n_in: int, n_out: int, *, antialias: bool = True) -> np.nda
 
     Examples
     --------
-    >>> m = _imresize_matrix(8, 4)
+    >>> m = imresize_matrix(8, 4)
     >>> m.shape, bool(np.allclose(m.sum(axis=1), 1.0))
     ((4, 8), True)
-    >>> bool(np.allclose(_imresize_matrix(5, 5), np.eye(5)))
+    >>> bool(np.allclose(imresize_matrix(5, 5), np.eye(5)))
     True
     """
     scale = n_out / n_in
@@ -482,7 +515,7 @@ def _matmul_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 _LP6 = np.array([1.0, 5.0, 10.0, 10.0, 5.0, 1.0], dtype=np.float32) / np.float32(32.0)
 
 
-def _decimate(img: np.ndarray, scale: float = 1.0) -> np.ndarray:
+def decimate(img: np.ndarray, scale: float = 1.0) -> np.ndarray:
     """Halve an image with the 6-tap [1 5 10 10 5 1] / 32 low-pass.
 
     Output sample j is centred between inputs 2j and 2j+1 (taps 2j-2..2j+3);
@@ -504,12 +537,12 @@ def _decimate(img: np.ndarray, scale: float = 1.0) -> np.ndarray:
     Examples
     --------
     >>> x = np.arange(12 * 12, dtype=np.float32).reshape(12, 12)
-    >>> y = _decimate(x)
+    >>> y = decimate(x)
     >>> y.shape
     (6, 6)
     >>> float(y[0, 0])  # rows/cols 0..3, weights 10 10 5 1 / 26: 13 * 23 / 26
     11.5
-    >>> _decimate(np.ones((10, 40), np.float32)).shape
+    >>> decimate(np.ones((10, 40), np.float32)).shape
     (10, 40)
     """
     h, w = img.shape[:2]
@@ -544,7 +577,7 @@ def _decimate(img: np.ndarray, scale: float = 1.0) -> np.ndarray:
 # Graph equilibrium.
 
 
-def _falloff_matrix(h: int, w: int, dtype=np.float64) -> np.ndarray:
+def falloff_matrix(h: int, w: int, dtype=np.float64) -> np.ndarray:
     """``exp(-D / (2 sigma^2))`` on an h x w lattice, zero diagonal.
 
     Nodes are numbered row-major. D is the squared euclidean distance in
@@ -564,7 +597,7 @@ def _falloff_matrix(h: int, w: int, dtype=np.float64) -> np.ndarray:
 def _falloff_factors(h: int, w: int, dtype=np.float32) -> tuple[np.ndarray, np.ndarray]:
     """The 1-D Gaussians ``gy`` (h, h) and ``gx`` (w, w) of the falloff.
 
-    ``np.kron(gy, gx)`` is :func:`_falloff_matrix` with ones on its
+    ``np.kron(gy, gx)`` is :func:`falloff_matrix` with ones on its
     diagonal, so applying the falloff to an (h, w) image ``v`` is
     ``gy @ v @ gx - v``: two small products instead of one (N, N) one.
 
@@ -573,7 +606,7 @@ def _falloff_factors(h: int, w: int, dtype=np.float32) -> tuple[np.ndarray, np.n
     >>> gy, gx = _falloff_factors(3, 4, np.float64)
     >>> f = np.kron(gy, gx)
     >>> np.fill_diagonal(f, 0.0)
-    >>> bool(np.allclose(f, _falloff_matrix(3, 4)))
+    >>> bool(np.allclose(f, falloff_matrix(3, 4)))
     True
     """
     sigma = _SIGMA_FRAC_ACT * (h + w) / 2.0
@@ -610,7 +643,7 @@ def _band_degrees(
     """Weighted degrees of the activation graphs through ``bands`` ramps.
 
     ``deg[m, c] = sum_r falloff[r, c] * d(A[r], A[c])`` as in
-    :func:`_weighted_degrees`, without forming the (N, N) differences:
+    :func:`weighted_degrees`, without forming the (N, N) differences:
     ``|x - y| = x + y - 2 min(x, y)`` and, with the ramps
     ``v_k(x) = clip(K x - k, 0, 1)`` (k = 0 .. K-1, K = ``bands``),
     ``min(x, y) = (1 / K) sum_k v_k(x) v_k(y)`` whenever x and y lie in
@@ -655,7 +688,7 @@ def _band_degrees(
     >>> k = 4
     >>> v = np.clip(k * a[:, :, None] - np.arange(k), 0, 1)
     >>> d = a[:, :, None] + a[:, None, :] - 2.0 / k * np.einsum("mrk,mck->mrc", v, v)
-    >>> f = _falloff_matrix(4, 5)
+    >>> f = falloff_matrix(4, 5)
     >>> ref = np.einsum("mrc,rc->mc", d, f)
     >>> got = _band_degrees(a, (4, 5), _falloff_factors(4, 5), bands=k)
     >>> bool(np.allclose(got, ref, rtol=1e-5))
@@ -719,7 +752,7 @@ def _band_degrees(
     return np.ascontiguousarray(deg.transpose(1, 0, 2)).reshape(m_all, h * w)
 
 
-def _rescale_maps(maps: np.ndarray) -> np.ndarray:
+def rescale_maps(maps: np.ndarray) -> np.ndarray:
     """Per map: min-max to [0, 1], as formMapPyramid.m does before the graph.
 
     Harel adds 1e-12 to an all-zero map, which leaves it constant. Here any
@@ -736,7 +769,7 @@ def _rescale_maps(maps: np.ndarray) -> np.ndarray:
 
     Examples
     --------
-    >>> _rescale_maps(np.array([[1.0, 2.0, 3.0], [5.0, 5.0, 5.0 + 1e-9]]))
+    >>> rescale_maps(np.array([[1.0, 2.0, 3.0], [5.0, 5.0, 5.0 + 1e-9]]))
     array([[0. , 0.5, 1. ],
            [0. , 0. , 0. ]])
     """
@@ -748,7 +781,7 @@ def _rescale_maps(maps: np.ndarray) -> np.ndarray:
     return (maps - lo) * scale
 
 
-def _weighted_degrees(
+def weighted_degrees(
     maps: np.ndarray,
     falloff: np.ndarray,
     *,
@@ -804,7 +837,7 @@ def _weighted_degrees(
     return np.ascontiguousarray(deg_t.T)
 
 
-def _equilibrium(
+def equilibrium(
     maps: np.ndarray,
     falloff: np.ndarray,
     *,
@@ -826,7 +859,7 @@ def _equilibrium(
         Maps already rescaled to [0, 1], flattened like ``falloff``'s nodes.
     falloff : ndarray of shape (N, N), same dtype
     executor, n_workers : optional
-        Passed to :func:`_weighted_degrees`.
+        Passed to :func:`weighted_degrees`.
 
     Returns
     -------
@@ -839,11 +872,11 @@ def _equilibrium(
     1, 1 and 2; a constant map falls back to uniform:
 
     >>> f = np.ones((3, 3)) - np.eye(3)
-    >>> _equilibrium(np.array([[0.0, 0.0, 1.0], [0.5, 0.5, 0.5]]), f)
+    >>> equilibrium(np.array([[0.0, 0.0, 1.0], [0.5, 0.5, 0.5]]), f)
     array([[0.25      , 0.25      , 0.5       ],
            [0.33333333, 0.33333333, 0.33333333]])
     """
-    deg = _weighted_degrees(maps, falloff, executor=executor, n_workers=n_workers)
+    deg = weighted_degrees(maps, falloff, executor=executor, n_workers=n_workers)
     return _normalise_degrees(deg)
 
 
@@ -855,7 +888,7 @@ def _normalise_degrees(deg: np.ndarray) -> np.ndarray:
     return act.astype(deg.dtype, copy=False)
 
 
-def _power_iteration_equilibrium(
+def power_iteration_equilibrium(
     a: np.ndarray, falloff: np.ndarray, *, tol: float = 1e-4, max_iter: int = 100_000
 ) -> tuple[np.ndarray, int]:
     """Harel's principalEigenvectorRaw on one map: reference for tests.
@@ -948,7 +981,7 @@ class GBVS:
         (:func:`_band_degrees`): exact between values in different bands
         of width ``1 / bands``, larger by at most ``1 / (2 bands)`` within
         one; it runs on the calling thread. ``None``: the exact O(N^2)
-        pairwise sum (:func:`_equilibrium`), about four times slower.
+        pairwise sum (:func:`equilibrium`), about four times slower.
 
     Raises
     ------
@@ -1001,7 +1034,7 @@ class GBVS:
 
     def _get_falloff(self, h: int, w: int) -> np.ndarray:
         return self._cached(
-            self._falloff, (h, w), lambda: _falloff_matrix(h, w, np.float32), 4
+            self._falloff, (h, w), lambda: falloff_matrix(h, w, np.float32), 4
         )
 
     def _get_factors(self, h: int, w: int) -> tuple[np.ndarray, np.ndarray]:
@@ -1016,13 +1049,13 @@ class GBVS:
         return value
 
     def _get_gabor(self, h: int, w: int) -> np.ndarray:
-        return self._cached(self._gabor, (h, w), lambda: _gabor_spectra(h, w), 16)
+        return self._cached(self._gabor, (h, w), lambda: gabor_spectra(h, w), 16)
 
     def _get_resize(self, n_in: int, n_out: int) -> np.ndarray:
         return self._cached(
             self._resize,
             (n_in, n_out),
-            lambda: _imresize_matrix(n_in, n_out).astype(np.float32),
+            lambda: imresize_matrix(n_in, n_out).astype(np.float32),
             64,
         )
 
@@ -1038,7 +1071,7 @@ class GBVS:
         return self._cached(
             self._masks,
             (h, w, border),
-            lambda: _border_mask(h, w, border).astype(np.float32),
+            lambda: border_mask(h, w, border).astype(np.float32),
             64,
         )
 
@@ -1065,22 +1098,22 @@ class GBVS:
         # 4-channel image costs more than it saves).
         inten = np.maximum(np.maximum(frame[:, :, 0], frame[:, :, 1]), frame[:, :, 2])
         inv255 = 1.0 / 255.0
-        bgr = _decimate(frame, inv255)
-        inten = _decimate(inten, inv255)
+        bgr = decimate(frame, inv255)
+        inten = decimate(inten, inv255)
         per_level: list[np.ndarray] = []
         # A side > 10 px halves to >= 5 px and MIN_SIDE keeps frames >= 16 px,
         # so Harel's pruning of levels under 3 px never triggers here.
         for k in range(1, max(_LEVELS) + 1):
             if k > 1:
-                bgr = _decimate(bgr)
-                inten = _decimate(inten)
+                bgr = decimate(bgr)
+                inten = decimate(inten)
             if k not in _LEVELS:
                 continue
             lh, lw = inten.shape
             maps = np.empty((8, lh, lw), dtype=np.float32)
-            maps[0:3] = _dkl_maps(bgr[:, :, ::-1])
+            maps[0:3] = dkl_maps(bgr[:, :, ::-1])
             maps[3] = inten
-            _orientation_maps(maps[3], self._get_gabor(lh, lw), maps[4:8])
+            orientation_maps(maps[3], self._get_gabor(lh, lw), maps[4:8])
             maps[4:8] *= self._get_mask(lh, lw, _GABOR_BORDER)
             per_level.append(self._resize_stack(maps, h, w))
         stacked = np.stack(per_level, axis=1)  # (8 types, 3 levels, h, w)
@@ -1101,7 +1134,7 @@ class GBVS:
     def _master_map(self, maps: np.ndarray) -> np.ndarray:
         """Activation, normalisation, combination and blur -> (h, w) float64."""
         n_maps, h, w = maps.shape
-        flat = _rescale_maps(maps.reshape(n_maps, h * w))
+        flat = rescale_maps(maps.reshape(n_maps, h * w))
         if self.bands is not None:
             deg = _band_degrees(
                 flat, (h, w), self._get_factors(h, w), bands=self.bands
@@ -1109,12 +1142,12 @@ class GBVS:
             act = _normalise_degrees(deg).astype(np.float64)
         else:
             pool = shared_pool(self.n_threads) if self.n_threads > 1 else None
-            act = _equilibrium(
+            act = equilibrium(
                 flat, self._get_falloff(h, w), executor=pool, n_workers=self.n_threads
             ).astype(np.float64)
         # Sum within channels, then channels with unit weights: one total.
         master = (act**_NORM_POWER).sum(axis=0).reshape(h, w)
-        master *= _border_mask(h, w, _MASTER_BORDER)
+        master *= border_mask(h, w, _MASTER_BORDER)
         master = _mat2gray(master)
         k = _gauss_kernel(max(h, w) * _BLUR_FRAC)
         master = cv2.sepFilter2D(
@@ -1136,7 +1169,7 @@ class GBVS:
                 max(MIN_SIDE, math.ceil(in_h * f)),
             )
             work = cv2.resize(frame, size_wh, interpolation=cv2.INTER_LINEAR)
-        size_hw = _working_size(*work.shape[:2])
+        size_hw = working_size(*work.shape[:2])
         small = self._master_map(self._feature_maps(work, size_hw)).astype(np.float32)
         if not resized:
             return small, None
