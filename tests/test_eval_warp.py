@@ -157,9 +157,9 @@ def test_clip_pans_stay_inside_the_photo(k):
 
 
 def test_warp_state_reads_a_string_or_a_dict():
-    assert ev._warp_state({"warp": "computed"}) == ("computed", None)
-    assert ev._warp_state({"warp": {"state": "warm", "fallback": "too stretched"}}) == ("warm", "too stretched")
-    assert ev._warp_state({}) == (None, None)
+    assert ev.warp_state({"warp": "computed"}) == ("computed", None)
+    assert ev.warp_state({"warp": {"state": "warm", "fallback": "too stretched"}}) == ("warm", "too stretched")
+    assert ev.warp_state({}) == (None, None)
 
 
 def test_acceptance_flags():

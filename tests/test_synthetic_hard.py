@@ -22,7 +22,7 @@ pytestmark = pytest.mark.slow  # the whole module (pytest -m "not slow" leaves i
 
 PHOTOS = sorted(PHOTOS_DIR.glob("*.jpg"))
 _ev = load_tool("eval_elements")
-_measure, evaluate_pasted, horizon_error = _ev._measure, _ev.evaluate_pasted, _ev.horizon_error
+measure, evaluate_pasted, horizon_error = _ev.measure, _ev.evaluate_pasted, _ev.horizon_error
 
 SEEDS = range(40)
 SIZE_WH = (320, 240)
@@ -287,7 +287,7 @@ def test_eval_skips_the_horizon_where_there_is_none():
     truth = SceneTruth((4.0, 5.0, 12.0, 10.0), mask, None, None)
     assert horizon_error(SimpleNamespace(lines=[]), truth, 30, 20) is None
     frame = np.zeros((20, 30, 3), np.uint8)
-    rows = _measure(_fake_detector([(0.0, 0.0, 2.0, 2.0), (4.0, 5.0, 12.0, 10.0)]), [(frame, truth)])
+    rows = measure(_fake_detector([(0.0, 0.0, 2.0, 2.0), (4.0, 5.0, 12.0, 10.0)]), [(frame, truth)])
     assert rows[0]["horizon"] is None and rows[0]["top"] == 0.0 and rows[0]["best"] == 1.0
 
 

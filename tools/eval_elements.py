@@ -63,10 +63,25 @@ def horizon_error(elements, truth, width, height):
     return abs(y_mid - truth.horizon_y) / height, abs(angle - truth.horizon_angle_deg)
 
 
-def _measure(det, scenes):
-    """Run ``det`` on each (frame, truth) of ``scenes``: per scene, the most salient
-    object's and the best object's box IoU with the main subject, whether the horizon
-    was found (None where there is none), the element stage's seconds and the traits."""
+def measure(det, scenes) -> list[dict]:
+    """Run an element detector on generated scenes and score each against its truth.
+
+    Parameters
+    ----------
+    det : object with ``detect(frame)``
+        An :class:`engine.detect.ElementDetector`, or anything whose ``detect`` returns
+        a result with ``.elements`` (objects most salient first, and lines).
+    scenes : iterable of (frame, SceneTruth)
+        As :func:`hard_scenes` or :func:`pasted_scenes` yield them.
+
+    Returns
+    -------
+    rows : list of dict, one per scene
+        ``top`` and ``best``: the most salient object's and the best object's box IoU
+        with the main subject (0.0 if no object); ``horizon``: whether the horizon was
+        found within 2 % of the height and 2 degrees (None where the scene has none);
+        ``s``: the element stage's seconds; ``traits``: the scene's traits.
+    """
     rows = []
     for frame, truth in scenes:
         t0 = time.perf_counter()
@@ -135,7 +150,7 @@ def evaluate_hard(n: int, saliency: str = "gbvs", seed: int = 2376609660, det=No
     """:func:`evaluate`'s figures on :func:`hard_scenes`, and ``by_trait``:
     {trait: (scenes, most salient share, best share)}."""
     det = det or ElementDetector(make_saliency(saliency))
-    return _summary(_measure(det, hard_scenes(n, seed)))
+    return _summary(measure(det, hard_scenes(n, seed)))
 
 
 def evaluate_pasted(n: int, saliency: str = "gbvs", seed: int = 2376609660, photos_dir=PHOTOS, det=None):
@@ -144,7 +159,7 @@ def evaluate_pasted(n: int, saliency: str = "gbvs", seed: int = 2376609660, phot
     if not _backgrounds(photos_dir):
         return None
     det = det or ElementDetector(make_saliency(saliency))
-    return _summary(_measure(det, pasted_scenes(n, seed, photos_dir)))
+    return _summary(measure(det, pasted_scenes(n, seed, photos_dir)))
 
 
 def contact_sheet(scenes, *, columns: int = 6, tile_w: int = 320) -> np.ndarray:

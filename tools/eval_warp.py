@@ -571,9 +571,28 @@ def clip_pan(photo_wh, k: int, seed: int, frame_wh=CLIP_WH) -> tuple[tuple, tupl
     return place(w0, fx0, fy0), place(w1, fx1, fy1)
 
 
-def _warp_state(stats: dict):
-    """(state, fallback) from a frame's stats: ``warp`` is a string today
-    ('computed', 'warm', 'reused', 'failed') and may become a dict with ``fallback``."""
+def warp_state(stats: dict) -> tuple[str | None, str | None]:
+    """The warp's state and fallback reason from one frame's stats.
+
+    Parameters
+    ----------
+    stats : dict
+        A :class:`engine.stream.FrameResult`'s ``stats``. Its ``warp`` is a string today
+        ('computed', 'warm', 'reused', 'failed'; the fallback, if any, in
+        ``warp_fallback``) and may become a dict with ``state`` and ``fallback``.
+
+    Returns
+    -------
+    state, fallback : str or None
+        None where the stats do not say.
+
+    Examples
+    --------
+    >>> warp_state({"warp": "computed"})
+    ('computed', None)
+    >>> warp_state({"warp": {"state": "warm", "fallback": "too stretched"}})
+    ('warm', 'too stretched')
+    """
     w = stats.get("warp")
     if isinstance(w, dict):
         return str(w.get("state", w.get("status", "dict"))), w.get("fallback")
@@ -618,7 +637,7 @@ def run_clip(k: int, photo: str, n_frames: int, seed: int, jitter: float = 1.5) 
             continue
         rec["ms"] = (time.perf_counter() - t0) * 1e3
         stats = getattr(res, "stats", None) or {}
-        state, fallback = _warp_state(stats)
+        state, fallback = warp_state(stats)
         out = res.image
         rec.update(written=out is not None, warp=state, fallback=fallback, warp_failed=stats.get("warp_failed"),
                    reset=res.reset, cuts=cut_objects(res.elements, res.crop))
