@@ -18,7 +18,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Distortion", "distortion", "triangle_jacobians", "singular_values"]
+from .mesh import triangle_areas
+
+__all__ = ["Distortion", "distortion", "flipped", "triangle_jacobians", "singular_values"]
 
 #: A triangle is "stretched" when its anisotropy s1/s2 passes this.
 STRETCH = 1.2
@@ -119,3 +121,28 @@ def distortion(source: np.ndarray, target: np.ndarray, triangles: np.ndarray,
         return Distortion(1.0, 0.0, 1.0, 1.0, 0)
     return Distortion(float(aniso.max()), share, float(s2.min()), float(s1.max()),
                       int(np.count_nonzero(det <= 0)))
+
+
+def flipped(source: np.ndarray, target: np.ndarray, triangles: np.ndarray) -> bool:
+    """Whether any triangle is flattened or turned over between two meshes.
+
+    Stricter than :attr:`Distortion.foldovers`, which skips triangles already
+    degenerate in ``source``: here a triangle of zero area in either mesh counts.
+
+    Parameters
+    ----------
+    source, target : ndarray of shape (V, 2)
+        The same vertices in the two meshes (e.g. M_S and M_U).
+    triangles : ndarray of shape (T, 3), int
+
+    Examples
+    --------
+    >>> S = np.array([[0, 0], [10, 0], [0, 10]], float)
+    >>> T = np.array([[0, 1, 2]])
+    >>> flipped(S, S * 2.0, T), flipped(S, S * [-1.0, 1.0], T), flipped(S, S * [1.0, 0.0], T)
+    (False, True, True)
+    """
+    T = np.asarray(triangles, np.int64)
+    before = triangle_areas(np.asarray(source, np.float64), T)
+    after = triangle_areas(np.asarray(target, np.float64), T)
+    return bool(np.any(before * after <= 0))

@@ -62,7 +62,7 @@ from .detect import DetectConfig, ElementDetector, resize_long, detect_faces
 from .elements import Elements, SalientObject
 from .geometry import box_iou
 from .motion import Framing, Motion, MotionEstimator, shift_elements
-from .distortion import distortion
+from .distortion import distortion, flipped
 from .mesh import locate
 from .pipeline import crop_alone, output_size, pixel_cover, render_or_crop, source_size
 from .tracks import Tracks
@@ -749,9 +749,35 @@ class StreamEngine:
         return _clamp_window(self._framing.smooth(target, W), W, H, R, min(w_min, 0.5 * W))
 
     # -- 'recompose' mode --------------------------------------------------------------
-    def _solve(self, img, el_s, win: CropWindow, size_s, size_u):
-        """:meth:`_Recomposition.solve` with the stream's saliency map."""
-        return self._recomposition.solve(img, el_s, win, size_s, size_u, self._saliency.now)
+    def solve_warp(self, frame: np.ndarray, elements: Elements, window: CropWindow, size_s, size_u) -> WarpResult:
+        """The warp ``update`` solves in ``'recompose'`` mode, for a window of your choosing.
+
+        Warm on the mesh and QP the solver keeps, a new mesh weighted by the stream's
+        saliency map (moved to this frame); the stream's state is not advanced.
+
+        Parameters
+        ----------
+        frame : ndarray of shape (H, W, 3), uint8
+            BGR, the frame the window is cut from.
+        elements : Elements
+            The elements in I_S, the window's picture at ``size_s``.
+        window : CropWindow
+            In frame pixels; one a hair outside the frame is cut from its pixels.
+        size_s, size_u : (int, int)
+            I_S's and the output's (W, H).
+
+        Returns
+        -------
+        result : WarpResult
+
+        Raises
+        ------
+        ValueError
+            Outside ``'recompose'`` mode (there is no warp solver).
+        """
+        if self._recomposition is None:
+            raise ValueError(f"solve_warp needs mode='recompose', got mode={self.config.mode!r}")
+        return self._recomposition.solve(as_bgr8(frame), elements, window, size_s, size_u, self._saliency.now)
 
 
 # ----------------------------------------------------------------------------------
@@ -773,17 +799,6 @@ def _failure(stage: str, e: BaseException) -> str:
 def _smoothstep(t: float) -> float:
     t = min(max(float(t), 0.0), 1.0)
     return t * t * (3.0 - 2.0 * t)
-
-
-def _area2(V: np.ndarray, T: np.ndarray) -> np.ndarray:
-    a, b, c = V[T[:, 0]], V[T[:, 1]], V[T[:, 2]]
-    return (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
-
-
-def _flipped(src: np.ndarray, dst: np.ndarray, triangles: np.ndarray) -> bool:
-    """Whether any triangle is flattened or turned over between the two meshes."""
-    T = np.asarray(triangles, np.int64)
-    return bool(np.any(_area2(np.asarray(src, np.float64), T) * _area2(np.asarray(dst, np.float64), T) <= 0))
 
 
 def _locate(V: np.ndarray, T: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -1017,7 +1032,7 @@ class _Recomposition:
         blended = replace(result, source_vertices=src, stats={**result.stats, "blend": a})
         d = blended.distortion
         limit = max(b["anisotropy0"], result.distortion.max_anisotropy) + _BLEND_SLACK
-        if d.foldovers or _flipped(src, result.target_vertices, result.triangles) or not d.max_anisotropy <= limit:
+        if d.foldovers or flipped(src, result.target_vertices, result.triangles) or not d.max_anisotropy <= limit:
             stats["warp_blend_refused"] = (f"the blend at alpha {a:.2f} distorts more than both its ends "
                                            f"(max anisotropy {d.max_anisotropy:.3f} > {limit:.3f}, "
                                            f"{d.foldovers} fold-overs): the new warp is shown")

@@ -123,14 +123,14 @@ def test_warp_blend_s_is_checked(value, expectation):
 def test_a_blend_that_distorts_more_than_both_ends_is_not_shown(monkeypatch):
     import engine.stream as stream
 
-    real = stream._flipped
+    real = stream.flipped
     calls = {"n": 0}
 
     def folds_on_the_third_blend_frame(src, dst, triangles):
         calls["n"] += 1
         return True if calls["n"] == 3 else real(src, dst, triangles)
 
-    monkeypatch.setattr(stream, "_flipped", folds_on_the_third_blend_frame)
+    monkeypatch.setattr(stream, "flipped", folds_on_the_third_blend_frame)
     results = _run([_objects(A)] * JUMP + [_objects(B)] * 12)
     alphas = [r.stats["warp_blend"] for r in results]
     assert alphas[JUMP] is not None and alphas[JUMP + 1] is not None
@@ -305,8 +305,16 @@ def test_a_window_a_hair_outside_the_frame_is_warped_from_its_pixels():
     assert pixel_cover(CropWindow(0.0, -2.8e-14, 300.0, 225.0), (W, H)) == (0, 0, 300, 225)
     assert pixel_cover(CropWindow(-1e-9, 10.0, W + 1e-9, 200.0), (W, H)) == (0, 10, W, 210)
     engine = _engine([_objects(A)])  # the stream's own solve, on that window
-    out = engine._solve(_frame(), _objects(A), CropWindow(0.0, -2.8e-14, 320.0, 240.0), (W, H), (W, H))
+    out = engine.solve_warp(_frame(), _objects(A), CropWindow(0.0, -2.8e-14, 320.0, 240.0), (W, H), (W, H))
     assert out.ok and out.fallback is None
+
+
+def test_solve_warp_needs_recompose_mode():
+    from engine.types import CropWindow
+
+    engine = StreamEngine(StreamConfig(mode="hints"), detector=GivenElements([_objects(A)]))
+    with pytest.raises(ValueError, match="solve_warp needs mode='recompose'"):
+        engine.solve_warp(_frame(), _objects(A), CropWindow(0.0, 0.0, 320.0, 240.0), (W, H), (W, H))
 
 
 def test_a_reused_warp_is_refused_when_the_object_grew_in_place():

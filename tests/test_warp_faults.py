@@ -403,17 +403,21 @@ def test_other_errors_are_not_swallowed(monkeypatch, exc):
 def test_a_failed_frame_does_not_end_the_stream(monkeypatch):
     frames = list(pan_clip(sample_photo("synthetic_seascape"), 8, frame_wh=(320, 240)))
     real = warp_module.solve
-    calls = {"n": 0}
+    calls = {"n": 0, "frame": None}
 
     def solve_failing_on_frame_3(*args, **kwargs):  # cold and warm frames both solve
-        if engine._index == 3:
+        if calls["frame"] == 3:
             calls["n"] += 1
             raise np.linalg.LinAlgError("Singular matrix")
         return real(*args, **kwargs)
 
     monkeypatch.setattr(warp_module, "solve", solve_failing_on_frame_3)
     engine = StreamEngine(StreamConfig(mode="recompose", warp_reuse=0.0))
-    results = [engine.update(f) for f in frames]
+    results = []
+    for i, f in enumerate(frames):
+        calls["frame"] = i  # the frame being processed
+        results.append(engine.update(f))
+    assert [r.index for r in results] == list(range(len(frames)))
     assert calls["n"] >= 1
     bad = results[3]
     assert bad.stats["warp"] == "failed" and "Singular matrix" in bad.stats["warp_failed"]
