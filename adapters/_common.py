@@ -13,6 +13,7 @@ import stat
 import sys
 import tempfile
 import time
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterable
 
@@ -36,6 +37,7 @@ __all__ = [
     "width_scale",
     "size_wh",
     "int_at_least",
+    "command",
     "add_crop_options",
     "add_detect_options",
     "crop_config",
@@ -336,6 +338,30 @@ def int_at_least(lo: int, what: str):
 # ----------------------------------------------------------------------------------
 # option groups shared by several commands
 # ----------------------------------------------------------------------------------
+@contextmanager
+def command(sub, name: str, run, *, help: str, description: str, options=()):
+    """Declare one subcommand: ``with command(...) as p:`` adds the command's own arguments.
+
+    Parameters
+    ----------
+    sub : argparse subparsers action
+        The main parser's ``add_subparsers()``.
+    name, help, description : str
+        The command's name, its line in the main ``--help`` and its own ``--help`` text.
+    run : callable
+        ``run(args)`` does the command (set as ``func``).
+    options : sequence of callables, optional
+        Shared option adders such as :func:`add_crop_options` and
+        :func:`add_detect_options`, applied to the parser after the command's own
+        arguments (so ``--help`` lists those first).
+    """
+    p = sub.add_parser(name, help=help, description=description)
+    yield p
+    for add in options:
+        add(p)
+    p.set_defaults(func=run)
+
+
 def add_crop_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--min-scale", type=min_scale, default=None, metavar="S",
                    help="smallest window width as a fraction of the widest window that fits "

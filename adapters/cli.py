@@ -34,8 +34,8 @@ from functools import partial
 from engine import CropSolver
 
 from ._common import (EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK, PROG, UsageError, add_crop_options,
-                      add_detect_options, check_output_dir, check_output_file, check_outputs, crop_config, err,
-                      same_path, size_wh, timed_crop, width_scale)
+                      add_detect_options, check_output_dir, check_output_file, check_outputs, command, crop_config,
+                      err, same_path, size_wh, timed_crop, width_scale)
 from .demo import run_demo
 from .files import IMAGE_WRITE_SUFFIXES, InputError, Inputs, json_line, read_elements, read_image, write_image
 from .records import crop_image_record, crop_record, elements_record, image_record, mesh_record
@@ -312,67 +312,61 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _add_crop_parser(sub) -> None:
     """``recompose crop``."""
-    p = sub.add_parser("crop", help="optimal crop window for elements files",
-                       description="Find the optimal crop window (paper §5) for each elements file. "
-                                   "Prints one JSON object per file, one per line.")
-    p.add_argument("--elements", nargs="+", metavar="FILE.json", default=None,
-                   help="elements files: {width, height, min_scale?, objects: [...], lines: [...]}")
-    p.add_argument("--image", nargs="+", metavar="IMAGE", default=None,
-                   help="pictures: detect their elements first, then crop")
-    add_crop_options(p)
-    add_detect_options(p)
-    p.set_defaults(func=cmd_crop)
+    with command(sub, "crop", cmd_crop, options=(add_crop_options, add_detect_options),
+                 help="optimal crop window for elements files",
+                 description="Find the optimal crop window (paper §5) for each elements file. "
+                             "Prints one JSON object per file, one per line.") as p:
+        p.add_argument("--elements", nargs="+", metavar="FILE.json", default=None,
+                       help="elements files: {width, height, min_scale?, objects: [...], lines: [...]}")
+        p.add_argument("--image", nargs="+", metavar="IMAGE", default=None,
+                       help="pictures: detect their elements first, then crop")
 
 
 def _add_elements_parser(sub) -> None:
     """``recompose elements``."""
-    p = sub.add_parser("elements", help="visual elements (objects, faces, lines) of pictures",
-                       description="Find the salient objects, faces and feature lines of each picture (paper "
-                                   "§4.2). Prints one JSON object per picture, one per line, in the schema "
-                                   "`recompose crop --elements` reads.")
-    p.add_argument("images", nargs="+", metavar="IMAGE")
-    add_detect_options(p)
-    p.add_argument("--save-saliency", metavar="DIR", default=None,
-                   help="write each saliency map to DIR/<image stem>.png (8-bit grey, input size)")
-    p.set_defaults(func=cmd_elements)
+    with command(sub, "elements", cmd_elements, help="visual elements (objects, faces, lines) of pictures",
+                 description="Find the salient objects, faces and feature lines of each picture (paper "
+                             "§4.2). Prints one JSON object per picture, one per line, in the schema "
+                             "`recompose crop --elements` reads.") as p:
+        p.add_argument("images", nargs="+", metavar="IMAGE")
+        add_detect_options(p)
+        p.add_argument("--save-saliency", metavar="DIR", default=None,
+                       help="write each saliency map to DIR/<image stem>.png (8-bit grey, input size)")
 
 
 def _add_image_parser(sub) -> None:
     """``recompose image``."""
-    p = sub.add_parser("image", help="recompose pictures: detect, crop, warp and render",
-                       description="Detect the elements, find the optimal crop (§5), warp it with a triangle "
-                                   "mesh (§6) and write the recomposed picture. One JSON object per input, one "
-                                   "per line.")
-    p.add_argument("inputs", nargs="+", metavar="IN")
-    where = p.add_mutually_exclusive_group()
-    where.add_argument("-o", "--output", metavar="OUT", default=None, help="the output picture (one input)")
-    where.add_argument("--out-dir", metavar="DIR", default="out",
-                       help="folder for <name>_recomposed.png (default out/)")
-    p.add_argument("--json", metavar="PATH|-", default="-", help="where the JSON lines go (default - : stdout)")
-    size = p.add_mutually_exclusive_group()
-    size.add_argument("--width-scale", type=width_scale, default=None, metavar="S",
-                      help="retarget: output width = S x the width (0.2 to 5; the paper shows 0.8 to 1.2)")
-    size.add_argument("--size", type=size_wh, default=None, metavar="WxH", help="output size in pixels")
-    p.add_argument("--no-warp", action="store_true", help="crop only: the crop resampled to the output size")
-    p.add_argument("--elements", metavar="FILE", default=None,
-                   help="use these elements (an elements JSON file) instead of detecting them")
-    p.add_argument("--mesh-out", metavar="PATH", default=None,
-                   help="write the two meshes as JSON (a folder when there are several inputs)")
-    add_crop_options(p)
-    add_detect_options(p)
-    p.set_defaults(func=cmd_image)
+    with command(sub, "image", cmd_image, options=(add_crop_options, add_detect_options),
+                 help="recompose pictures: detect, crop, warp and render",
+                 description="Detect the elements, find the optimal crop (§5), warp it with a triangle "
+                             "mesh (§6) and write the recomposed picture. One JSON object per input, one "
+                             "per line.") as p:
+        p.add_argument("inputs", nargs="+", metavar="IN")
+        where = p.add_mutually_exclusive_group()
+        where.add_argument("-o", "--output", metavar="OUT", default=None, help="the output picture (one input)")
+        where.add_argument("--out-dir", metavar="DIR", default="out",
+                           help="folder for <name>_recomposed.png (default out/)")
+        p.add_argument("--json", metavar="PATH|-", default="-", help="where the JSON lines go (default - : stdout)")
+        size = p.add_mutually_exclusive_group()
+        size.add_argument("--width-scale", type=width_scale, default=None, metavar="S",
+                          help="retarget: output width = S x the width (0.2 to 5; the paper shows 0.8 to 1.2)")
+        size.add_argument("--size", type=size_wh, default=None, metavar="WxH", help="output size in pixels")
+        p.add_argument("--no-warp", action="store_true", help="crop only: the crop resampled to the output size")
+        p.add_argument("--elements", metavar="FILE", default=None,
+                       help="use these elements (an elements JSON file) instead of detecting them")
+        p.add_argument("--mesh-out", metavar="PATH", default=None,
+                       help="write the two meshes as JSON (a folder when there are several inputs)")
 
 
 def _add_demo_parser(sub) -> None:
     """``recompose demo``."""
-    p = sub.add_parser("demo", help="run the main job on sample_frames/ and write pictures to out/",
-                       description="Crop every elements file in the sample folder and draw the frame, "
-                                   "its elements, the chosen crop with its thirds grid and the two best "
-                                   "alternatives.")
-    p.add_argument("--frames", default=None, metavar="DIR", help="folder of samples (default: sample_frames/)")
-    p.add_argument("--out", default="out", metavar="DIR", help="where the pictures go (default: out/)")
-    add_crop_options(p)
-    p.set_defaults(func=cmd_demo)
+    with command(sub, "demo", cmd_demo, options=(add_crop_options,),
+                 help="run the main job on sample_frames/ and write pictures to out/",
+                 description="Crop every elements file in the sample folder and draw the frame, "
+                             "its elements, the chosen crop with its thirds grid and the two best "
+                             "alternatives.") as p:
+        p.add_argument("--frames", default=None, metavar="DIR", help="folder of samples (default: sample_frames/)")
+        p.add_argument("--out", default="out", metavar="DIR", help="where the pictures go (default: out/)")
 
 
 def _version() -> str:

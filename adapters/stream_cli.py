@@ -35,7 +35,7 @@ import cv2
 import numpy as np
 
 from ._common import (EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_OK, UsageError, add_detect_options, bgr8_frame,
-                      check_output_file, check_outputs, err, int_at_least, width_scale)
+                      check_output_file, check_outputs, command, err, int_at_least, width_scale)
 from .draw import draw_hint_overlay
 from .files import InputError, read_image, write_image
 from .records import bench_report, frame_record, live_record
@@ -164,11 +164,13 @@ class _Outputs:
         self.frames = 0
         self.fallbacks = 0  # frames written whose warp fell back to the crop alone
 
+    def _sinks(self) -> list:
+        return [s for s in (self.video, self.jsonl) if s is not None]
+
     def open(self) -> None:
         try:
-            for s in (self.video, self.jsonl):
-                if s is not None:
-                    s.open()
+            for s in self._sinks():
+                s.open()
         except BaseException:
             self.abort()
             raise
@@ -190,17 +192,15 @@ class _Outputs:
         try:
             if self.jsonl is not None:
                 self.jsonl.flush()
-            for s in (self.video, self.jsonl):
-                if s is not None:
-                    s.close()
+            for s in self._sinks():
+                s.close()
         except BaseException:
             self.abort()
             raise
 
     def abort(self) -> None:
-        for s in (self.video, self.jsonl):
-            if s is not None:
-                s.abort()
+        for s in self._sinks():
+            s.abort()
 
     def kept(self) -> str:
         """What is on disk now, e.g. ``o.avi (12 frames) and o.jsonl (12 lines)``."""
@@ -670,56 +670,60 @@ _frame_limit = int_at_least(0, "a number of frames >= 0 (0: run on)")
 _camera_index = int_at_least(0, "a camera index >= 0")
 
 
+def _add_mode(p) -> None:
+    p.add_argument("--mode", choices=("hints", "recompose"), default="hints")
+
+
 def add_parsers(sub) -> None:
     """Register the three commands on the main parser's subparsers."""
-    p = sub.add_parser("video", help="recompose a clip, or write its viewfinder overlay",
-                       description="Run the streaming engine over a video: write the overlay video (hints mode) "
-                                   "or the recomposed clip (recompose mode), and one JSON line per frame "
-                                   "(`frame` is the source's frame number; corrupt frames are skipped and "
-                                   "counted). Ctrl-C, SIGTERM or SIGHUP stop after the current frame and keep "
-                                   "the video and JSON lines so far, finalised; exit code 128 + the signal "
-                                   "(130 for Ctrl-C). Exit 2 for a bad, truncated or corrupt input.")
-    p.add_argument("input", metavar="IN")
-    p.add_argument("-o", "--output", metavar="OUT", required=True,
-                   help=f"the output video ({', '.join(VIDEO_SUFFIXES)})")
-    p.add_argument("--mode", choices=("hints", "recompose"), default="hints")
-    p.add_argument("--jsonl", metavar="PATH", default=None, help="one JSON object per frame (- for stdout)")
-    p.add_argument("--width-scale", type=width_scale, default=None, metavar="S",
-                   help="recompose mode: output width = S x the width")
-    add_detect_options(p)
-    p.set_defaults(func=lambda a: cmd_video(a, err))
+    with command(sub, "video", lambda a: cmd_video(a, err), options=(add_detect_options,),
+                 help="recompose a clip, or write its viewfinder overlay",
+                 description="""
+                     Run the streaming engine over a video: write the overlay video (hints mode) or the recomposed
+                     clip (recompose mode), and one JSON line per frame (`frame` is the source's frame number;
+                     corrupt frames are skipped and counted). Ctrl-C, SIGTERM or SIGHUP stop after the current frame
+                     and keep the video and JSON lines so far, finalised; exit code 128 + the signal (130 for
+                     Ctrl-C). Exit 2 for a bad, truncated or corrupt input.
+                     """) as p:
+        p.add_argument("input", metavar="IN")
+        p.add_argument("-o", "--output", metavar="OUT", required=True,
+                       help=f"the output video ({', '.join(VIDEO_SUFFIXES)})")
+        _add_mode(p)
+        p.add_argument("--jsonl", metavar="PATH", default=None, help="one JSON object per frame (- for stdout)")
+        p.add_argument("--width-scale", type=width_scale, default=None, metavar="S",
+                       help="recompose mode: output width = S x the width")
 
-    p = sub.add_parser("live", help="the viewfinder loop on a camera or a video",
-                       description="Viewfinder: the newest frame wins (stale frames are dropped and counted); "
-                                   "writes JSON lines and, with --out, the overlay stream. Without --frames it "
-                                   "runs until Ctrl-C, a normal stop (exit 0); SIGTERM or SIGHUP, or Ctrl-C "
-                                   "before --frames N are reached, exit 128 + the signal. Either way the "
-                                   "outputs so far are kept, finalised.")
-    src = p.add_mutually_exclusive_group()
-    src.add_argument("--camera", type=_camera_index, default=0, metavar="N", help="camera index (default 0)")
-    src.add_argument("--source", metavar="FILE", default=None, help="a video file instead of a camera")
-    p.add_argument("--mode", choices=("hints", "recompose"), default="hints")
-    p.add_argument("--jsonl", metavar="PATH", default="-", help="JSON lines (default - : stdout)")
-    p.add_argument("--out", metavar="OUT", default=None, help="also write the overlay stream to this video")
-    p.add_argument("--frames", type=_frame_limit, default=0, metavar="N",
-                   help="stop after N frames (default 0: run on until Ctrl-C, a normal stop)")
-    add_detect_options(p)
-    p.set_defaults(func=lambda a: cmd_live(a, err))
+    with command(sub, "live", lambda a: cmd_live(a, err), options=(add_detect_options,),
+                 help="the viewfinder loop on a camera or a video",
+                 description="""
+                     Viewfinder: the newest frame wins (stale frames are dropped and counted); writes JSON lines and,
+                     with --out, the overlay stream. Without --frames it runs until Ctrl-C, a normal stop (exit 0);
+                     SIGTERM or SIGHUP, or Ctrl-C before --frames N are reached, exit 128 + the signal. Either way
+                     the outputs so far are kept, finalised.
+                     """) as p:
+        src = p.add_mutually_exclusive_group()
+        src.add_argument("--camera", type=_camera_index, default=0, metavar="N", help="camera index (default 0)")
+        src.add_argument("--source", metavar="FILE", default=None, help="a video file instead of a camera")
+        _add_mode(p)
+        p.add_argument("--jsonl", metavar="PATH", default="-", help="JSON lines (default - : stdout)")
+        p.add_argument("--out", metavar="OUT", default=None, help="also write the overlay stream to this video")
+        p.add_argument("--frames", type=_frame_limit, default=0, metavar="N",
+                       help="stop after N frames (default 0: run on until Ctrl-C, a normal stop)")
 
-    p = sub.add_parser("bench", help="per-stage latency percentiles and fps on this device",
-                       description="Time the streaming engine frame by frame: p50/p95/p99 per stage and the fps, "
-                                   "a JSON report (machine, versions, settings) to compare runs and devices "
-                                   "(--compare A.json B.json) and a plot of the latencies (--plot). The "
-                                   "fields are described in docs/schema.md.")
-    p.add_argument("--source", metavar="FILE|DIR", default=None,
-                   help="a video or a folder of pictures (default: a generated 640x480 pan)")
-    p.add_argument("--mode", choices=("hints", "recompose"), default="hints")
-    p.add_argument("--frames", type=_frame_count, default=120, metavar="N", help="frames to time (default 120)")
-    p.add_argument("--json", metavar="PATH", default=None, help="write the report here")
-    p.add_argument("--plot", metavar="PATH.png", default=None,
-                   help="draw each stage's latency (box plots, 1000x600 PNG) with the 33.3 ms frame budget")
-    p.add_argument("--compare", nargs=2, metavar=("A.json", "B.json"), default=None,
-                   help="time nothing: print two saved reports side by side, p50 and p95 per stage and B/A")
-    add_detect_options(p)
-    p.set_defaults(func=lambda a: cmd_bench(a, err))
+    with command(sub, "bench", lambda a: cmd_bench(a, err), options=(add_detect_options,),
+                 help="per-stage latency percentiles and fps on this device",
+                 description="""
+                     Time the streaming engine frame by frame: p50/p95/p99 per stage and the fps, a JSON report
+                     (machine, versions, settings) to compare runs and devices (--compare A.json B.json) and a plot
+                     of the latencies (--plot). The fields are described in docs/schema.md.
+                     """) as p:
+        p.add_argument("--source", metavar="FILE|DIR", default=None,
+                       help="a video or a folder of pictures (default: a generated 640x480 pan)")
+        _add_mode(p)
+        p.add_argument("--frames", type=_frame_count, default=120, metavar="N", help="frames to time (default 120)")
+        p.add_argument("--json", metavar="PATH", default=None, help="write the report here")
+        p.add_argument("--plot", metavar="PATH.png", default=None,
+                       help="draw each stage's latency (box plots, 1000x600 PNG) with the 33.3 ms frame budget")
+        p.add_argument("--compare", nargs=2, metavar=("A.json", "B.json"), default=None,
+                       help="time nothing: print two saved reports side by side, p50 and p95 per stage and B/A")
 

@@ -472,25 +472,22 @@ def inverse_map(src, dst, triangles, out_size_wh, *, window=None, source_size_wh
     return map_x, map_y
 
 
-def render_warp(
-    frame,
-    src,
-    dst,
-    triangles,
-    out_size_wh,
-    *,
-    window=None,
-    source_size_wh=None,
-    interpolation=cv2.INTER_LINEAR,
-    border=cv2.BORDER_REPLICATE,
-    border_value=0.0,
-    out=None,
-    fixed_point=True,
-):
+def render_warp(frame, src, dst, triangles, out_size_wh, *, fixed_point=True, **options):
     """Render I_U once: texture-map ``frame`` from mesh ``src`` onto mesh ``dst``.
 
-    One-shot form of :meth:`WarpRenderer.render`; see there and :class:`WarpRenderer`
-    (``fixed_point``) for the parameters.
+    One-shot form of :meth:`WarpRenderer.render`: the same arguments, and
+    :class:`WarpRenderer`'s ``fixed_point``.
+
+    Parameters
+    ----------
+    frame, src, dst, triangles, out_size_wh
+        As :meth:`WarpRenderer.render`.
+    fixed_point : bool, optional
+        As :class:`WarpRenderer`.
+    **options
+        :meth:`WarpRenderer.render`'s keywords (``window``, ``source_size_wh``,
+        ``interpolation``, ``border``, ``border_value``, ``out``); any other is a
+        ``TypeError``.
 
     Examples
     --------
@@ -503,10 +500,7 @@ def render_warp(
     >>> bool((out[::2, ::2] == frame).all())
     True
     """
-    return WarpRenderer(fixed_point=fixed_point).render(
-        frame, src, dst, triangles, out_size_wh, window=window, source_size_wh=source_size_wh,
-        interpolation=interpolation, border=border, border_value=border_value, out=out,
-    )
+    return WarpRenderer(fixed_point=fixed_point).render(frame, src, dst, triangles, out_size_wh, **options)
 
 
 class WarpRenderer:

@@ -82,6 +82,17 @@ def warped(rng, src, tri, src_wh, out_wh, jitter):
     raise AssertionError("test mesh folded")
 
 
+def warped_mesh(rng, mesh, src_wh, out_wh, *, grid, delaunay):
+    """A ``'grid'`` mesh of ``grid`` = (nx, ny) cells or a ``'delaunay'`` one of ``delaunay``
+    = (n_inner, n_side) points on ``src_wh``, and a :func:`warped` target in ``out_wh``
+    (jitter 3 px): ``(v, tri, dst)``."""
+    if mesh == "grid":
+        v, tri = grid_mesh(src_wh, *grid)
+    else:
+        v, tri = delaunay_mesh(rng, src_wh, *delaunay)
+    return v, tri, warped(rng, v, tri, src_wh, out_wh, jitter=3.0)
+
+
 def reference_map(src, dst, tri, points, outside_ok=False):
     """Source points (continuous) of output ``points`` (continuous), by barycentrics.
 
@@ -195,11 +206,7 @@ def test_mirrored_anisotropic_scaling_matches_warp_affine(rng):
 @pytest.mark.parametrize("mesh", ["grid", "delaunay"])
 def test_map_equals_barycentric_reference(rng, mesh, bands):
     src_wh, out_wh = (200, 150), (233, 141)
-    if mesh == "grid":
-        v, tri = grid_mesh(src_wh, 8, 6)
-    else:
-        v, tri = delaunay_mesh(rng, src_wh, 80, 5)
-    dst = warped(rng, v, tri, src_wh, out_wh, jitter=3.0)
+    v, tri, dst = warped_mesh(rng, mesh, src_wh, out_wh, grid=(8, 6), delaunay=(80, 5))
     map_x, map_y = inverse_map(v, dst, tri, out_wh)
     # every output pixel, edges included, against the reference
     ref, _ = reference_map(v, dst, tri, pixel_centres(out_wh))
@@ -274,11 +281,7 @@ def _jacobian_bounds(v, dst, tri):
 @pytest.mark.parametrize("mesh", ["grid", "delaunay"])
 def test_no_holes_and_continuous_across_edges(rng, mesh):
     src_wh, out_wh = (200, 150), (221, 163)
-    if mesh == "grid":
-        v, tri = grid_mesh(src_wh, 10, 7)
-    else:
-        v, tri = delaunay_mesh(rng, src_wh, 90, 6)
-    dst = warped(rng, v, tri, src_wh, out_wh, jitter=3.0)
+    v, tri, dst = warped_mesh(rng, mesh, src_wh, out_wh, grid=(10, 7), delaunay=(90, 6))
     map_x, map_y = inverse_map(v, dst, tri, out_wh)
     assert np.isfinite(map_x).all() and np.isfinite(map_y).all()
     # inside the source frame, in index coordinates [-0.5, W_S - 0.5]
