@@ -4,6 +4,9 @@
 - :class:`CropConfig`: the crop operator (§5, eqs. 5–7; :mod:`engine.crop`).
 - :class:`WarpConfig`: the warp operator (§6, eqs. 8–14; :mod:`engine.warp`).
 - :class:`CoachConfig`: the viewfinder coach (:mod:`engine.coach`).
+- :class:`HeadShouldersConfig`: a person's head and shoulders estimated from a face box,
+  as the element stage joins a person, the crop holds one and the warp protects one
+  (:func:`engine.warp_inputs.head_and_shoulders`).
 
 The stream's own parameters (``StreamConfig``, ``SmoothingConfig``) live with the stream,
 and the mesh's (``MeshConfig``) with the mesh. Each stage's module re-exports its config,
@@ -29,7 +32,8 @@ from dataclasses import dataclass
 from .geometry import SIZE_PEAKS
 from .validate import check_bool, check_int, check_number, check_numbers
 
-__all__ = ["MAX_ASPECT", "CoachConfig", "CropConfig", "DetectConfig", "WarpConfig"]
+__all__ = ["HEAD_SHOULDERS", "MAX_ASPECT", "CoachConfig", "CropConfig", "DetectConfig", "HeadShouldersConfig",
+           "WarpConfig"]
 
 #: The most elongated window aspect the crop takes, either way (20:1 or 1:20).
 MAX_ASPECT = 20.0
@@ -39,6 +43,60 @@ def _check_aspect(aspect_wh, name: str) -> None:
     ratio = aspect_wh[0] / aspect_wh[1]
     if not 1.0 / MAX_ASPECT <= ratio <= MAX_ASPECT:
         raise ValueError(f"{name} is {ratio:.3g}:1; it must lie between 1:{MAX_ASPECT:g} and {MAX_ASPECT:g}:1")
+
+
+# ----------------------------------------------------------------------------------
+# A person from a face (shared by the element stage, the crop and the warp)
+# ----------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class HeadShouldersConfig:
+    """The proportions of a person's head and shoulders, from a frontal face box.
+
+    All are in face widths (``w``) or face heights (``h``) of the box ``(x0, y0, x1, y1)``.
+    The defaults follow the usual canon: a head is about a third of the shoulders'
+    width, and the region reaches about where a portrait's chest begins. The element
+    stage (joining a person's objects), the crop (never cutting a person at the neck)
+    and the warp (protecting the person) must agree on the region, so they share one
+    instance, :data:`HEAD_SHOULDERS`.
+
+    Parameters
+    ----------
+    head_side : float
+        The head is the face box widened by this many ``w`` on each side; in [0, 2].
+    head_top : float
+        ... from this many ``h`` above the box (hair, the top of the head); in [0, 2] ...
+    chin : float
+        ... to this many ``h`` below it (the chin); in [0, 1].
+    neck : float
+        The shoulders begin this many ``h`` below the chin, as wide as the head; in [0, 2].
+    shoulder_drop : float
+        Their outer corners lie this many ``h`` lower still; in [0, 2].
+    shoulder_side : float
+        The shoulders reach this many ``w`` either side of the face's centre; in
+        [0.5 + ``head_side``, 10] (so they are at least as wide as the head).
+    body_depth : float
+        The region ends this many ``h`` below the chin; in [``neck`` +
+        ``shoulder_drop``, 10].
+    """
+
+    head_side: float = 0.25
+    head_top: float = 0.4
+    chin: float = 0.15
+    neck: float = 0.25
+    shoulder_drop: float = 0.3
+    shoulder_side: float = 1.5
+    body_depth: float = 1.5
+
+    def __post_init__(self) -> None:
+        for name, hi in (("head_side", 2.0), ("head_top", 2.0), ("chin", 1.0), ("neck", 2.0),
+                         ("shoulder_drop", 2.0)):
+            check_number(self, name, 0.0, hi)
+        check_number(self, "shoulder_side", 0.5 + self.head_side, 10.0)
+        check_number(self, "body_depth", self.neck + self.shoulder_drop, 10.0)
+
+
+#: The one head-and-shoulders model the stages share.
+HEAD_SHOULDERS = HeadShouldersConfig()
 
 
 # ----------------------------------------------------------------------------------
@@ -98,8 +156,8 @@ class DetectConfig:
         The saliency, at least, of the object that a face and its person's objects
         become (a face is what a viewer looks at first); in [0, 1].
     head_share : float
-        An object lying this share or more within a face's head and shoulders is part of
-        the person; in (0, 1].
+        An object lying this share or more within a face's head and shoulders
+        (:class:`HeadShouldersConfig`) is part of the person; in (0, 1].
     shoulder_cover : float
         An object covering this share of a face's shoulders (the head-and-shoulders
         region below the chin), and not rising above the head, is the person's body;
@@ -330,7 +388,7 @@ class WarpConfig:
         An object's protected region is its shape dilated by this fraction of I_S's
         longer side; in [0, 0.49].
     protect_faces : bool
-        A face also protects its estimated head and shoulders.
+        A face also protects its estimated head and shoulders (:class:`HeadShouldersConfig`).
     straight_edges : int
         At most this many strong straight edges of I_S (besides the feature lines) stay
         straight; 0 turns them off.

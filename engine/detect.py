@@ -166,12 +166,11 @@ def _join_person(masks, face_box, face: dict, size_wh, cfg: DetectConfig):
     extra carrying ``face``. Returns the new list and whether the face joined any
     object; if not, the face is left to be an object of its own.
     """
-    from .warp_inputs import head_and_shoulders
+    from .warp_inputs import head_and_shoulders, head_box
 
     mw, mh = size_wh
     x0, y0, x1, y1 = face_box
-    fw, fh = x1 - x0, y1 - y0
-    head = (x0 - 0.25 * fw, y0 - 0.4 * fh, x1 + 0.25 * fw, y1 + 0.15 * fh)
+    head = head_box(face_box)
     region = np.zeros((mh, mw), np.uint8)
     cv2.fillPoly(region, [np.round(head_and_shoulders(face_box, (mw, mh))).astype(np.int32)], 1)
     region = region > 0

@@ -37,7 +37,8 @@ What is kept from frame to frame (DESIGN.md, "What persists from frame to frame"
   :class:`~engine.render.WarpRenderer`; the last warp is reused (only re-rendered
   through the new window) while it is valid for the frame's content: the elements,
   seen in the cropped picture I_S, have moved less than ``warp_reuse`` of its width
-  since it was solved and each object's box still overlaps its old one (IoU >= 0.9);
+  since it was solved and each object's box still overlaps its old one (IoU >=
+  ``warp_reuse_iou``, 0.9);
 - the picture shown on the last frame: a newly solved warp is blended in from it over
   ``warp_blend_s`` seconds (the picture never jumps from one warp to the next).
 
@@ -115,6 +116,10 @@ class SmoothingConfig:
     rest_speed : float
         ``'recompose'`` mode: frame widths per second the window may still move toward
         its target on top of that, e.g. on a locked-off camera (0: it holds still).
+    min_width : float
+        The filtered (or followed) window is never narrower than the narrowest framing
+        the crop proposed, or than this share of the frame's width where that is
+        narrower; in (0, 1].
     """
 
     fps: float = 30.0
@@ -124,6 +129,7 @@ class SmoothingConfig:
     max_speed: float = 0.2
     follow: float = 0.5
     rest_speed: float = 0.0
+    min_width: float = 0.5
 
     def __post_init__(self) -> None:
         for name in ("fps", "min_cutoff", "d_cutoff"):
@@ -131,6 +137,7 @@ class SmoothingConfig:
         for name in ("beta", "max_speed", "rest_speed"):
             check_number(self, name, 0.0, math.inf)
         check_number(self, "follow", 0.0, 1.0)
+        check_number(self, "min_width", 0.0, 1.0, lo_open=True)
 
 
 @dataclass(frozen=True)
@@ -176,8 +183,11 @@ class StreamConfig:
         ``'recompose'``: the last warp is reused (re-rendered through the new window)
         while no element of I_S has moved by more than this fraction of I_S's width
         since it was solved (0.01: 6 px at 640 px), every object's box still overlaps
-        the one it was solved for by IoU >= 0.9, and I_S and the output have the same
-        size; else a new warp is solved. 0 solves every frame.
+        the one it was solved for by IoU >= ``warp_reuse_iou``, and I_S and the output
+        have the same size; else a new warp is solved. 0 solves every frame.
+    warp_reuse_iou : float
+        ``'recompose'``: the box overlap (IoU) with the one it was solved for that each
+        object needs for the last warp to be reused; in (0, 1].
     warp_blend_s : float
         ``'recompose'``: a newly solved warp is not shown at once but blended in from
         the picture shown before over this many seconds (at the smoothing's ``fps``,
@@ -233,6 +243,7 @@ class StreamConfig:
     detect_reuse: float = 4.0
     detect_every: int = 3
     warp_reuse: float = 0.01
+    warp_reuse_iou: float = 0.9
     warp_blend_s: float = 0.4
     width_scale: float | None = None
     out_size_wh: tuple[int, int] | None = None
@@ -269,6 +280,7 @@ class StreamConfig:
         check_number(self, "saliency_reuse", 0.0, 255.0)
         check_number(self, "detect_reuse", 0.0, 255.0)
         check_number(self, "warp_reuse", 0.0, 1.0)
+        check_number(self, "warp_reuse_iou", 0.0, 1.0, lo_open=True)
         check_number(self, "warp_blend_s", 0.0, 60.0)
         check_number(self, "pan_deadzone", 0.0, 1.0)
         check_number(self, "zoom_deadzone", 1.0, 1e3)
@@ -744,9 +756,10 @@ class StreamEngine:
         target = self._framing.choose(raw)
         R = raw.window.h / raw.window.w
         w_min = min(raw.window.w, *(c.window.w for c in raw.alternatives)) if raw.alternatives else raw.window.w
+        w_min = min(w_min, self._framing.smoothing.min_width * W)
         if self.config.mode == "recompose":
-            return self._framing.follow(target, W, H, R, min(w_min, 0.5 * W))
-        return _clamp_window(self._framing.smooth(target, W), W, H, R, min(w_min, 0.5 * W))
+            return self._framing.follow(target, W, H, R, w_min)
+        return _clamp_window(self._framing.smooth(target, W), W, H, R, w_min)
 
     # -- 'recompose' mode --------------------------------------------------------------
     def solve_warp(self, frame: np.ndarray, elements: Elements, window: CropWindow, size_s, size_u) -> WarpResult:
@@ -783,7 +796,6 @@ class StreamEngine:
 # ----------------------------------------------------------------------------------
 # 'recompose' mode: the picture shown, and blends between warps
 # ----------------------------------------------------------------------------------
-_REUSE_IOU = 0.9  # a reused warp's objects overlap the current ones by at least this
 _BLEND_MIN_PX = 0.5  # a new warp that moves no sample by more than this (I_S px) is shown at once
 _BLEND_SLACK = 0.02  # a blend may be this much more anisotropic than the worse of its ends
 _NO_DISTORTION = distortion(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 3), int))  # the crop alone
@@ -971,7 +983,7 @@ class _Recomposition:
             u = last_sig[k]
             if not np.abs(v - u).max() <= tol:
                 return False
-            if k[0] == "o" and (box_iou(v[:4], u[:4]) < _REUSE_IOU or math.hypot(*(v[4:6] - u[4:6])) > tol):
+            if k[0] == "o" and (box_iou(v[:4], u[:4]) < self.config.warp_reuse_iou or math.hypot(*(v[4:6] - u[4:6])) > tol):
                 return False
         return True
 

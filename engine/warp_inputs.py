@@ -18,11 +18,12 @@ import math
 import cv2
 import numpy as np
 
+from .config import HEAD_SHOULDERS, HeadShouldersConfig
 from .elements import Elements, FeatureLine, SalientObject
 from .mesh import clip_segment
 from .types import CropWindow
 
-__all__ = ["elements_in_window", "head_and_shoulders", "protected_elements", "straight_edges"]
+__all__ = ["elements_in_window", "head_and_shoulders", "head_box", "protected_elements", "straight_edges"]
 
 
 def _to_window(p, window: CropWindow, kx: float, ky: float) -> np.ndarray:
@@ -88,25 +89,39 @@ def elements_in_window(elements: Elements, window: CropWindow, size_wh: tuple[in
     return Elements(W, H, objects=tuple(objects), lines=tuple(lines))
 
 
-def head_and_shoulders(face_box, size_wh: tuple[int, int]) -> np.ndarray:
+def head_box(face_box, shape: HeadShouldersConfig = HEAD_SHOULDERS) -> tuple[float, float, float, float]:
+    """The head of a frontal face ``(x0, y0, x1, y1)``: the face box widened by
+    ``shape.head_side`` face widths on each side, from ``shape.head_top`` face heights
+    above it (hair) to ``shape.chin`` below (the chin). Not clipped.
+
+    Examples
+    --------
+    >>> head_box((100, 60, 140, 110))
+    (90.0, 40.0, 150.0, 117.5)
+    """
+    x0, y0, x1, y1 = (float(v) for v in face_box)
+    w, h = x1 - x0, y1 - y0
+    return (x0 - shape.head_side * w, y0 - shape.head_top * h, x1 + shape.head_side * w, y1 + shape.chin * h)
+
+
+def head_and_shoulders(face_box, size_wh: tuple[int, int], shape: HeadShouldersConfig = HEAD_SHOULDERS) -> np.ndarray:
     """The estimated head-and-shoulders region of a frontal face ``(x0, y0, x1, y1)``, as
     a polygon clipped to the frame.
 
-    The head is the face box widened by a quarter of its width on each side, from 40 %
-    of its height above it (hair, the top of the head) to 15 % below (the chin). The
-    shoulders below span three face widths and reach 1.5 face heights under the chin,
-    about where a portrait's chest begins (the usual canon: a head is about a third of
-    the shoulders' width).
+    The head is :func:`head_box`. The shoulders begin ``shape.neck`` face heights below
+    the chin, slope down by ``shape.shoulder_drop``, span ``2 * shape.shoulder_side``
+    face widths (three by default) and reach ``shape.body_depth`` face heights under the
+    chin (1.5), about where a portrait's chest begins (see :class:`HeadShouldersConfig`).
     """
     x0, y0, x1, y1 = (float(v) for v in face_box)
     w, h = x1 - x0, y1 - y0
     cx = (x0 + x1) / 2
-    chin = y1 + 0.15 * h
-    top = y0 - 0.4 * h
-    neck = chin + 0.25 * h
-    low = chin + 1.5 * h
-    poly = np.array([[x0 - 0.25 * w, top], [x1 + 0.25 * w, top], [x1 + 0.25 * w, neck], [cx + 1.5 * w, neck + 0.3 * h],
-                     [cx + 1.5 * w, low], [cx - 1.5 * w, low], [cx - 1.5 * w, neck + 0.3 * h], [x0 - 0.25 * w, neck]])
+    hx0, top, hx1, chin = head_box(face_box, shape)
+    neck = chin + shape.neck * h
+    low = chin + shape.body_depth * h
+    side, drop = shape.shoulder_side * w, neck + shape.shoulder_drop * h
+    poly = np.array([[hx0, top], [hx1, top], [hx1, neck], [cx + side, drop],
+                     [cx + side, low], [cx - side, low], [cx - side, drop], [hx0, neck]])
     W, H = size_wh
     return np.clip(poly, 0, [W, H])
 

@@ -8,7 +8,8 @@ from contextlib import nullcontext
 
 import pytest
 
-from engine.config import CoachConfig, CropConfig, DetectConfig, WarpConfig
+from engine.config import CoachConfig, CropConfig, DetectConfig, HeadShouldersConfig, WarpConfig
+from engine.stream import SmoothingConfig, StreamConfig
 
 # today's defaults, field by field (the values the engine ran with before engine.config)
 DEFAULTS = {
@@ -32,6 +33,8 @@ DEFAULTS = {
         reach=0.25, max_zoom=1.5, keep_margin=0.05, area_doubt=0.08, good_enter=85.0, good_leave=75.0,
         energy_floor=2e-3, edge_touch=0.01, step_back=1.2, searches=3, block_frames=15, block_share=0.05,
         unblock_move=0.03, top_k=2),
+    HeadShouldersConfig: dict(
+        head_side=0.25, head_top=0.4, chin=0.15, neck=0.25, shoulder_drop=0.3, shoulder_side=1.5, body_depth=1.5),
 }
 
 NAN, INF = float("nan"), float("inf")
@@ -95,6 +98,13 @@ BAD = [
     (CoachConfig, "block_share", 1.5), (CoachConfig, "unblock_move", 1.5),
     *[(CoachConfig, f, v) for f in ("searches", "block_frames") for v in (0, 2.0)],
     *[(CoachConfig, "top_k", v) for v in (-1, 2.0)],
+    *[(HeadShouldersConfig, f, v) for f in ("head_side", "head_top", "neck", "shoulder_drop")
+      for v in (-0.1, 2.5, NAN, "0.3")],
+    *[(HeadShouldersConfig, "chin", v) for v in (-0.1, 1.5, NAN)],
+    *[(HeadShouldersConfig, "shoulder_side", v) for v in (0.7, 11.0, NAN)],  # narrower than the head
+    *[(HeadShouldersConfig, "body_depth", v) for v in (0.5, 11.0, NAN)],  # above the shoulders' corners
+    *[(StreamConfig, "warp_reuse_iou", v) for v in (0.0, 1.1, NAN, "0.9")],
+    *[(SmoothingConfig, "min_width", v) for v in (0.0, 1.5, NAN, None)],
 ]
 
 
@@ -137,6 +147,11 @@ def test_a_bad_value_is_refused_naming_its_field(cls, name, value):
     (WarpConfig, dict(edge_length=0.5), pytest.raises(ValueError, match="edge_length")),
     (CoachConfig, dict(good_enter=50, good_leave=60), pytest.raises(ValueError, match="good_leave")),
     (CoachConfig, dict(reach=0.5, step_back=2.0, top_k=0), nullcontext()),
+    (HeadShouldersConfig, dict(head_side=0.5, shoulder_side=1.0, neck=1.0, shoulder_drop=0.5, body_depth=1.5),
+     nullcontext()),
+    (HeadShouldersConfig, dict(head_side=0.6, shoulder_side=1.0), pytest.raises(ValueError, match="shoulder_side")),
+    (StreamConfig, dict(warp_reuse_iou=1.0), nullcontext()),
+    (SmoothingConfig, dict(min_width=1.0), nullcontext()),
 ])
 def test_edge_values(cls, options, expectation):
     with expectation:
@@ -178,3 +193,21 @@ def test_tunables_reach_the_stages():
     assert effective_min_scale(el, CropConfig(default_min_scale=0.8)) == 0.8
     assert effective_min_scale(el, CropConfig(min_scale=0.3, default_min_scale=0.8)) == 0.3
     assert WarpConfig().edge_for(640, 480) == math.sqrt(640 * 480 / (0.866 * 350))  # about 32 px
+
+
+def test_the_head_and_shoulders_are_the_configs():
+    """The element stage, the crop and the warp share one model of a person, and its
+    proportions shape the region."""
+    import numpy as np
+
+    from engine.config import HEAD_SHOULDERS
+    from engine.warp_inputs import head_and_shoulders, head_box
+
+    face = (100, 60, 140, 110)  # 40 x 50
+    assert head_and_shoulders.__defaults__ == (HEAD_SHOULDERS,) and head_box.__defaults__ == (HEAD_SHOULDERS,)
+    poly = head_and_shoulders(face, (400, 400))
+    assert poly[:, 1].max() == 110 + 0.15 * 50 + 1.5 * 50 and poly[:, 0].max() == 120 + 1.5 * 40
+    deep = head_and_shoulders(face, (400, 400), HeadShouldersConfig(body_depth=2.5, shoulder_side=2.0))
+    assert deep[:, 1].max() == 110 + 0.15 * 50 + 2.5 * 50 and deep[:, 0].max() == 120 + 2.0 * 40
+    assert np.array_equal(deep[:2], poly[:2])  # the same head
+    assert head_box(face, HeadShouldersConfig(head_top=1.0, chin=0.0)) == (90.0, 10.0, 150.0, 110.0)

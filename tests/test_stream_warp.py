@@ -317,6 +317,15 @@ def test_solve_warp_needs_recompose_mode():
         engine.solve_warp(_frame(), _objects(A), CropWindow(0.0, 0.0, 320.0, 240.0), (W, H), (W, H))
 
 
+def test_the_reuse_overlap_is_the_configs():
+    """warp_reuse_iou is the overlap a reused warp's objects need: the 0.5 px move
+    (IoU 0.91) that keeps the warp at 0.9 is refused at 0.95."""
+    moved = tuple(v + 0.5 for v in SMALL)
+    for iou, reused in ((0.9, True), (0.95, False)):
+        kinds = [r.stats["warp"] for r in _run([_objects(SMALL)] * 2 + [_objects(moved)] * 2, warp_reuse_iou=iou)]
+        assert kinds[1] == "reused" and (kinds[2] == "reused") == reused, (iou, kinds)
+
+
 def test_a_reused_warp_is_refused_when_the_object_grew_in_place():
     """Same centre, every side within the reuse tolerance, but the box grew (IoU 0.76):
     the warp solved for the smaller object does not fit this one."""
