@@ -33,13 +33,24 @@ from .geometry import SIZE_PEAKS
 from .validate import check_bool, check_int, check_number, check_numbers
 
 __all__ = ["HEAD_SHOULDERS", "MAX_ASPECT", "CoachConfig", "CropConfig", "DetectConfig", "HeadShouldersConfig",
-           "WarpConfig"]
+           "WarpConfig", "check_aspect"]
 
 #: The most elongated window aspect the crop takes, either way (20:1 or 1:20).
 MAX_ASPECT = 20.0
 
 
-def _check_aspect(aspect_wh, name: str) -> None:
+def check_aspect(aspect_wh, name: str) -> None:
+    """Raise ValueError unless ``aspect_wh`` (width, height) lies between 1:MAX_ASPECT and
+    MAX_ASPECT:1; the message begins with ``name``.
+
+    Examples
+    --------
+    >>> check_aspect((16, 9), "aspect_wh")
+    >>> check_aspect((30, 1), "aspect 30:1")
+    Traceback (most recent call last):
+    ...
+    ValueError: aspect 30:1 is 30:1; it must lie between 1:20 and 20:1
+    """
     ratio = aspect_wh[0] / aspect_wh[1]
     if not 1.0 / MAX_ASPECT <= ratio <= MAX_ASPECT:
         raise ValueError(f"{name} is {ratio:.3g}:1; it must lie between 1:{MAX_ASPECT:g} and {MAX_ASPECT:g}:1")
@@ -322,7 +333,7 @@ class CropConfig:
             check_numbers(self, "aspect_wh", 2, 0.0, math.inf)
             if not all(v > 0 for v in self.aspect_wh):
                 raise ValueError(f"aspect_wh must be two positive numbers, got {self.aspect_wh}")
-            _check_aspect(self.aspect_wh, "aspect_wh")
+            check_aspect(self.aspect_wh, "aspect_wh")
         if not isinstance(self.top_k, int) or isinstance(self.top_k, bool) or self.top_k < 0:
             raise ValueError(f"top_k must be a non-negative int, got {self.top_k!r}")
         check_number(self, "distinct_iou", 0.0, 1.0, lo_open=True)

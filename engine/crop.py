@@ -38,7 +38,7 @@ import osqp
 import scipy.sparse as sp
 from scipy.optimize import nnls
 
-from .config import MAX_ASPECT, CropConfig, _check_aspect  # noqa: F401 - MAX_ASPECT: the old home, coach imports it
+from .config import MAX_ASPECT, CropConfig, check_aspect  # noqa: F401 - MAX_ASPECT: the old home, coach imports it
 from .elements import Elements, LineKind
 from .geometry import size_peak
 from .types import CropCandidate, CropResult, CropWindow
@@ -66,7 +66,7 @@ def parse_aspect(text: str) -> tuple[float, float]:
         raise ValueError(f"aspect must look like 16:9, got {text!r}") from None
     if len(parts) != 2 or not (math.isfinite(a) and math.isfinite(b) and a > 0 and b > 0):
         raise ValueError(f"aspect must be two positive numbers like 16:9, got {text!r}")
-    _check_aspect((a, b), f"aspect {text}")
+    check_aspect((a, b), f"aspect {text}")
     return (a, b)
 
 

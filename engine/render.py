@@ -58,7 +58,7 @@ import numpy as np
 
 from .validate import check_frame
 
-__all__ = ["WarpRenderer", "inverse_map", "render_warp"]
+__all__ = ["BAND_PIXELS", "WarpRenderer", "inverse_map", "render_warp"]
 
 _INTERPOLATIONS = {
     cv2.INTER_NEAREST: "INTER_NEAREST",
@@ -77,7 +77,10 @@ _FRAME_DTYPES = (np.uint8, np.uint16, np.int16, np.float32, np.float64)
 # Twice the area (px²) under which an output triangle is treated as degenerate: it gets
 # no pixels (its neighbours cover them) and its ill-conditioned affine map is not used.
 _MIN_AREA2 = 1e-9
-_BAND_PIXELS = 32768  # pixels per band of rows in _expand (256 KiB of float32 pairs)
+#: Pixels per band of rows in which the backward map is expanded (256 KiB of float32
+#: pairs): the temporaries stay in cache. A speed setting only; the map does not
+#: depend on it (the tests run with small bands too).
+BAND_PIXELS = 32768
 # packed sort key of a run: row (15 bits) | first column (16 bits) | triangle (32 bits)
 _COL_SHIFT, _ROW_SHIFT = 32, 48
 _TRI_MASK, _COL_MASK = (1 << 32) - 1, (1 << 16) - 1
@@ -333,7 +336,7 @@ def _expand(M: np.ndarray, runs, out_wh, affine: np.ndarray | None, out: np.ndar
         out = np.empty((H, W, 2), np.float32)
     cols = _columns(W)
     # in bands of rows: the temporaries stay in cache and are not fresh pages
-    step = max(1, _BAND_PIXELS // W)
+    step = max(1, BAND_PIXELS // W)
     for r in range(0, H, step):
         r2 = min(H, r + step)
         i, j = row_ptr[r], row_ptr[r2]

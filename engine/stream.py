@@ -70,7 +70,8 @@ from .tracks import Tracks
 from .types import CropResult, CropWindow
 from .warp import NUMERICAL_ERRORS, WarpConfig, WarpResult, WarpSolver, elements_in_window
 
-__all__ = ["CameraHint", "FrameResult", "SmoothingConfig", "StreamConfig", "StreamEngine", "camera_hint"]
+__all__ = ["CameraHint", "FaceSchedule", "FrameResult", "SaliencyReuse", "SmoothingConfig", "StreamConfig",
+           "StreamEngine", "camera_hint"]
 
 _MODES = ("hints", "recompose")
 _THUMB_SIDE = 160  # long side of the thumbnail used for motion, change and scene cuts
@@ -418,11 +419,18 @@ def _clamp_window(v: np.ndarray, W: float, H: float, R: float, w_min: float) -> 
     return CropWindow(x, y, w, h)
 
 
-class _SaliencyReuse:
+class SaliencyReuse:
     """The stream's last saliency map (the detector's working size), moved with the
     camera: reused while the picture changes under ``saliency_reuse`` and the map is
     under ``saliency_every`` frames old. The camera's motion on frames whose elements
     are carried is kept pending (work pixels) and applied when the map is used again.
+
+    One part of :class:`StreamEngine`'s state, which holds one; on its own for tests.
+
+    Parameters
+    ----------
+    config : StreamConfig
+        Its ``saliency_reuse`` and ``saliency_every``.
     """
 
     def __init__(self, config: StreamConfig) -> None:
@@ -436,7 +444,9 @@ class _SaliencyReuse:
         self.pending = np.zeros(2)  # camera motion not yet applied to it (work pixels)
 
     @staticmethod
-    def _moved(sal: np.ndarray, d: np.ndarray) -> np.ndarray:
+    def moved(sal: np.ndarray, d: np.ndarray) -> np.ndarray:
+        """``sal`` shifted by ``d`` = (dx, dy) working pixels, bilinear, edges replicated;
+        ``sal`` itself when ``d`` is zero."""
         if not np.any(d):
             return sal
         h, w = sal.shape
@@ -467,7 +477,7 @@ class _SaliencyReuse:
             return None
         if (self.map is not None and self.map.shape == work.shape[:2] and change < cfg.saliency_reuse
                 and self.age + 1 < cfg.saliency_every):
-            self.map = self._moved(self.map, d_work)
+            self.map = self.moved(self.map, d_work)
             self.age += 1
             stats["saliency"] = "reused"
             return self.map
@@ -493,15 +503,26 @@ class _SaliencyReuse:
         is kept): what a new warp mesh is weighted by."""
         if self.map is None:
             return None
-        self.map = self._moved(self.map, self.pending)
+        self.map = self.moved(self.map, self.pending)
         self.pending = np.zeros(2)
         return self.map
 
 
-class _FaceSchedule:
+class FaceSchedule:
     """The stream's own face detector (when the engine built its detector, and
     ``face_every`` > 0): run every ``face_every`` frames, on a frame whose elements are
-    detected; its boxes (frame px) are moved with the camera on every frame."""
+    detected; its boxes (frame px) are moved with the camera on every frame.
+
+    One part of :class:`StreamEngine`'s state, which holds one; on its own for tests.
+
+    Parameters
+    ----------
+    config : StreamConfig
+        Its ``face_every``.
+    own : bool
+        Whether the engine built its detector (else the given detector finds the faces
+        and this gives none).
+    """
 
     def __init__(self, config: StreamConfig, own: bool) -> None:
         self.config = config
@@ -584,8 +605,8 @@ class StreamEngine:
         self._framing = Framing(c.smoothing or SmoothingConfig(), hysteresis=c.hysteresis, match_iou=c.match_iou)
         self.coach = Coach(c.coach, c)
         self._camera = MotionEstimator(_THUMB_SIDE)
-        self._saliency = _SaliencyReuse(c)
-        self._faces = _FaceSchedule(c, own_faces)
+        self._saliency = SaliencyReuse(c)
+        self._faces = FaceSchedule(c, own_faces)
         self._index = 0
         self._clear()
 
@@ -970,7 +991,7 @@ class _Recomposition:
         """Whether the kept warp is valid for this frame's content: the same I_S and output
         sizes, the same elements, and each still where the warp was solved for it (no
         coordinate moved by more than ``warp_reuse``·W_S, every object's box overlapping
-        its old one by IoU >= 0.9 and its centroid within ``warp_reuse``·W_S). A warp
+        its old one by IoU >= ``warp_reuse_iou`` and its centroid within ``warp_reuse``·W_S). A warp
         solved for other content is never rendered."""
         cfg = self.config
         if self._warp is None or cfg.warp_reuse <= 0:
@@ -983,7 +1004,7 @@ class _Recomposition:
             u = last_sig[k]
             if not np.abs(v - u).max() <= tol:
                 return False
-            if k[0] == "o" and (box_iou(v[:4], u[:4]) < self.config.warp_reuse_iou or math.hypot(*(v[4:6] - u[4:6])) > tol):
+            if k[0] == "o" and (box_iou(v[:4], u[:4]) < cfg.warp_reuse_iou or math.hypot(*(v[4:6] - u[4:6])) > tol):
                 return False
         return True
 

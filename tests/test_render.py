@@ -144,7 +144,7 @@ def rng():
 def bands(request, monkeypatch):
     """Run with the default row bands of the map expansion, and with many small ones."""
     if request.param == "bands-small":
-        monkeypatch.setattr(engine.render, "_BAND_PIXELS", 1000)
+        monkeypatch.setattr(engine.render, "BAND_PIXELS", 1000)
 
 
 # ----------------------------------------------------------------------------------

@@ -6,7 +6,7 @@ import numpy as np
 
 import engine.stream as stream
 from engine.motion import MotionEstimator
-from engine.stream import StreamConfig, StreamEngine, _FaceSchedule, _SaliencyReuse
+from engine.stream import FaceSchedule, SaliencyReuse, StreamConfig, StreamEngine
 
 
 def _picture(seed=0, shape=(120, 160)):
@@ -22,7 +22,7 @@ def test_saliency_reused_while_young_and_still_then_recomputed():
         calls.append(work.shape)
         return np.full(work.shape[:2], 0.5, np.float32)
 
-    reuse = _SaliencyReuse(StreamConfig(saliency_reuse=6.0, saliency_every=2))
+    reuse = SaliencyReuse(StreamConfig(saliency_reuse=6.0, saliency_every=2))
     work = _picture()
     stats = {}
     first = reuse.for_detection(backend, work, 1.0, np.zeros(2), np.inf, stats)
@@ -37,7 +37,7 @@ def test_saliency_reused_while_young_and_still_then_recomputed():
 
 
 def test_saliency_carried_lazily_and_moved_when_used():
-    reuse = _SaliencyReuse(StreamConfig())
+    reuse = SaliencyReuse(StreamConfig())
     reuse.carry(np.array([3.0, 0.0]))  # nothing kept: nothing ages
     assert reuse.age == 0 and not reuse.pending.any() and reuse.now() is None
     sal = np.zeros((40, 60), np.float32)
@@ -46,14 +46,14 @@ def test_saliency_carried_lazily_and_moved_when_used():
     reuse.carry(np.array([8.0, 4.0]))
     assert reuse.age == 1 and np.array_equal(reuse.pending, [4.0, 2.0])
     moved = reuse.now()
-    assert np.array_equal(moved, _SaliencyReuse._moved(sal, np.array([4.0, 2.0])))
+    assert np.array_equal(moved, SaliencyReuse.moved(sal, np.array([4.0, 2.0])))
     assert moved[15, 17] == 1.0 and not reuse.pending.any()
     reuse.clear()
     assert reuse.map is None and reuse.scale == 1.0
 
 
 def test_saliency_kept_from_the_detector_without_a_backend():
-    reuse = _SaliencyReuse(StreamConfig())
+    reuse = SaliencyReuse(StreamConfig())
     det = np.ones((12, 16), np.float32)
     reuse.detected(None, None, det, (12, 16))
     assert reuse.map is det
@@ -72,7 +72,7 @@ def test_faces_run_every_n_frames_and_move_with_the_camera(monkeypatch):
 
     monkeypatch.setattr(stream, "detect_faces", fake)  # looked up through engine.stream
     det = StreamEngine().detector
-    faces = _FaceSchedule(StreamConfig(face_every=2), own=True)
+    faces = FaceSchedule(StreamConfig(face_every=2), own=True)
     img = _picture()
     stats = {}
     assert faces.now(img, det, stats).tolist() == [[10.0, 10.0, 30.0, 30.0]] and stats["faces"] == "computed"
@@ -81,8 +81,8 @@ def test_faces_run_every_n_frames_and_move_with_the_camera(monkeypatch):
     faces.move(np.zeros(2))
     faces.now(img, det, stats)
     assert stats["faces"] == "computed" and len(runs) == 2
-    assert len(_FaceSchedule(StreamConfig(face_every=0), own=True).now(img, det, {})) == 0
-    assert len(_FaceSchedule(StreamConfig(), own=False).now(img, det, {})) == 0
+    assert len(FaceSchedule(StreamConfig(face_every=0), own=True).now(img, det, {})) == 0
+    assert len(FaceSchedule(StreamConfig(), own=False).now(img, det, {})) == 0
     assert len(runs) == 2
 
 
