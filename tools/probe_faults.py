@@ -128,13 +128,20 @@ def setup(d: Path, photos: Path) -> None:
     a = cv2.imread(str(SAMPLES / "coffee.png"))
     a = cv2.resize(a, (320, 240))
     for name in ("a.png", "c.png"):
-            cv2.imwrite(str(d / name), a)
+        cv2.imwrite(str(d / name), a)
     cv2.imwrite(str(d / "p640.png"), rng.randint(0, 256, (480, 640, 3)).astype(np.uint8))
     cv2.imwrite(str(d / "pole.png"), _pole_picture())
     (d / "d1").mkdir()
     (d / "d2").mkdir()
     cv2.imwrite(str(d / "d1" / "x.png"), a)
     cv2.imwrite(str(d / "d2" / "x.png"), a[:, ::-1])
+    _setup_elements(d)
+    _setup_pictures(d, a)
+    _setup_media(d, photos, rng)
+
+
+def _setup_elements(d: Path) -> None:
+    """The elements files: good, degenerate, huge and malformed."""
     el = {"width": 640, "height": 480, "objects": [{"bbox": [300, 200, 360, 260], "saliency": 0.9}]}
     line = {"p0": [100, 240], "p1": [500, 250]}
     _write_json(d / "two_identical.json", {**el, "lines": [line, line]})
@@ -157,6 +164,11 @@ def setup(d: Path, photos: Path) -> None:
     _write_json(d / "bowtie.json", {"width": 640, "height": 480, "objects": [
         {"polygon": [[10, 10], [300, 300], [300, 10], [10, 320]]}]})
     _write_json(d / "good.json", el)
+
+
+def _setup_pictures(d: Path, a: np.ndarray) -> None:
+    """Pictures of every kind the reader meets: a decompression bomb, float and integer
+    TIFFs (one with a NaN), a very wide one, several pages, an animation."""
     from engine.synthetic import png_declaring
 
     (d / "bomb.png").write_bytes(png_declaring(60000, 60000))
@@ -173,6 +185,11 @@ def setup(d: Path, photos: Path) -> None:
     anim = cv2.Animation()
     anim.frames, anim.durations = [a, a[::-1], a[:, ::-1]], [100, 100, 100]
     cv2.imwriteanimation(str(d / "anim.gif"), anim)
+
+
+def _setup_media(d: Path, photos: Path, rng: np.random.RandomState) -> None:
+    """Inputs that are not plain files (fifos, a folder), the clips, broken models, tiny and
+    random pictures."""
     os.mkfifo(d / "fifo.png")
     os.mkfifo(d / "fifo.json")
     (d / "adir").mkdir()

@@ -174,9 +174,45 @@ def make_net():
 def export_onnx(net, mean, std, path: Path, extra_meta: dict[str, str]) -> bytes:
     """Write the network as an ONNX graph built node by node (opset 17)."""
     import onnx
-    from onnx import TensorProto, helper, numpy_helper
+    from onnx import TensorProto, helper
 
     sd = {k: v.detach().cpu().numpy().astype(np.float32) for k, v in net.state_dict().items()}
+    w, h = INPUT_WH
+    nodes, inits = _onnx_nodes(sd)
+    graph = helper.make_graph(
+        nodes, "recompose_tiny_saliency",
+        [helper.make_tensor_value_info("image", TensorProto.FLOAT, [1, 3, h, w])],
+        [helper.make_tensor_value_info("saliency_logits", TensorProto.FLOAT, [1, 1, OUTPUT_WH[1], OUTPUT_WH[0]])],
+        inits)
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)],
+                              producer_name="recompose tools/train_saliency.py")
+    model.ir_version = 8  # readable by onnxruntime >= 1.14
+    model.doc_string = ("Tiny saliency network distilled from recompose's GBVS. Input: BGR frame resized to "
+                        f"{w}x{h}, (pixel/255 - mean)/std, NCHW. Output: logits at {OUTPUT_WH[0]}x{OUTPUT_WH[1]}.")
+    meta = {
+        "recompose.input_size": f"{w},{h}",
+        "recompose.layout": "NCHW",
+        "recompose.color": "BGR",
+        "recompose.scale": "0-1",
+        "recompose.mean": ",".join(f"{v:.4f}" for v in mean),
+        "recompose.std": ",".join(f"{v:.4f}" for v in std),
+        "recompose.activation": "sigmoid",
+        "recompose.output": "0",
+        **extra_meta,
+    }
+    helper.set_model_props(model, meta)
+    onnx.checker.check_model(model, full_check=True)
+    data = model.SerializeToString()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_bytes(data)
+    return data
+
+
+def _onnx_nodes(sd: dict[str, np.ndarray]) -> tuple[list, list]:
+    """The graph's nodes and initialisers (from the state dict ``sd``), layer by layer in
+    the order ``TinySaliency.forward`` runs them."""
+    from onnx import helper, numpy_helper
+
     w, h = INPUT_WH
     inits, nodes = [], []
 
@@ -223,34 +259,7 @@ def export_onnx(net, mean, std, path: Path, extra_meta: dict[str, str]) -> bytes
         sd_ch[n] = o
     conv("head", prev, "head", 1, 1, k=1)
     nodes.append(helper.make_node("Add", ["head", init("prior", sd["prior"])], ["saliency_logits"]))
-
-    graph = helper.make_graph(
-        nodes, "recompose_tiny_saliency",
-        [helper.make_tensor_value_info("image", TensorProto.FLOAT, [1, 3, h, w])],
-        [helper.make_tensor_value_info("saliency_logits", TensorProto.FLOAT, [1, 1, OUTPUT_WH[1], OUTPUT_WH[0]])],
-        inits)
-    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)],
-                              producer_name="recompose tools/train_saliency.py")
-    model.ir_version = 8  # readable by onnxruntime >= 1.14
-    model.doc_string = ("Tiny saliency network distilled from recompose's GBVS. Input: BGR frame resized to "
-                        f"{w}x{h}, (pixel/255 - mean)/std, NCHW. Output: logits at {OUTPUT_WH[0]}x{OUTPUT_WH[1]}.")
-    meta = {
-        "recompose.input_size": f"{w},{h}",
-        "recompose.layout": "NCHW",
-        "recompose.color": "BGR",
-        "recompose.scale": "0-1",
-        "recompose.mean": ",".join(f"{v:.4f}" for v in mean),
-        "recompose.std": ",".join(f"{v:.4f}" for v in std),
-        "recompose.activation": "sigmoid",
-        "recompose.output": "0",
-        **extra_meta,
-    }
-    helper.set_model_props(model, meta)
-    onnx.checker.check_model(model, full_check=True)
-    data = model.SerializeToString()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_bytes(data)
-    return data
+    return nodes, inits
 
 
 # ---------------------------------------------------------------------------
@@ -320,7 +329,7 @@ def evaluate(path: Path, frames: list[np.ndarray]) -> np.ndarray:
     return np.array([pearson(backend(f), _gbvs(f)) for f in frames])
 
 
-def main(argv=None) -> int:
+def _parse_args(argv) -> argparse.Namespace:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=shipped_model_path())
     ap.add_argument("--scenes", type=int, default=700, help="generated training scenes (each also augmented once)")
@@ -333,7 +342,11 @@ def main(argv=None) -> int:
     ap.add_argument("--holdout", type=Path, action="append", default=None,
                     help="extra held-out picture(s) to report (default: the GBVS reference motorcycle, if present)")
     ap.add_argument("--exclude", action="append", default=[], help="sample frame file name(s) to leave out")
-    args = ap.parse_args(argv)
+    return ap.parse_args(argv)
+
+
+def main(argv=None) -> int:
+    args = _parse_args(argv)
 
     import torch
 
