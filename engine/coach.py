@@ -18,8 +18,11 @@ frame"), so that a camera that follows it comes to rest:
    times the frame's long side squared) keeps a frame that is already nearly perfect
    from being judged on noise: with the default 2e-3, a frame whose only fault is an
    object 14% of the long side off its power point (E_ob = ω_ob·d², ω_ob = 0.1) scores
-   50. ``E_0`` is the least over the frame and the pans inside the dead zone; both
-   energies doubt the detected areas (``area_doubt``).
+   50. ``E_0`` is the least over the frame and the pans inside the dead zone. Both
+   energies are averages over the areas the objects may truly have, from the detected
+   one down to ``area_doubt`` less (``area_samples`` of them): E_sz jumps at a size
+   plane, and one traced outline would put a frame near a plane on either side of it
+   from one frame to the next.
 3. **The state.**
    - ``'no subject'``: no object. Quiet: no move, no advice (the level is still measured).
    - ``'good'``: the score is at least ``good_enter``, and it stays good while it is at
@@ -48,7 +51,7 @@ from .elements import Elements, LineKind
 from .motion import Framing, Motion, translate_elements
 from .types import CropResult, CropWindow
 
-__all__ = ["CameraHint", "CoachConfig", "Coach", "at_least_a_dead_zone", "camera_hint"]
+__all__ = ["CameraHint", "CoachConfig", "Coach", "at_least_a_dead_zone", "camera_hint", "expected_energies"]
 
 STATES = ("adjust", "good", "no subject")
 _DIRECTIONS = ("left", "right", "up", "down", "in", "out")
@@ -174,6 +177,33 @@ def at_least_a_dead_zone(target: CropWindow, W: float, H: float, cfg) -> CropWin
     w = W / math.exp(g * lz)
     h = w * target.h / target.w
     return CropWindow(W / 2.0 + g * dx * W - w / 2.0, H / 2.0 + g * dy * H - h / 2.0, w, h)
+
+
+def expected_energies(elements: Elements, windows, *, config: CropConfig | None = None, doubt: float = 0.08,
+                      samples: int = 8) -> np.ndarray:
+    """E_cr of ``windows`` (``(n, 4)`` as ``x, y, w, h``), averaged over the objects'
+    true areas: ``samples`` of them, evenly spread from the area as detected down to
+    ``doubt`` less (both ends included).
+
+    E_sz (eq. 4) jumps where an object's share of a window crosses a size plane, so
+    E_cr at one area is a step function of that area: a frame a percent from a plane
+    would be judged quite differently from one frame to the next, by the noise in a
+    traced outline. Averaged over the areas it may truly have, a window's energy
+    changes by at most ``1 / samples`` of such a jump between two areas that close.
+
+    Examples
+    --------
+    >>> from engine.elements import SalientObject
+    >>> el = Elements(640, 480, objects=(SalientObject.from_bbox((200, 128, 510, 448)),))
+    >>> e1 = expected_energies(el, [(0, 0, 640, 480)], doubt=0.0, samples=2)
+    >>> bool(np.allclose(e1, crop_energies(el, [(0, 0, 640, 480)])))
+    True
+    """
+    total = np.zeros(len(np.asarray(windows, dtype=np.float64).reshape(-1, 4)))
+    for f in np.linspace(1.0, 1.0 - doubt, samples):
+        el = replace(elements, objects=tuple(replace(o, area=o.area * f) for o in elements.objects))
+        total += crop_energies(el, windows, config=config)
+    return total / samples
 
 
 def _cut_by_the_frame(o, W: float, H: float, touch: float) -> bool:
@@ -371,13 +401,8 @@ class Coach:
                 break
             bounds = nxt
             raw, virtual, crop_cfg, (left, top) = self._search(elements, bounds)
-        # the frame is scored as the worse of its energy with the areas as detected and a
-        # little smaller (E_sz only changes): a frame just past a size plane by the
-        # detected outline may lie short of it by the true one; the target alike
-        doubt = replace(virtual, objects=tuple(replace(o, area=o.area * (1.0 - cfg.area_doubt))
-                                                for o in virtual.objects))
         wins = np.vstack([near + [left, top, 0.0, 0.0], [raw.window.x, raw.window.y, raw.window.w, raw.window.h]])
-        e = np.maximum(crop_energies(virtual, wins, config=crop_cfg), crop_energies(doubt, wins, config=crop_cfg))
+        e = expected_energies(virtual, wins, config=crop_cfg, doubt=cfg.area_doubt, samples=cfg.area_samples)
         e0, et = float(e[:-1].min()), float(e[-1])
 
         def back(w: CropWindow) -> CropWindow:

@@ -510,8 +510,13 @@ class CoachConfig:
         coarse segmentation). E_sz jumps where an object's share of the window crosses
         the middle of two size peaks (a *size plane*); a target on such a plane is kept
         on its good side by this much of the area (``plane_margin`` of
-        :class:`CropConfig`), and the frame is scored as the worse of its energy with
-        the areas as detected and reduced by it. In [0, 0.5].
+        :class:`CropConfig`), and the frame and the target are scored by their energy
+        averaged over the areas from the detected one down to this much less. In
+        [0, 0.5].
+    area_samples : int
+        How many areas that average takes, evenly spread (both ends included); at least
+        2, so that the step in the energy where a plane is crossed is at most half a
+        jump.
     good_enter, good_leave : float
         Score at which the state becomes ``'good'``, and under which it stops being so;
         in [0, 100], ``good_leave <= good_enter``.
@@ -545,6 +550,7 @@ class CoachConfig:
     max_zoom: float = 1.5
     keep_margin: float = 0.05
     area_doubt: float = 0.08
+    area_samples: int = 8
     good_enter: float = 85.0
     good_leave: float = 75.0
     energy_floor: float = 2e-3
@@ -561,6 +567,7 @@ class CoachConfig:
         check_number(self, "max_zoom", 1.0, 10.0)
         check_number(self, "keep_margin", 0.0, 0.2)
         check_number(self, "area_doubt", 0.0, 0.5)
+        check_int(self, "area_samples", 2)
         check_number(self, "good_enter", 0.0, 100.0)
         check_number(self, "good_leave", 0.0, 100.0)
         check_number(self, "energy_floor", 0.0, 1.0)

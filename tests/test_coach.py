@@ -18,12 +18,14 @@ detector in the loop, the coach's own logic is what is tested:
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from engine import CropWindow, Elements, FeatureLine, SalientObject, crop_energy
-from engine.coach import CameraHint, Coach, CoachConfig, at_least_a_dead_zone, camera_hint
+from engine.coach import CameraHint, Coach, CoachConfig, at_least_a_dead_zone, camera_hint, expected_energies
+from engine.crop import crop_energies
 from engine.motion import Motion
 from engine.stream import StreamConfig
 
@@ -264,3 +266,27 @@ def test_a_frame_more_elongated_than_any_window_has_no_subject_to_frame():
     el = Elements(12, 300, objects=(SalientObject.from_bbox((2, 100, 10, 140)),))
     hint = Coach().update(el)
     assert hint.state == "no subject" and hint.pan == (0.0, 0.0) and hint.zoom == 1.0
+
+
+def test_the_energy_averaged_over_the_true_areas_has_no_full_jump_at_a_size_plane():
+    # one object whose share of the frame sweeps across the F1/F2 plane (share 0.33):
+    # E_cr of the frame at one area jumps there; averaged over 8 areas within 8 % of it,
+    # no step between two areas 0.1 % apart is more than an eighth of that jump (plus
+    # the smooth change between them)
+    base = SalientObject.from_bbox((150, 100, 490, 420))
+    frame = [(0.0, 0.0, 640.0, 480.0)]
+    shares = np.linspace(0.30, 0.40, 201)
+    one, avg = [], []
+    for a in shares:
+        el = Elements(640, 480, objects=(replace(base, area=a * 640 * 480),))
+        one.append(crop_energies(el, frame)[0])
+        avg.append(expected_energies(el, frame, doubt=0.08, samples=8)[0])
+    jump_one, jump_avg = np.abs(np.diff(one)).max(), np.abs(np.diff(avg)).max()
+    smooth = np.median(np.abs(np.diff(one)))
+    assert jump_one > 50 * smooth  # the sweep does cross a plane
+    assert jump_avg <= jump_one / 8 + 4 * smooth
+    # and the average is the mean of the energies at those areas, computed one by one
+    el = Elements(640, 480, objects=(replace(base, area=0.33 * 640 * 480),))
+    ref = np.mean([crop_energies(Elements(640, 480, objects=(replace(base, area=0.33 * 640 * 480 * f),)), frame)[0]
+                   for f in np.linspace(1.0, 0.92, 8)])
+    assert expected_energies(el, frame, doubt=0.08, samples=8)[0] == pytest.approx(ref, rel=1e-12)

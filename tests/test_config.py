@@ -30,7 +30,7 @@ DEFAULTS = {
         boundary_stiffness=1.0, protect_margin=0.02, protect_faces=True, straight_edges=12, min_gain=0.05,
         eps=1e-3, bound_margin=0.1, max_iter=4000),
     CoachConfig: dict(
-        reach=0.25, max_zoom=1.5, keep_margin=0.05, area_doubt=0.08, good_enter=85.0, good_leave=75.0,
+        reach=0.25, max_zoom=1.5, keep_margin=0.05, area_doubt=0.08, area_samples=8, good_enter=85.0, good_leave=75.0,
         energy_floor=2e-3, edge_touch=0.01, step_back=1.2, searches=3, block_frames=15, block_share=0.05,
         unblock_move=0.03, top_k=2),
     HeadShouldersConfig: dict(
@@ -93,6 +93,7 @@ BAD = [
     *[(CoachConfig, "max_zoom", v) for v in (0.5, 11.0)],
     *[(CoachConfig, "keep_margin", v) for v in (-0.01, 0.3)],
     *[(CoachConfig, "area_doubt", v) for v in (-0.01, 0.9)],
+    *[(CoachConfig, "area_samples", v) for v in (1, 8.0, True)],
     *[(CoachConfig, f, v) for f in ("good_enter", "good_leave") for v in (-1.0, 101.0)],
     (CoachConfig, "energy_floor", 2.0), (CoachConfig, "edge_touch", 0.3), (CoachConfig, "step_back", 3.0),
     (CoachConfig, "block_share", 1.5), (CoachConfig, "unblock_move", 1.5),
