@@ -85,6 +85,13 @@ class CameraHint:
         target); None with no subject.
     target : CropWindow or None
         The target window in frame pixels; it may reach outside the frame (a zoom out).
+    final : bool
+        False when the target is a step toward a framing further away: it lies on the
+        edge of what was searched (the zoom in of one hint is at most ``max_zoom``; a
+        pan at most ``reach`` beyond the frame, searched again ``searches`` times), or
+        it steps back to see a cut subject whole. A camera brought there is asked for
+        more. True for a target that is the best framing of its own neighbourhood, and
+        with no subject.
     """
 
     pan: tuple[float, float]
@@ -95,11 +102,12 @@ class CameraHint:
     state: str = "adjust"
     score: float | None = None
     target: CropWindow | None = None
+    final: bool = True
 
     def to_dict(self) -> dict:
         return {"pan": list(self.pan), "pan_deg": list(self.pan_deg), "zoom": self.zoom, "tilt_deg": self.tilt_deg,
                 "text": self.text, "state": self.state, "score": self.score,
-                "target": None if self.target is None else self.target.to_dict()}
+                "target": None if self.target is None else self.target.to_dict(), "final": self.final}
 
 
 def _horizon_tilt(elements: Elements, min_weight: float) -> float | None:
@@ -180,7 +188,7 @@ def at_least_a_dead_zone(target: CropWindow, W: float, H: float, cfg) -> CropWin
 
 
 def expected_energies(elements: Elements, windows, *, config: CropConfig | None = None, doubt: float = 0.08,
-                      samples: int = 8) -> np.ndarray:
+                      samples: int = 4) -> np.ndarray:
     """E_cr of ``windows`` (``(n, 4)`` as ``x, y, w, h``), averaged over the objects'
     true areas: ``samples`` of them, evenly spread from the area as detected down to
     ``doubt`` less (both ends included).
@@ -373,6 +381,15 @@ class Coach:
                               exclusion_scale=max(W, H))  # leaving out costs what it costs in the frame
         return self.solver.update(virtual, config=crop_cfg), virtual, crop_cfg, (-bx0, -by0)
 
+    def _on_edge(self, t: CropWindow, bounds, W: float, zoom_in: bool = False) -> bool:
+        """A window (frame pixels) on the edge of what ``bounds`` let the search reach: a
+        side of the virtual frame or the widest window short of the farthest zoom out
+        (and, with ``zoom_in``, the narrowest)."""
+        bx0, by0, bx1, by1, w_lo, w_hi = bounds
+        tol = 1e-6 * W
+        return ((t.w >= w_hi - tol and w_hi < W * (1 + 4 * self.config.reach) - tol) or (zoom_in and t.w <= w_lo + tol)
+                or t.x <= bx0 + tol or t.y <= by0 + tol or t.x + t.w >= bx1 - tol or t.y + t.h >= by1 - tol)
+
     def _solve(self, elements: Elements) -> tuple[CropResult, float, float, tuple]:
         """The best window near the frame (in frame pixels), E_T, E_0 and the bounds it
         was found in.
@@ -389,14 +406,9 @@ class Coach:
         near = self._near_frame(elements)
         for _ in range(cfg.searches - 1):
             t = raw.window
-            bx0, by0, bx1, by1, w_lo, w_hi = bounds
-            tx0, ty0 = t.x - left, t.y - top
-            tol = 1e-6 * W
-            on_edge = (t.w >= w_hi - tol and w_hi < W * (1 + 4 * cfg.reach) - tol) or (
-                tx0 <= bx0 + tol or ty0 <= by0 + tol or tx0 + t.w >= bx1 - tol or ty0 + t.h >= by1 - tol)
-            if not on_edge:
+            if not self._on_edge(CropWindow(t.x - left, t.y - top, t.w, t.h), bounds, W):
                 break
-            nxt = self._bounds(W, H, CropWindow(tx0, ty0, t.w, t.h))
+            nxt = self._bounds(W, H, CropWindow(t.x - left, t.y - top, t.w, t.h))
             if np.allclose(nxt, bounds):
                 break
             bounds = nxt
@@ -444,6 +456,7 @@ class Coach:
             w = min(cfg.step_back * W, w_hi)
             target = CropWindow(cx - w / 2, cy - R * w / 2, w, R * w)
         self.good = not cut and score >= (cfg.good_leave if self.good else cfg.good_enter)
+        final = not cut and not (e_t < e_0 and self._on_edge(raw.window, bounds, W, zoom_in=True))
         hint = camera_hint(target, elements, config=scfg)
         if not self.good and not _asks_a_move(hint, scfg):
             # advice that asks nothing cannot be followed: the same move, made just large
@@ -453,5 +466,5 @@ class Coach:
         self._asked = {} if self.good else _asked_moves(hint, scfg)
         if self.good:
             text = ", ".join(["looks good"] + _tilt_words(tilt, scfg.tilt_min_deg))
-            return CameraHint(hint.pan, hint.pan_deg, hint.zoom, hint.tilt_deg, text, "good", score, target)
-        return CameraHint(hint.pan, hint.pan_deg, hint.zoom, hint.tilt_deg, hint.text, "adjust", score, target)
+            return CameraHint(hint.pan, hint.pan_deg, hint.zoom, hint.tilt_deg, text, "good", score, target, final)
+        return CameraHint(hint.pan, hint.pan_deg, hint.zoom, hint.tilt_deg, hint.text, "adjust", score, target, final)

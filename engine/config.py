@@ -550,7 +550,7 @@ class CoachConfig:
     max_zoom: float = 1.5
     keep_margin: float = 0.05
     area_doubt: float = 0.08
-    area_samples: int = 8
+    area_samples: int = 4
     good_enter: float = 85.0
     good_leave: float = 75.0
     energy_floor: float = 2e-3

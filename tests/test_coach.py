@@ -290,3 +290,21 @@ def test_the_energy_averaged_over_the_true_areas_has_no_full_jump_at_a_size_plan
     ref = np.mean([crop_energies(Elements(640, 480, objects=(replace(base, area=0.33 * 640 * 480 * f),)), frame)[0]
                    for f in np.linspace(1.0, 0.92, 8)])
     assert expected_energies(el, frame, doubt=0.08, samples=8)[0] == pytest.approx(ref, rel=1e-12)
+
+
+def test_a_target_at_the_zoom_limit_is_a_step_and_says_so():
+    # a 30 px subject wants a window of about 110 px (its share at F1 = 0.1): one hint
+    # zooms in 1.5x at most, so its target is the narrowest window and not final
+    far = Elements(640, 480, objects=(SalientObject.from_bbox((300, 220, 330, 250)),))
+    h = Coach().update(far)
+    assert h.state == "adjust" and h.final is False
+    assert h.target.w == pytest.approx(640 / CoachConfig().max_zoom, rel=1e-6)
+    assert h.to_dict()["final"] is False
+    # a subject cut by the frame's edge: the step back is not final either
+    cut = Elements(640, 480, objects=(SalientObject.from_bbox((0, 150, 200, 350)),))
+    assert Coach().update(cut).final is False
+    # with the zoom limit out of the way, the same subject's target is final, and no
+    # narrower than that limit allows
+    h = Coach(CoachConfig(max_zoom=10.0)).update(far)
+    assert h.final is True and h.target.w > 640 / 10.0
+    assert Coach().update(Elements(640, 480)).final is True  # no subject

@@ -173,7 +173,7 @@ SEED, SCENES = 0, 6
 @pytest.fixture(scope="module")
 def engine_runs():
     cfg = coach.LoopConfig(frames=120)
-    make_engine = coach._engine_factory(None)
+    make_engine = coach.engine_factory(None)
     runs = [coach.run_one(coach.generated_scene(SEED, i), seed=SEED, index=i, make_engine=make_engine, cfg=cfg,
                           keep_trace=False) for i in range(SCENES)]
     return runs, coach.summarize(runs, cfg)

@@ -30,7 +30,7 @@ DEFAULTS = {
         boundary_stiffness=1.0, protect_margin=0.02, protect_faces=True, straight_edges=12, min_gain=0.05,
         eps=1e-3, bound_margin=0.1, max_iter=4000),
     CoachConfig: dict(
-        reach=0.25, max_zoom=1.5, keep_margin=0.05, area_doubt=0.08, area_samples=8, good_enter=85.0, good_leave=75.0,
+        reach=0.25, max_zoom=1.5, keep_margin=0.05, area_doubt=0.08, area_samples=4, good_enter=85.0, good_leave=75.0,
         energy_floor=2e-3, edge_touch=0.01, step_back=1.2, searches=3, block_frames=15, block_share=0.05,
         unblock_move=0.03, top_k=2),
     HeadShouldersConfig: dict(

@@ -74,8 +74,13 @@ What is measured
 - The hint's ``state`` at rest (share ``'good'``), its ``score`` at the end, and the
   "already at target" check: the camera is put at the engine's own ``target`` (first
   frame of a fresh engine at the start framing), a fresh engine follows from there, and
-  the frames until ``state == 'good'`` are counted. n/a while the hint has no
-  ``state`` or ``target``.
+  the frames until ``state == 'good'`` are counted. A target the hint marks as a step
+  (``final`` False: one hint zooms in ``max_zoom`` = 1.5x at most, so a subject seen
+  from afar is approached in steps) is not where the advice ends, and a camera there is
+  rightly asked for more: the camera is then put exactly at it (no shake, a fresh
+  engine, one frame) and at the next target, up to ``max_hops`` (6) times, until the
+  target is final; the check starts there. n/a while the hint has no ``state`` or
+  ``target``.
 - The zoom at the end, against the start (``w_start / w_end``) and against the widest
   window.
 
@@ -94,7 +99,7 @@ import os
 import re
 import sys
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import cv2
@@ -141,6 +146,7 @@ class LoopConfig:
     clearly_worse: float = 0.10
     good_within: int = 5
     target_frames: int = 30
+    max_hops: int = 6
 
     def __post_init__(self) -> None:
         lo, hi = self.follow
@@ -148,6 +154,7 @@ class LoopConfig:
             raise ValueError(f"follow must satisfy 0 < lo <= hi <= 1, got {self.follow}")
         check_int(self, "frames", 1)
         check_int(self, "rest_frames", 1)
+        check_int(self, "max_hops", 0)
         check_number(self, "max_zoom", 1.0, math.inf)
 
 
@@ -363,7 +370,8 @@ def read_hint(hint) -> dict:
     target = getattr(hint, "target", None)
     return {"pan": (float(pan[0]), float(pan[1])), "zoom": float(getattr(hint, "zoom", 1.0) or 1.0),
             "state": getattr(hint, "state", None), "score": getattr(hint, "score", None),
-            "target": _target_xywh(target), "text": getattr(hint, "text", "")}
+            "target": _target_xywh(target), "text": getattr(hint, "text", ""),
+            "final": bool(getattr(hint, "final", True))}
 
 
 def _target_xywh(t):
@@ -441,7 +449,7 @@ def simulate(scene: Scene, engine, *, start, follow_fraction: float, rng: np.ran
     config = getattr(engine, "config", None) or StreamConfig()
     held = clamp_window(scene, start, cfg.max_zoom)
     tr = {"held": [], "shown": [], "commanded": [], "asked": [], "state": [], "score": [], "text": [],
-          "target": []}
+          "target": [], "final": []}
     for _ in range(frames):
         shake = rng.normal(0.0, 1.0, 3)
         s = held[2] / VIEW_WH[0]
@@ -456,7 +464,7 @@ def simulate(scene: Scene, engine, *, start, follow_fraction: float, rng: np.ran
         tr["shown"].append(shown.tolist())
         tr["commanded"].append(list(_step(held, want)))
         tr["asked"].append(list(a))
-        for k in ("state", "score", "text", "target"):
+        for k in ("state", "score", "text", "target", "final"):
             tr[k].append(h[k])
         if stop_when_good and h["state"] == "good":
             break
@@ -500,6 +508,15 @@ def measure(scene: Scene, tr: dict, cfg: LoopConfig, crop_config: CropConfig | N
     return out
 
 
+def target_window(scene: Scene, shown, target, cfg: LoopConfig) -> np.ndarray:
+    """The scene window ``(cx, cy, w)`` of a hint's ``target`` (view pixels) seen from the
+    window ``shown``, clamped to the scene and the zoom limits."""
+    x0, y0, w0, _ = window_xywh(shown)
+    s = w0 / VIEW_WH[0]
+    tx, ty, tw, th = target
+    return clamp_window(scene, (x0 + (tx + tw / 2) * s, y0 + (ty + th / 2) * s, tw * s), cfg.max_zoom)
+
+
 def run_one(scene: Scene, *, seed: int, index: int, make_engine, cfg: LoopConfig, keep_trace: bool = True,
             camera: dict | None = None) -> dict:
     """One run: the loop from a random start, and the "already at target" check.
@@ -515,18 +532,26 @@ def run_one(scene: Scene, *, seed: int, index: int, make_engine, cfg: LoopConfig
                   cfg=cfg, camera=camera)
     res = {"name": scene.name, "kind": scene.kind, "index": index, "follow": f, "frames": cfg.frames}
     res.update(measure(scene, tr, cfg, crop_config))
-    # the camera already at the engine's own target: frames until it says "good"
+    # the camera already at the engine's own target: frames until it says "good". A
+    # target that is a step (hint.final False: the zoom of one hint is bounded) is not
+    # where the advice ends: the camera is put there, exactly, until a final one
     check = {"available": False, "frames_to_good": None}
-    t0 = tr["target"][0]
+    t0, shown, final = tr["target"][0], tr["shown"][0], tr["final"][0]
     if t0 is not None and tr["state"][0] is not None:
-        x0, y0, w0, _ = window_xywh(tr["shown"][0])
-        s = w0 / VIEW_WH[0]
-        tx, ty, tw, th = t0
-        at = clamp_window(scene, (x0 + (tx + tw / 2) * s, y0 + (ty + th / 2) * s, tw * s), cfg.max_zoom)
+        hops = 0
+        at = target_window(scene, shown, t0, cfg)
+        while not final and hops < cfg.max_hops:
+            hops += 1
+            hop = simulate(scene, make_engine(), start=at, follow_fraction=f, rng=np.random.RandomState([seed, index, 4]),
+                           cfg=replace(cfg, shake_px=0.0, scale_jitter=0.0), frames=1)
+            if hop["target"][0] is None:
+                break
+            at, final = target_window(scene, hop["shown"][0], hop["target"][0], cfg), hop["final"][0]
         t2 = simulate(scene, make_engine(), start=at, follow_fraction=f, rng=np.random.RandomState([seed, index, 3]),
                       cfg=cfg, frames=cfg.target_frames, stop_when_good=True, camera=camera)
         good = [i for i, st in enumerate(t2["state"]) if st == "good"]
-        check = {"available": True, "frames_to_good": (good[0] + 1) if good else None, "window": at.tolist()}
+        check = {"available": True, "frames_to_good": (good[0] + 1) if good else None, "window": at.tolist(),
+                 "hops": hops, "final": bool(final)}
     res["target_check"] = check
     if keep_trace:
         res["trace"] = {k: tr[k] for k in ("held", "commanded", "asked", "state", "score", "text")}
@@ -586,6 +611,8 @@ def summarize(runs: list[dict], cfg: LoopConfig) -> dict:
         "good_within_5": (_share(c["frames_to_good"] is not None and c["frames_to_good"] <= cfg.good_within
                                  for c in checks) if checks else None),
         "frames_to_good_median": _pct([c["frames_to_good"] for c in checks], 50) if checks else None,
+        "target_steps": int(sum(c.get("hops", 0) > 0 for c in checks)),
+        "target_not_final": int(sum(not c.get("final", True) for c in checks)),
         "texts_end": _top_texts(r["text_end"] for r in runs),
     }
     return out
@@ -655,6 +682,7 @@ def report(summary: dict, title: str, *, with_acceptance: bool) -> str:
         ("state 'good' at rest; score at end (median)", f"{P('good_at_rest')}; {_fmt(s['score_end_median'])}"),
         ("at target: 'good' within 5 frames; frames to good (median)",
          f"{P('good_within_5')}; {_fmt(s['frames_to_good_median'])} ({s['target_checks']} checks)"),
+        ("  first target a step (hops to a final one) / still not final", f"{s['target_steps']} / {s['target_not_final']}"),
         ("last hint's text (most common)", "; ".join(f"{t!r} x{n}" for t, n in s["texts_end"])),
     ]
     width = max(len(r[0]) for r in rows)
@@ -674,7 +702,7 @@ def report(summary: dict, title: str, *, with_acceptance: bool) -> str:
 _WORKER: dict = {}
 
 
-def _engine_factory(saliency: str | None):
+def engine_factory(saliency: str | None):
     """A maker of fresh engines sharing one saliency backend (its caches) per process."""
     if saliency not in _WORKER:
         from engine.saliency import make_saliency
@@ -690,7 +718,7 @@ def _init_worker() -> None:
 
 def _job(args: tuple) -> dict:
     kind, key, seed, saliency, cfg, keep_trace = args
-    make_engine = _engine_factory(saliency)
+    make_engine = engine_factory(saliency)
     if kind == "scene":
         scene = generated_scene(seed, key)
         index = key
