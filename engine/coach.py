@@ -90,8 +90,8 @@ class CameraHint:
         edge of what was searched (the zoom in of one hint is at most ``max_zoom``; a
         pan at most ``reach`` beyond the frame, searched again ``searches`` times), or
         it steps back to see a cut subject whole. A camera brought there is asked for
-        more. True for a target that is the best framing of its own neighbourhood, and
-        with no subject.
+        more. True for a target that is the best framing of its own neighbourhood, when
+        the state is ``'good'``, and with no subject.
     """
 
     pan: tuple[float, float]
@@ -456,6 +456,7 @@ class Coach:
             w = min(cfg.step_back * W, w_hi)
             target = CropWindow(cx - w / 2, cy - R * w / 2, w, R * w)
         self.good = not cut and score >= (cfg.good_leave if self.good else cfg.good_enter)
+        # (a good frame is where the advice ends: final)
         final = not cut and not (e_t < e_0 and self._on_edge(raw.window, bounds, W, zoom_in=True))
         hint = camera_hint(target, elements, config=scfg)
         if not self.good and not _asks_a_move(hint, scfg):
@@ -466,5 +467,5 @@ class Coach:
         self._asked = {} if self.good else _asked_moves(hint, scfg)
         if self.good:
             text = ", ".join(["looks good"] + _tilt_words(tilt, scfg.tilt_min_deg))
-            return CameraHint(hint.pan, hint.pan_deg, hint.zoom, hint.tilt_deg, text, "good", score, target, final)
+            return CameraHint(hint.pan, hint.pan_deg, hint.zoom, hint.tilt_deg, text, "good", score, target, True)
         return CameraHint(hint.pan, hint.pan_deg, hint.zoom, hint.tilt_deg, hint.text, "adjust", score, target, final)

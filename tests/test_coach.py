@@ -308,3 +308,7 @@ def test_a_target_at_the_zoom_limit_is_a_step_and_says_so():
     h = Coach(CoachConfig(max_zoom=10.0)).update(far)
     assert h.final is True and h.target.w > 640 / 10.0
     assert Coach().update(Elements(640, 480)).final is True  # no subject
+    # a frame called good is where the advice ends, whatever its search found: good
+    # enough (good_enter 0) for the far subject, the state is good and the target final
+    h = Coach(CoachConfig(good_enter=0.0, good_leave=0.0)).update(far)
+    assert h.state == "good" and h.final is True

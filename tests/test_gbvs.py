@@ -184,6 +184,19 @@ def test_block_job_runs_every_block_once_on_its_own():
     assert workers == [threading.get_ident()]  # the caller did every block
     BlockJob(0, make_worker).run(shared_pool(2), n_workers=2)  # nothing to do
     assert counts == [2] * 23
+    # helpers really run beside the caller: each thread's first block waits until three
+    # threads hold one, so a job that ran on fewer threads breaks the barrier
+    workers.clear()
+    barrier = threading.Barrier(3, timeout=30)
+
+    def make_waiting_worker():
+        run = make_worker()
+        barrier.wait()
+        return run
+
+    BlockJob(23, make_waiting_worker).run(shared_pool(3), n_workers=3)
+    assert counts == [3] * 23
+    assert len(workers) == len(set(workers)) == 3 and threading.get_ident() in workers
 
 
 def test_block_job_hands_a_worker_error_to_the_caller():
