@@ -45,8 +45,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .config import CoachConfig
-from .crop import MAX_ASPECT, CropConfig, CropSolver, crop_energies
+from .config import MAX_ASPECT, CoachConfig
+from .crop import CropConfig, CropSolver, crop_energies
 from .elements import Elements, LineKind
 from .motion import Framing, Motion, translate_elements
 from .types import CropResult, CropWindow

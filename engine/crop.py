@@ -38,10 +38,11 @@ import osqp
 import scipy.sparse as sp
 from scipy.optimize import nnls
 
-from .config import MAX_ASPECT, CropConfig, check_aspect  # noqa: F401 - MAX_ASPECT: the old home, coach imports it
+from .config import MAX_ASPECT, CropConfig, check_aspect  # noqa: F401 - MAX_ASPECT: its old import path
 from .elements import Elements, LineKind
 from .geometry import size_peak
 from .types import CropCandidate, CropResult, CropWindow
+from .warp_inputs import head_and_shoulders
 
 __all__ = ["CropConfig", "CropSolver", "axis_parts", "crop_energy", "crop_regions", "crop_scene", "effective_min_scale",
            "kept_sets", "optimal_crop", "parse_aspect"]
@@ -77,8 +78,6 @@ def kept_box(o, W: float, H: float) -> tuple[float, float, float, float]:
     fb = o.extra.get("face_box") if o.extra.get("face") else None
     if fb is None:
         return tuple(o.bbox)
-    from .warp_inputs import head_and_shoulders
-
     hs = head_and_shoulders(fb, (W, H))
     x0, y0, x1, y1 = o.bbox
     return (min(x0, float(hs[:, 0].min())), min(y0, float(hs[:, 1].min())), max(x1, float(hs[:, 0].max())),

@@ -38,6 +38,7 @@ from .validate import as_bgr8
 from .elements import Elements, FeatureLine, SalientObject
 from .lines import detect_lines, line_detector, scene_lines
 from .objects import find_objects, working_size
+from .warp_inputs import head_and_shoulders, head_box
 
 __all__ = ["resize_long", "DetectConfig", "DetectResult", "ElementDetector", "detect_elements", "detect_lines", "find_objects"]
 
@@ -166,8 +167,6 @@ def _join_person(masks, face_box, face: dict, size_wh, cfg: DetectConfig):
     extra carrying ``face``. Returns the new list and whether the face joined any
     object; if not, the face is left to be an object of its own.
     """
-    from .warp_inputs import head_and_shoulders, head_box
-
     mw, mh = size_wh
     x0, y0, x1, y1 = face_box
     head = head_box(face_box)

@@ -438,6 +438,7 @@ class SaliencyReuse:
         self.clear()
 
     def clear(self) -> None:
+        """Forget the kept map (a scene cut, a reset)."""
         self.map = None  # last saliency map (detector's working size), moved with the camera
         self.age = 0
         self.scale = 1.0  # work pixels per frame pixel
@@ -530,10 +531,12 @@ class FaceSchedule:
         self.clear()
 
     def clear(self) -> None:
+        """Forget the boxes; the detector runs on the next frame."""
         self.boxes = np.zeros((0, 4))
         self.age = None  # frames since the face detector ran
 
     def move(self, d: np.ndarray) -> None:
+        """Carry the boxes by the camera's shift ``d`` (frame pixels), one frame older."""
         self.boxes = self.boxes + np.tile(d, 2)
         if self.age is not None:
             self.age += 1
@@ -786,8 +789,11 @@ class StreamEngine:
     def solve_warp(self, frame: np.ndarray, elements: Elements, window: CropWindow, size_s, size_u) -> WarpResult:
         """The warp ``update`` solves in ``'recompose'`` mode, for a window of your choosing.
 
-        Warm on the mesh and QP the solver keeps, a new mesh weighted by the stream's
-        saliency map (moved to this frame); the stream's state is not advanced.
+        The warp solver's kept mesh and QP are used and updated, as on a frame of
+        ``update`` (the next frame may start warm from this solve, or cold if it failed),
+        and the kept saliency map is moved to this frame to weight a new mesh. The frame
+        count, framing, tracks and shown picture are not advanced. For callers (and
+        tests) that choose the window themselves.
 
         Parameters
         ----------

@@ -16,6 +16,7 @@ import pytest
 import triangle
 
 import engine.render
+from engine.mesh import triangle_areas
 from engine.render import WarpRenderer, inverse_map, render_warp
 from engine.types import CropWindow
 
@@ -51,11 +52,6 @@ def delaunay_mesh(rng, size_wh, n_inner, n_side):
     return out["vertices"], out["triangles"].astype(np.int64)
 
 
-def signed_area2(v, tri):
-    a, b, c = v[tri[:, 0]], v[tri[:, 1]], v[tri[:, 2]]
-    return (b - a)[:, 0] * (c - a)[:, 1] - (b - a)[:, 1] * (c - a)[:, 0]
-
-
 def interior(v, size_wh):
     W, H = size_wh
     return (v[:, 0] > 0) & (v[:, 0] < W) & (v[:, 1] > 0) & (v[:, 1] < H)
@@ -71,10 +67,10 @@ def warped(rng, src, tri, src_wh, out_wh, jitter):
     base = u * out_wh
     noise = rng.uniform(-1, 1, src.shape) * interior(src, src_wh)[:, None]
     step = np.full(len(src), float(jitter))
-    a0 = signed_area2(src, tri)
+    a0 = triangle_areas(src, tri)
     for _ in range(30):
         dst = base + step[:, None] * noise
-        a1 = signed_area2(dst, tri)
+        a1 = triangle_areas(dst, tri)
         bad = (np.sign(a1) != np.sign(a0)) | (np.abs(a1) < 0.25 * np.abs(a0) * np.prod(out_wh) / np.prod(src_wh))
         if not bad.any():
             return dst
