@@ -40,6 +40,7 @@ from .demo import run_demo
 from .files import IMAGE_WRITE_SUFFIXES, InputError, Inputs, json_line, read_elements, read_image, write_image
 from .records import crop_image_record, crop_record, elements_record, image_record, mesh_record
 from .stream_cli import add_parsers as add_stream_parsers
+from . import batch, serve
 
 #: Pictures are read with a note on stderr when only part of the file is used.
 _read_picture = partial(read_image, note=lambda m: err(f"note: {m}"))
@@ -306,6 +307,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_elements_parser(sub)
     _add_image_parser(sub)
     add_stream_parsers(sub)
+    serve.add_parser(sub)
+    batch.add_parser(sub)
     _add_demo_parser(sub)
     return parser
 

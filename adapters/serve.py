@@ -1,0 +1,7 @@
+"""``recompose serve``: placeholder for the issue being built (registers nothing yet)."""
+
+from __future__ import annotations
+
+
+def add_parser(sub) -> None:
+    """Register ``recompose serve`` on the main parser's subparsers."""
