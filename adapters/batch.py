@@ -285,6 +285,8 @@ class Manifest:
         if self._file is not None:
             self._file.close()
             self._file = None
+        if not self.records and not self.path.exists():
+            return
         keys = [k for k in order if k in self.records] + [k for k in self.records if k not in set(order)]
         write_text_atomic(self.path, "".join(json_line(self.records[k]) + "\n" for k in keys), kind="the manifest")
 
@@ -496,6 +498,21 @@ def _ray_session(address: str | None, workers: int):
         ray.shutdown()
 
 
+def _check_reachable(address: str, timeout: float = 5.0) -> None:
+    """Refuse a ``HOST:PORT`` where nothing answers (``ray.init`` would wait for minutes);
+    ``auto`` and ``ray://`` addresses are left to Ray."""
+    import socket
+
+    host, sep, port = address.rpartition(":")
+    if address == "auto" or "://" in address or not sep or not port.isdigit():
+        return
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=timeout).close()
+    except OSError as e:
+        raise UsageError(f"--address {address}: no Ray cluster answers there ({e.strerror or e}); start one with "
+                         "`ray start --head`") from None
+
+
 def _tasks(ray, job: Job, items: list[Item], chunk: int) -> dict:
     """Submit one task per video (first: they are the long ones) and per chunk of photos;
     ``{object ref: the items it covers}``."""
@@ -589,6 +606,8 @@ def _job(args) -> Job:
     except (ValueError, OSError) as e:
         raise UsageError(f"--saliency {args.saliency}: {e}") from None
     check_output_dir(args.out, "--out")
+    if args.address:
+        _check_reachable(args.address)
     return Job(out=os.path.abspath(args.out), mode=args.mode, saliency=args.saliency, faces=args.faces,
                width_scale=args.width_scale, size=args.size, min_scale=args.min_scale, aspect=args.aspect,
                top_k=args.top_k)
