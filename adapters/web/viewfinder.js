@@ -22,7 +22,7 @@ const token = new URLSearchParams(location.search).get("token");
 // what the page knows; window.viewfinder exposes it (for tests and for a look in the console)
 const vf = {
   ws: null, facing: "environment", stream: null, seq: 0, inFlight: null, paused: false, photoOpen: false,
-  last: null, log: [], rtts: [], drawn: 0, sent: 0, errors: [], spoken: [], vibrations: 0,
+  last: null, shown: null, log: [], rtts: [], drawn: 0, sent: 0, errors: [], spoken: [], vibrations: 0,
   speak: false, buzz: true, lastAdvice: null, lastState: null, speakTimer: null, lastSpoke: 0,
   photo: null, closed: null,
   pause() { this.paused = true; },
@@ -236,6 +236,7 @@ function draw(msg) {
     }
   }
   ctx.restore();
+  vf.shown = msg;
   vf.drawn++;
 }
 
