@@ -299,6 +299,15 @@ class Manifest:
 _DETECTORS: dict = {}
 
 
+def _one_cpu() -> None:
+    """A task has the one CPU Ray gave it: OpenCV's own thread pool (every core by
+    default) would make the workers of one machine fight for its cores. The results do
+    not change (OpenCV's threads split pictures, never sums)."""
+    import cv2
+
+    cv2.setNumThreads(1)
+
+
 def _detector(job: Job):
     key = (job.saliency, job.faces)
     if key not in _DETECTORS:
@@ -388,12 +397,14 @@ def process_photos(job: Job, items: list[Item]) -> list[dict]:
     """A chunk of photos, one after the other in this process: their manifest records."""
     from engine import CropSolver
 
+    _one_cpu()
     solver = CropSolver(crop_config(job.args()))
     return [_guarded(job, item, _photo, solver) for item in items]
 
 
 def process_video(job: Job, item: Item) -> dict:
     """One video, every frame in order through one StreamEngine: its manifest record."""
+    _one_cpu()
     return _guarded(job, item, _video)
 
 

@@ -34,6 +34,7 @@ from adapters.video import VideoSink, read_frames
 from conftest import PHOTOS_DIR, SAMPLES
 
 ray = pytest.importorskip("ray")
+pytestmark = pytest.mark.slow  # a real Ray, 30 photos and 3 clips: about 25 s (CI runs it)
 
 #: Frames per clip: long enough (about a second) for the kill to land in the middle.
 CLIP_FRAMES = 30
