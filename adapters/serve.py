@@ -432,7 +432,14 @@ def make_app(settings: ServeSettings):
         await _run_session(ws, settings, request.remote)
         return ws
 
+    async def going_away(_app):  # a stopped server closes its viewers' sockets rather than wait for them
+        from aiohttp import WSCloseCode
+
+        for session in list(settings.sessions):
+            await session.ws.close(code=WSCloseCode.GOING_AWAY, message=b"the server stopped")
+
     app.router.add_get("/ws", websocket)
+    app.on_shutdown.append(going_away)
     return app
 
 

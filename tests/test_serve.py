@@ -476,6 +476,7 @@ def _qr_text(lines: list[str]) -> str:
     return text
 
 
+@pytest.mark.slow  # runs the command in a subprocess
 def test_a_host_that_is_not_loopback_needs_the_token_in_the_printed_url_and_its_qr_code():
     import urllib.error
     import urllib.request
@@ -497,6 +498,32 @@ def test_a_host_that_is_not_loopback_needs_the_token_in_the_printed_url_and_its_
     assert "stopped" in errs and "Traceback" not in errs
 
 
+@pytest.mark.slow  # runs the command in a subprocess
+def test_a_stopped_server_closes_its_viewers_and_ends():
+    async def viewer(port):
+        import aiohttp
+
+        async with aiohttp.ClientSession() as http:
+            async with http.ws_connect(f"http://127.0.0.1:{port}/ws") as ws:
+                await ws.send_str(json.dumps({"type": "ping"}))
+                assert (await _receive_json(ws))["type"] == "pong"
+                served.proc.terminate()
+                msg = await ws.receive(timeout=20)
+                return msg.type.name, msg.data
+
+    served = Served("--no-qr")
+    try:
+        kind, code = run(viewer(served.port))
+        _, errs = served.proc.communicate(timeout=20)
+    finally:
+        if served.proc.poll() is None:
+            served.proc.kill()
+            served.proc.communicate()
+    assert (kind, code) == ("CLOSE", 1001)
+    assert served.proc.returncode == 0 and "viewer 1 left" in errs and "stopped after 1 viewer" in errs
+
+
+@pytest.mark.slow  # runs the command in a subprocess
 def test_self_signed_prints_the_fingerprint_of_the_certificate_it_serves():
     served = Served("--self-signed", "--no-qr")
     try:
@@ -551,6 +578,7 @@ def test_bad_options_are_one_line_and_exit_2(argv, says, capsys):
     assert len(err.strip().splitlines()) == 1, err
 
 
+@pytest.mark.slow  # runs the command in a subprocess
 def test_a_port_in_use_is_one_line_and_exit_2():
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))

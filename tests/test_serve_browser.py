@@ -3,7 +3,8 @@ Playwright (``executable_path``: no browser is downloaded), its camera a fake on
 from a ``.y4m`` made here from the sample clip. The server is ``recompose serve`` in a
 subprocess; screenshots go to ``out/``.
 
-Skipped when chromium is missing (``.ci/run`` installs it; set ``RECOMPOSE_CHROMIUM`` to
+All marked slow (a browser, a subprocess, a clip; about 30 s, and 70 s with the minute of
+streaming). Skipped when chromium is missing (``.ci/run`` installs it; set ``RECOMPOSE_CHROMIUM`` to
 use another build).
 """
 
@@ -31,25 +32,24 @@ FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-
          "--disable-background-networking", "--disable-component-update", "--disable-sync",
          "--use-fake-device-for-media-stream", "--use-fake-ui-for-media-stream", "--autoplay-policy=no-user-gesture-required"]
 
-pytestmark = pytest.mark.skipif(not Path(CHROMIUM).is_file(), reason=f"no chromium at {CHROMIUM} (.ci/run installs it)")
+# a browser, a subprocess and a clip: slow, as the suite's other clip and subprocess tests (they run in CI)
+pytestmark = [pytest.mark.slow,
+              pytest.mark.skipif(not Path(CHROMIUM).is_file(), reason=f"no chromium at {CHROMIUM} (.ci/run installs it)")]
 
 
 def write_y4m(src: Path, dst: Path, *, size_wh=SIZE_WH, fps: int = 15) -> int:
     """The frames of the video ``src``, resized to ``size_wh``, as a YUV4MPEG2 file
     (4:2:0, the header written here); the number of frames."""
-    cap = cv2.VideoCapture(str(src))
+    from adapters.video import read_frames
+
     w, h = size_wh
     n = 0
-    with open(dst, "wb") as out:
+    with open(dst, "wb") as out, read_frames(src) as reader:
         out.write(f"YUV4MPEG2 W{w} H{h} F{fps}:1 Ip A1:1 C420jpeg\n".encode())
-        while True:
-            ok, frame = cap.read()
-            if not ok:
-                break
+        for _, frame in reader:
             frame = cv2.resize(frame, size_wh, interpolation=cv2.INTER_AREA)
             out.write(b"FRAME\n" + cv2.cvtColor(frame, cv2.COLOR_BGR2YUV_I420).tobytes())
             n += 1
-    cap.release()
     return n
 
 
@@ -238,6 +238,7 @@ def _advice(text: str) -> str:
 
 
 def test_the_hint_text_follows_the_clip(page):
+    from adapters.video import read_frames
     from engine.saliency.registry import make_saliency
     from engine.stream import StreamConfig, StreamEngine
 
@@ -255,13 +256,11 @@ def test_the_hint_text_follows_the_clip(page):
     assert got["dom"] == got["log"][-1][2]  # the words shown are the last the server sent
     # the same advice as the engine gives on the clip itself
     engine = StreamEngine(StreamConfig(mode="hints"), saliency=make_saliency("onnx"))
-    cap = cv2.VideoCapture(str(CLIP))
     offline = set()
-    while True:
-        ok, frame = cap.read()
-        if not ok:
-            break
-        offline.add(_advice(engine.update(cv2.resize(frame, SIZE_WH, interpolation=cv2.INTER_AREA)).hint.text))
+    with read_frames(CLIP) as reader:
+        for _, frame in reader:
+            hint = engine.update(cv2.resize(frame, SIZE_WH, interpolation=cv2.INTER_AREA)).hint
+            offline.add(_advice(hint.text))
     seen = {_advice(t) for t in texts}
     assert len(seen & offline) >= 2, (seen, offline)
 
@@ -345,7 +344,6 @@ def test_errors_and_a_full_server_are_handled_in_the_browser(page, browser, serv
     page.wait_for_function(f"() => viewfinder.drawn > {drawn} + 5", timeout=30_000)
 
 
-@pytest.mark.slow
 def test_a_minute_of_streaming_holds_its_rate_with_flat_server_memory(browser, clip):
     """60 s on a server of its own; figures printed and written to out/serve_soak.json."""
     server = Server("--saliency", "onnx")
