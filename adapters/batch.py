@@ -499,10 +499,15 @@ def _ray_session(address: str | None, workers: int):
         if address:
             ray.init(address=address, **quiet)
         else:
-            ray.init(num_cpus=workers, include_dashboard=False, object_store_memory=_OBJECT_STORE_BYTES, **quiet)
+            # "local": a new Ray of our own, even when `ray start` runs a cluster on this machine
+            ray.init(address="local", num_cpus=workers, include_dashboard=False,
+                     object_store_memory=_OBJECT_STORE_BYTES, **quiet)
     except (ConnectionError, RuntimeError, ValueError, TimeoutError) as e:
         where = f"--address {address}: cannot join the Ray cluster" if address else "cannot start Ray"
-        raise UsageError(f"{where} ({' '.join(str(e).split())[:300]})") from None
+        # a cluster of `ray start` (Ray >= 2.59) wants its token: the usual reason a join fails
+        auth = ("; a cluster with token authentication needs RAY_AUTH_MODE=token and its token (RAY_AUTH_TOKEN, "
+                "from `ray get-auth-token` on the head)") if address else ""
+        raise UsageError(f"{where} ({' '.join(str(e).split())[:300]}){auth}") from None
     try:
         yield ray
     finally:

@@ -18,9 +18,12 @@ hints``). Each runs three ways in the same session:
   import the engine first, as a long batch amortises it).
 
 The last test prints photos/s and frames/s of each, the 2-worker speed-up (the
-machine has 2 cores) and Ray's overhead per item: (median ``ray-1`` − median
-``plain``) / items, the cost of tasks, scheduling, records through the object store
-and the manifest against a plain loop. ``extra_info`` holds the same per benchmark.
+machine has 2 cores) and Ray's overhead per item, two ways: (median ``ray-1`` −
+median ``plain``) / items, against a plain loop (this process's threads are not a
+worker's: Ray sets ``OMP_NUM_THREADS=1`` in its workers), and, within the same
+``ray-1`` rounds, (the batch's wall time − the items' own time in the worker, from
+the manifest) / items: tasks, scheduling, records through the object store, the
+manifest and the driver's polling. ``extra_info`` holds the rates per benchmark.
 """
 
 from __future__ import annotations
@@ -49,6 +52,9 @@ PHOTOS, FRAMES = 24, 60
 SECONDS: dict[tuple[str, str], list[float]] = {}
 COUNTS: dict[str, dict[str, int]] = {}
 FAILED: dict[str, int] = {}
+#: Per (workload, runner): every round's sum of the items' own seconds (their manifest's
+#: ``timings_ms.total``, measured inside the task).
+WORK: dict[tuple[str, str], list[float]] = {}
 
 
 def _small(img: np.ndarray, side: int) -> np.ndarray:
@@ -85,14 +91,14 @@ def corpus(tmp_path_factory) -> dict[str, Path]:
 def runner(request):
     """No Ray, or an embedded Ray with 1 or 2 CPUs for the tests of this group."""
     if request.param != "plain":
-        ray.init(num_cpus=int(request.param[-1]), include_dashboard=False, object_store_memory=80 * 2**20,
+        ray.init(address="local", num_cpus=int(request.param[-1]), include_dashboard=False, object_store_memory=80 * 2**20,
                  log_to_driver=False, logging_level="ERROR")
     yield request.param
     if request.param != "plain":
         ray.shutdown()
 
 
-def _batch_once(kind: str, source: Path, out: Path, how: str) -> None:
+def _batch_once(kind: str, source: Path, out: Path, how: str) -> float:
     """One whole batch; every input gets its manifest record (a picture the engine
     refuses is a failed record, and still counted: its work was done)."""
     mode = "crop" if kind == "photos" else "hints"
@@ -106,24 +112,26 @@ def _batch_once(kind: str, source: Path, out: Path, how: str) -> None:
         recs = [json.loads(line) for line in (out / MANIFEST).read_text().splitlines()]
     assert len(recs) == COUNTS[kind]["items"] and {r["status"] for r in recs} <= {"done", "failed"}
     FAILED[kind] = sum(r["status"] == "failed" for r in recs)
+    return sum(r["timings_ms"]["total"] for r in recs) / 1e3  # the items' own time in their workers
 
 
 @pytest.mark.parametrize("kind", ["photos", "videos"])
 def test_bench_batch(benchmark, corpus, runner, kind):
     counter = itertools.count()
     times = SECONDS.setdefault((kind, runner), [])
+    work = WORK.setdefault((kind, runner), [])
 
     def setup():
         return (kind, corpus[kind], corpus["root"] / f"out-{runner}-{kind}-{next(counter)}", runner), {}
 
     def run(*args):
         t0 = time.perf_counter()
-        _batch_once(*args)
+        work.append(_batch_once(*args))
         times.append(time.perf_counter() - t0)
 
     if runner != "plain":
         run(*setup()[0])  # warm-up: the workers import the engine and build the saliency backend
-        times.clear()
+        times.clear(), work.clear()
     benchmark.pedantic(run, setup=setup, rounds=3, iterations=1)
     med = float(np.median(times))
     benchmark.extra_info.update(seconds_p50=med, items=COUNTS[kind]["items"], failed=FAILED[kind],
@@ -139,10 +147,14 @@ def test_bench_batch_summary():
     for kind, rate in (("photos", "photos/s"), ("videos", "frames/s")):
         n = COUNTS[kind]["photos"] or COUNTS[kind]["frames"]
         r = {how: n / med[(kind, how)] for how in ("plain", "ray-1", "ray-2")}
-        overhead = (med[(kind, "ray-1")] - med[(kind, "plain")]) / COUNTS[kind]["items"] * 1e3
+        items = COUNTS[kind]["items"]
+        overhead = (med[(kind, "ray-1")] - med[(kind, "plain")]) / items * 1e3
+        # the same run's wall time less the items' own time in the one worker: what Ray adds
+        inside = float(np.median(np.subtract(SECONDS[(kind, "ray-1")], WORK[(kind, "ray-1")]))) / items * 1e3
         lines.append(f"{kind}: plain {r['plain']:.2f}, ray-1 {r['ray-1']:.2f}, ray-2 {r['ray-2']:.2f} {rate}; "
-                     f"2 workers / 1 = {r['ray-2'] / r['ray-1']:.2f}; Ray's overhead {overhead:.0f} ms per item "
-                     f"(ray-1 against plain, medians of 3 rounds)")
+                     f"2 workers / 1 = {r['ray-2'] / r['ray-1']:.2f}; Ray's overhead per item: {overhead:.0f} ms "
+                     f"(median ray-1 - median plain) / items, {inside:.0f} ms (ray-1's wall - its items' own "
+                     f"time) / items; medians of 3 rounds")
     lines.append(f"(inputs the engine refused, still counted: {FAILED})")
     print("\n" + "\n".join(lines))
     assert all(v > 0 for v in med.values())

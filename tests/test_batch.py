@@ -102,7 +102,7 @@ def ray_local():
     """A real local Ray with 2 worker CPUs, once for the module."""
     if ray.is_initialized():
         ray.shutdown()
-    ray.init(num_cpus=2, include_dashboard=False, object_store_memory=80 * 2**20, log_to_driver=False,
+    ray.init(address="local", num_cpus=2, include_dashboard=False, object_store_memory=80 * 2**20, log_to_driver=False,
              logging_level="ERROR")
     yield
     ray.shutdown()
