@@ -95,6 +95,12 @@ class ServeSettings:
         Connections served at once.
     max_frame_bytes, max_photo_bytes : int
         Limits of the pictures a client sends.
+    clients, served : int
+        Viewers connected now; viewers served since the start.
+    sessions : set
+        The connections open now (each holds its engine).
+    log : callable, optional
+        Where the server's lines go (default: one line on stderr, :func:`err`).
     """
 
     engine_args: argparse.Namespace

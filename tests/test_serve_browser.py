@@ -233,6 +233,32 @@ def test_looks_good_draws_the_green_border(page):
     page.evaluate("viewfinder.resume()")
 
 
+def orange(px) -> bool:
+    b, g, r = (int(v) for v in px)
+    return r > 215 and 60 < g < 130 and b < 70  # a tilted level, rgb(255, 90, 30)
+
+
+@pytest.mark.parametrize("tilt, colour, other", [(3.0, orange, green), (-0.6, green, orange)])
+def test_the_level_is_drawn_at_the_horizons_angle_green_within_a_degree(page, tilt, colour, other):
+    info = shown_when(page, "good")  # the clip has no horizon: one is given to the page's drawing
+    msg = info["msg"]
+    msg["frame"]["hint"]["tilt_deg"] = tilt
+    page.evaluate("(m) => draw(m)", msg)
+    img = screenshot(page, f"serve_level_{'tilted' if tilt > 1 else 'level'}.png")
+    _, (ox, oy, dw, dh) = frame_to_page(info)
+    cx, cy, half = ox + dw / 2, oy + dh / 2, 0.11 * dw
+    a = np.radians(tilt)  # y down: a positive tilt lowers the bar's right end
+    p = (cx + 0.3 * half * np.cos(a), cy + 0.3 * half * np.sin(a))
+    q = (cx + 0.95 * half * np.cos(a), cy + 0.95 * half * np.sin(a))
+    assert hits_along(img, p, q, colour, across="y", reach=2) >= 0.9
+    assert hits_along(img, p, q, other, across="y", reach=2) == 0.0
+    # turned the other way, the bar's right end would lie 6-9 px away: nothing is there
+    mirrored = [(cx + f * half * np.cos(a), cy - f * half * np.sin(a)) for f in (0.65, 0.95)]
+    if abs(tilt) > 1:
+        assert hits_along(img, *mirrored, colour, across="y", reach=1) == 0.0
+    page.evaluate("viewfinder.resume()")
+
+
 def _advice(text: str) -> str:
     return re.sub(r"\s+", " ", re.sub(r"[\d.]+\s*x|\d+°", "", text)).strip()
 
@@ -302,6 +328,19 @@ def test_spoken_hints_only_when_the_advice_changes_and_a_buzz_when_good(page):
     assert 1 <= len(got["spoken"]) <= changes + 1, (got["spoken"], changes)
     assert len(got["spoken"]) < len(log) / 4  # not every frame's words
     assert got["vibrations"] == into_good >= 1
+
+
+def test_the_rear_camera_first_and_the_switch_starts_the_stream_afresh(page):
+    page.evaluate("viewfinder.resume()")
+    assert page.evaluate("viewfinder.facing") == "environment"
+    last = page.evaluate("viewfinder.log[viewfinder.log.length - 1].id")
+    page.click("#switch")
+    page.wait_for_function(f"() => viewfinder.log.some(e => e.id > {last} && e.reset === 'first frame')",
+                           timeout=30_000)
+    got = page.evaluate("({facing: viewfinder.facing, live: viewfinder.stream.getVideoTracks()[0].readyState})")
+    assert got == {"facing": "user", "live": "live"}
+    page.click("#switch")
+    assert page.evaluate("viewfinder.facing") == "environment"
 
 
 def test_errors_and_a_full_server_are_handled_in_the_browser(page, browser, server):

@@ -102,7 +102,7 @@ function onHints(msg) {
   vf.rtts.push(rtt);
   if (vf.rtts.length > 300) vf.rtts.shift();
   const hint = msg.frame.hint;
-  vf.log.push({ id: msg.id, t: performance.now(), rtt, state: hint.state, text: hint.text,
+  vf.log.push({ id: msg.id, t: performance.now(), rtt, state: hint.state, text: hint.text, reset: msg.frame.reset,
                 target: hint.target, width: msg.width, height: msg.height, server_ms: msg.server_ms });
   if (vf.log.length > 2000) vf.log.shift();
   $("hint").textContent = hint.text || (hint.state === "no subject" ? "no subject" : "");
