@@ -562,7 +562,8 @@ class _Progress:
         self.counts[rec["status"]] += 1
         if rec["status"] == "failed":
             reason = rec.get("reason") or "failed"
-            err(reason if rec["input"] in reason else f"{rec['input']}: {reason}")
+            with self.bar.external_write_mode():  # the line goes above the bar, not through it
+                err(reason if rec["input"] in reason else f"{rec['input']}: {reason}")
         elif rec["status"] == "done":
             self.frames += rec.get("frames") or 0
             self.photos += rec.get("kind") == "photo"
