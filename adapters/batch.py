@@ -55,7 +55,7 @@ from types import SimpleNamespace
 from ._common import (EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_OK, UsageError, add_crop_options, add_detect_options,
                       bgr8_frame, check_output_dir, command, crop_config, err, int_at_least, size_wh, timed_crop,
                       width_scale)
-from .files import IMAGE_SUFFIXES, InputError, json_line, read_image, regular_file, write_image
+from .files import IMAGE_SUFFIXES, InputError, json_line, read_image, write_image
 from .records import SCHEMA, crop_image_record, frame_record, image_record
 from .stream_cli import VIDEO_SUFFIXES, frame_picture, make_engine
 from .video import OutputError, VideoSink, read_frames, write_text_atomic
@@ -377,9 +377,7 @@ def _guarded(job: Job, item: Item, work, *extra) -> dict:
     frames, timings = None, {}
     try:
         status, reason, frames, timings = work(job, item, Path(job.out), *extra)
-    except InputError as e:
-        status, reason = "failed", str(e)
-    except OutputError as e:
+    except (InputError, OutputError) as e:  # their messages name the file
         status, reason = "failed", str(e)
     except OSError as e:
         status, reason = "failed", f"cannot write the outputs ({e.strerror or e})"
