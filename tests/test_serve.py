@@ -16,7 +16,6 @@ import subprocess
 import sys
 import time
 import weakref
-from pathlib import Path
 
 import cv2
 import numpy as np
@@ -145,8 +144,9 @@ def test_a_token_guards_the_page_its_assets_and_the_websocket():
             for path in ("/", "/?token=wrong-token", f"/?token={token}", "/viewfinder.js", f"/style.css?token={token}"):
                 r = await client.get(path)
                 out[path] = (r.status, await r.text())
-            r = await client.get("/ws", headers={"Connection": "Upgrade", "Upgrade": "websocket",
-                                                 "Sec-WebSocket-Version": "13", "Sec-WebSocket-Key": "x3JJHMbDL1EzLkh9GBhXDw=="})
+            upgrade = {"Connection": "Upgrade", "Upgrade": "websocket", "Sec-WebSocket-Version": "13",
+                       "Sec-WebSocket-Key": "x3JJHMbDL1EzLkh9GBhXDw=="}
+            r = await client.get("/ws", headers=upgrade)
             out["ws"] = r.status
             ws = await client.ws_connect(f"/ws?token={token}")
             await ws.send_str(json.dumps({"type": "ping", "t": 7}))

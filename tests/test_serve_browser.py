@@ -30,11 +30,12 @@ OUT = REPO / "out"
 SIZE_WH = (640, 480)
 FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
          "--disable-background-networking", "--disable-component-update", "--disable-sync",
-         "--use-fake-device-for-media-stream", "--use-fake-ui-for-media-stream", "--autoplay-policy=no-user-gesture-required"]
+         "--use-fake-device-for-media-stream", "--use-fake-ui-for-media-stream",
+         "--autoplay-policy=no-user-gesture-required"]
 
 # a browser, a subprocess and a clip: slow, as the suite's other clip and subprocess tests (they run in CI)
-pytestmark = [pytest.mark.slow,
-              pytest.mark.skipif(not Path(CHROMIUM).is_file(), reason=f"no chromium at {CHROMIUM} (.ci/run installs it)")]
+pytestmark = [pytest.mark.slow, pytest.mark.skipif(not Path(CHROMIUM).is_file(),
+                                                   reason=f"no chromium at {CHROMIUM} (.ci/run installs it)")]
 
 
 def write_y4m(src: Path, dst: Path, *, size_wh=SIZE_WH, fps: int = 15) -> int:
@@ -301,7 +302,8 @@ def test_photo_mode_returns_the_still_recomposed_at_its_size(page):
         const bytes = new Uint8Array(await (await fetch(a.href)).arrayBuffer());
         return {original: [o.naturalWidth, o.naturalHeight], result: [r.naturalWidth, r.naturalHeight],
                 meta: viewfinder.photo.meta, download: a.getAttribute('download'), head: [bytes[0], bytes[1]],
-                hidden: document.getElementById('photo').hidden, info: document.getElementById('photo-info').textContent};
+                hidden: document.getElementById('photo').hidden,
+                info: document.getElementById('photo-info').textContent};
     }""")
     screenshot(page, "serve_photo.png")
     assert got["original"] == list(SIZE_WH) == got["result"]
@@ -356,7 +358,9 @@ def test_errors_and_a_full_server_are_handled_in_the_browser(page, browser, serv
         const cases = {bad_json: "{oops", unknown: JSON.stringify({type: "nope"}),
                        not_image: new Blob([head(0x46), "GIF89a not a frame"]),
                        too_large: new Blob([head(0x46), new Uint8Array([0xff, 0xd8, 0xff]), new Uint8Array(3 << 20)])};
-        for (const [name, payload] of Object.entries(cases)) { const r = reply(ws); ws.send(payload); out[name] = await r; }
+        for (const [name, payload] of Object.entries(cases)) {
+            const r = reply(ws); ws.send(payload); out[name] = await r;
+        }
         // a third viewer, while this socket and the page hold both places
         const third = new WebSocket(url);
         out.busy = await new Promise((ok) => { let msg = null; third.onmessage = (e) => { msg = JSON.parse(e.data); };
