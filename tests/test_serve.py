@@ -556,6 +556,51 @@ def test_the_self_signed_certificate_names_the_host_and_loopback():
     assert fingerprint(der).count(":") == 31
 
 
+@pytest.mark.slow  # runs the command in a subprocess
+def test_tls_cert_and_key_serve_that_certificate(tmp_path):
+    import datetime
+    import hashlib
+
+    from cryptography import x509
+    from cryptography.hazmat.primitives import hashes, serialization
+    from cryptography.hazmat.primitives.asymmetric import ec
+    from cryptography.x509.oid import NameOID
+
+    key = ec.generate_private_key(ec.SECP256R1())
+    name = x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, "mine")])
+    now = datetime.datetime.now(datetime.timezone.utc)
+    cert = (x509.CertificateBuilder().subject_name(name).issuer_name(name).public_key(key.public_key())
+            .serial_number(7).not_valid_before(now).not_valid_after(now + datetime.timedelta(days=1))
+            .sign(key, hashes.SHA256()))
+    (tmp_path / "c.pem").write_bytes(cert.public_bytes(serialization.Encoding.PEM))
+    (tmp_path / "k.pem").write_bytes(key.private_bytes(serialization.Encoding.PEM, serialization.PrivateFormat.PKCS8,
+                                                       serialization.NoEncryption()))
+    served = Served("--tls-cert", str(tmp_path / "c.pem"), "--tls-key", str(tmp_path / "k.pem"), "--no-qr")
+    try:
+        printed = next(l for l in served.lines if "fingerprint" in l).split(": ", 1)[1]
+    finally:
+        served.stop()
+    der = cert.public_bytes(serialization.Encoding.DER)
+    assert served.url.startswith("https://")
+    assert printed == ":".join(f"{b:02X}" for b in hashlib.sha256(der).digest())
+
+
+def test_frames_go_uncompressed_even_when_the_client_offers_deflate():
+    async def go():
+        client = await _client(settings())
+        try:
+            ws = await client.ws_connect("/ws", compress=15)  # offers permessage-deflate
+            offered = ws._response.headers.get("Sec-WebSocket-Extensions")
+            compress = ws.compress
+            await ws.close()
+            return offered, compress
+        finally:
+            await client.close()
+
+    offered, compress = run(go())
+    assert offered is None and compress == 0
+
+
 @pytest.mark.parametrize("argv, says", [
     (["--tls-cert", "nope.pem"], "--tls-cert and --tls-key go together"),
     (["--tls-cert", "nope.pem", "--tls-key", "nope.key"], "--tls-cert nope.pem --tls-key nope.key: cannot be used"),
