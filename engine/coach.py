@@ -88,10 +88,12 @@ class CameraHint:
     final : bool
         False when the target is a step toward a framing further away: it lies on the
         edge of what was searched (the zoom in of one hint is at most ``max_zoom``; a
-        pan at most ``reach`` beyond the frame, searched again ``searches`` times), or
-        it steps back to see a cut subject whole. A camera brought there is asked for
-        more. True for a target that is the best framing of its own neighbourhood, when
-        the state is ``'good'``, and with no subject.
+        pan at most ``reach`` beyond the frame, searched again ``searches`` times), it
+        steps back to see a cut subject whole, or more than ``unseen_share`` of it lies
+        outside the frame (its score is a forecast from what is seen). A camera
+        brought there looks again, and may be asked for more. True for a target that
+        is the best framing of its own neighbourhood, when the state is ``'good'``, and
+        with no subject.
     """
 
     pan: tuple[float, float]
@@ -212,6 +214,13 @@ def expected_energies(elements: Elements, windows, *, config: CropConfig | None 
         el = replace(elements, objects=tuple(replace(o, area=o.area * f) for o in elements.objects))
         total += crop_energies(el, windows, config=config)
     return total / samples
+
+
+def _unseen_share(t: CropWindow, W: float, H: float) -> float:
+    """The share of a window's area outside the frame ``W × H``."""
+    ix = max(0.0, min(W, t.x + t.w) - max(0.0, t.x))
+    iy = max(0.0, min(H, t.y + t.h) - max(0.0, t.y))
+    return 1.0 - ix * iy / (t.w * t.h)
 
 
 def _cut_by_the_frame(o, W: float, H: float, touch: float) -> bool:
@@ -378,7 +387,8 @@ class Coach:
         crop_cfg = CropConfig(**self._crop_base, aspect_wh=(W, H), min_scale=min(1.0, w_lo / w_max),
                               max_scale=min(1.0, w_hi / w_max),
                               keep_margin=self.config.keep_margin * W / max(Wv, Hv),
-                              exclusion_scale=max(W, H))  # leaving out costs what it costs in the frame
+                              exclusion_scale=max(W, H),  # leaving out costs what it costs in the frame
+                              view_width=W)  # each window scored as the picture it makes: no bias to zoom in
         return self.solver.update(virtual, config=crop_cfg), virtual, crop_cfg, (-bx0, -by0)
 
     def _on_edge(self, t: CropWindow, bounds, W: float, zoom_in: bool = False) -> bool:
@@ -449,6 +459,7 @@ class Coach:
         w = float(np.clip(v[2] * W, w_lo, w_hi))
         cx = float(np.clip(v[0] * W, bx0 + w / 2, bx1 - w / 2))
         cy = float(np.clip(v[1] * W, by0 + R * w / 2, by1 - R * w / 2))
+        self.framing.hold(np.array([cx, cy, w]) / W)
         target = CropWindow(cx - w / 2, cy - R * w / 2, w, R * w)
         touch = cfg.edge_touch * W
         cut = w_hi >= W * scfg.zoom_deadzone and any(_cut_by_the_frame(o, W, H, touch) for o in elements.objects)
@@ -457,7 +468,8 @@ class Coach:
             target = CropWindow(cx - w / 2, cy - R * w / 2, w, R * w)
         self.good = not cut and score >= (cfg.good_leave if self.good else cfg.good_enter)
         # (a good frame is where the advice ends: final)
-        final = not cut and not (e_t < e_0 and self._on_edge(raw.window, bounds, W, zoom_in=True))
+        final = not (cut or (e_t < e_0 and self._on_edge(raw.window, bounds, W, zoom_in=True))
+                     or _unseen_share(target, W, H) > cfg.unseen_share)
         hint = camera_hint(target, elements, config=scfg)
         if not self.good and not _asks_a_move(hint, scfg):
             # advice that asks nothing cannot be followed: the same move, made just large

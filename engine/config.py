@@ -295,6 +295,16 @@ class CropConfig:
         Answer a region without OSQP when an exact, certified answer is at hand: its
         minimum with no or one active constraint (closed form), or, in a stream, the
         active set it had last frame. False sends every region to OSQP.
+    view_width : float or None
+        None scores a window as eq. 5 does, in the frame's pixels: every term but E_sz
+        shrinks with the window (a window half as wide, with the elements in the same
+        places relative to it, has a quarter of the energy), so smaller windows are
+        favoured. Set, a window is scored as the picture it makes when shown this many
+        pixels wide: E_cr and E_ex times ``(view_width / w)²``, the same for a window
+        and for a zoomed copy of it. The viewfinder coach, whose windows are the next
+        pictures a camera takes, compares them so. Still exact: per region of eq. 6
+        the scaled energy is a convex quadratic of ``(x, y, 1) / w`` (see
+        :class:`engine.crop.CropSolver`). Positive.
     """
 
     min_scale: float | None = None
@@ -310,8 +320,11 @@ class CropConfig:
     exclusion: float | None = 0.02
     exclusion_scale: float | None = None
     default_min_scale: float = 0.5
+    view_width: float | None = None
 
     def __post_init__(self) -> None:
+        if self.view_width is not None:
+            check_number(self, "view_width", 0.0, math.inf, lo_open=True)
         if self.exclusion is not None and not (isinstance(self.exclusion, (int, float))
                                                and math.isfinite(self.exclusion) and self.exclusion >= 0):
             raise ValueError(f"exclusion must be None or a non-negative number, got {self.exclusion!r}")
@@ -544,6 +557,11 @@ class CoachConfig:
         How many alternative framings each search keeps besides its best, for the
         hysteresis between near-equal framings (:class:`engine.motion.Framing`); at
         least 0.
+    unseen_share : float
+        A target with more than this share of its area outside the frame is not final:
+        its score is a forecast from the part of the scene that is seen (a subject
+        hiding a horizon shows it in two pieces from further back, and E_li reads the
+        midpoints of the pieces seen), so a camera brought there looks again. In [0, 1].
     """
 
     reach: float = 0.25
@@ -561,9 +579,11 @@ class CoachConfig:
     block_share: float = 0.05
     unblock_move: float = 0.03
     top_k: int = 2
+    unseen_share: float = 0.15
 
     def __post_init__(self) -> None:
         check_number(self, "reach", 0.0, 2.0)
+        check_number(self, "unseen_share", 0.0, 1.0)
         check_number(self, "max_zoom", 1.0, 10.0)
         check_number(self, "keep_margin", 0.0, 0.2)
         check_number(self, "area_doubt", 0.0, 0.5)

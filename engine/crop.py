@@ -49,6 +49,7 @@ __all__ = ["CropConfig", "CropSolver", "axis_parts", "crop_energy", "crop_region
 
 _BIG = 1e6  # "infinity" in normalised units (the frame is at most 1 × 1)
 _FEAS_TOL = 1e-10  # normalised units: a point this close to a constraint is on it
+_INF = 1e30  # OSQP's infinity, for the rows of a bound that does not exist
 _POINT_NAMES = {(0, 0): "top-left", (1, 0): "top-right", (0, 1): "bottom-left", (1, 1): "bottom-right"}
 
 
@@ -121,6 +122,7 @@ class _Scene:
     penalty: float  # E_ex, normalised units
     rects: np.ndarray  # (m, 4) x0, y0, x1, y1: the window lies inside one of them
     sides: list  # (m,) per rectangle, the side of each left-out object it lies on
+    view: float | None  # (view_width / s)²: energies times view / w² (CropConfig.view_width); None: eq. 5's
 
     @property
     def n_objects(self) -> int:
@@ -177,6 +179,7 @@ def crop_scene(elements: Elements, config: CropConfig, kept: tuple[int, ...] | N
         weights=config.weights, peaks=peaks, kept=tuple(kept), penalty=float(penalty),
         rects=np.array([[0.0, 0.0, Wn, Hn]]) if rects is None else np.asarray(rects, dtype=np.float64).reshape(-1, 4),
         sides=[()] if sides is None else list(sides),
+        view=None if config.view_width is None else (config.view_width / s) ** 2,
     )
 
 
@@ -454,6 +457,8 @@ def crop_energies(elements: Elements, windows, *, config: CropConfig | None = No
         sc = crop_scene(elements, config, kept, penalty)
         terms = _energy_terms(sc, *(win[rows] / s).T)
         out[rows] = (sum(terms.values()) + penalty) * s * s
+    if config.view_width is not None:
+        out *= (config.view_width / win[:, 2]) ** 2
     return out
 
 
@@ -814,6 +819,7 @@ class CropSolver:
         self.config = config or CropConfig()
         self._qp: osqp.OSQP | None = None
         self._qp_aspect: float | None = None
+        self._qp_view: osqp.OSQP | None = None
         self._warm: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
         self._last_keys: list[tuple] = []  # regions of the last frame's winner and alternatives
         self.stats: dict[str, int] = {}
@@ -879,6 +885,9 @@ class CropSolver:
             for name, v in _energy_terms(sc, z[:, 0], z[:, 1], z[:, 2], sc.aspect * z[:, 2]).items():
                 terms[name][rows] = v
             terms["ex"][rows] = sc.penalty
+        if found[0][0].view is not None:  # each window as seen view_width wide
+            for v in terms.values():
+                v *= found[0][0].view / Z[:, 2] ** 2
         energy = sum(terms.values())
         sc0 = found[0][0]
         ranked = self._distinct(sc0, Z, energy, cfg)
@@ -906,6 +915,8 @@ class CropSolver:
         frame's winners first, appending to ``found``; returns the new threshold."""
         stats = self.stats
         lower = reg.lower + sc.penalty
+        if sc.view is not None:  # E / w² >= its bound over the widest w of the region
+            lower = sc.view * lower / np.where(lower >= 0, reg.u[:, 2], reg.l[:, 2]) ** 2
         queue = np.argsort(lower, kind="stable").tolist()  # positions f in reg's arrays
         keys = [self._key(sc, reg, f) for f in queue]
         # last frame's winner and alternatives first: their energies prune the most
@@ -924,8 +935,11 @@ class CropSolver:
                     continue
                 stats["pruned"] += len(queue) - pos
                 break
-            z = self._nudge(sc, reg, r, self._solve_region(reg, r, key, A, cfg.shortcuts), cfg.plane_margin)
+            solve = self._solve_region if sc.view is None else self._solve_region_in_view
+            z = self._nudge(sc, reg, r, solve(reg, r, key, A, cfg.shortcuts, sc.penalty), cfg.plane_margin)
             e = float(z @ reg.G[r] @ z + 2.0 * reg.b[r] @ z + reg.k[r]) + sc.penalty  # region's own
+            if sc.view is not None:
+                e *= sc.view / z[2] ** 2
             found.append((sc, reg, r, key, z, e))
             if e < threshold:
                 threshold = self._threshold(sc, [f[4] for f in found], [f[5] for f in found], cfg)
@@ -1002,12 +1016,15 @@ class CropSolver:
         x = min(max(cx - w / 2.0, 0.0), sc.width - w)
         y = min(max(cy - h / 2.0, 0.0), sc.height - h)
         terms = _energy_terms(sc, x, y, w, h)
+        if sc.view is not None:
+            terms = {k: v * sc.view / w**2 for k, v in terms.items()}
         s2 = sc.scale**2
         return CropResult(window=self._window(sc, np.array([x, y, w])), energy=float(sum(terms.values())) * s2,
                           ok=ok, reason=reason, terms={k: float(v) * s2 for k, v in terms.items()},
                           stats=dict(self.stats))
 
-    def _solve_region(self, reg: _Regions, r: int, key: tuple, A: np.ndarray, shortcuts: bool) -> np.ndarray:
+    def _solve_region(self, reg: _Regions, r: int, key: tuple, A: np.ndarray, shortcuts: bool,
+                      penalty: float = 0.0) -> np.ndarray:
         l, u = reg.l[r], reg.u[r]
         if shortcuts and reg.exact[r]:
             self.stats["closed_form"] += 1
@@ -1040,6 +1057,63 @@ class CropSolver:
         z, lo, hi = got
         self._warm[key] = (z.copy(), np.asarray(res.y, dtype=np.float64).copy(), lo, hi)
         return z
+
+    def _solve_region_in_view(self, reg: _Regions, r: int, key: tuple, A: np.ndarray, shortcuts: bool,
+                              penalty: float) -> np.ndarray:
+        """A region's minimum of ``(E + E_ex) / w²`` (``CropConfig.view_width``), exactly.
+
+        With ``ξ = (u, v, t) = (x, y, 1) / w``, i.e. ``z = (u, v, 1) / t``, the region's
+        ``E(z) = zᵀGz + 2bᵀz + k`` gives ``t²(E(z) + E_ex) = ξᵀQξ + 2cᵀξ + G₂₂`` with
+        ``Q = [[G₀₀, G₀₁, b₀], [G₀₁, G₁₁, b₁], [b₀, b₁, k + E_ex]]`` and ``c = (G₀₂, G₁₂, b₂)``:
+        the homogenised quadratic, positive semi-definite as E is a sum of squares. Each
+        constraint ``l ≤ aᵀz ≤ u`` is ``l·t ≤ a₀u + a₁v + a₂ ≤ u·t`` (t > 0), two linear
+        rows. So the region is a 3-variable convex QP again, solved like the others
+        (OSQP, then its active set solved and certified exactly).
+        """
+        G, b = reg.G[r], reg.b[r]
+        Q = np.array([[G[0, 0], G[0, 1], b[0]], [G[0, 1], G[1, 1], b[1]], [b[0], b[1], reg.k[r] + penalty]])
+        P, q = 2.0 * Q, 2.0 * np.array([G[0, 2], G[1, 2], b[2]])
+        l, u = reg.l[r], reg.u[r]
+        lo_ok, hi_ok = l > -_BIG / 2, u < _BIG / 2
+        A2 = np.concatenate([np.column_stack([A[:, :2], np.where(lo_ok, -l, 0.0)]),
+                             np.column_stack([A[:, :2], np.where(hi_ok, -u, 0.0)])])
+        l2 = np.concatenate([np.where(lo_ok, -A[:, 2], -_INF), np.full(_ROWS, -_INF)])
+        u2 = np.concatenate([np.full(_ROWS, _INF), np.where(hi_ok, -A[:, 2], _INF)])
+        warm = self._warm.get(("view", key))
+        got = _active_set_optimum(P, q, A2, l2, u2, warm[2], warm[3]) if shortcuts and warm is not None else None
+        if got is not None:
+            self.stats["reused_active_set"] += 1
+            y = warm[1]
+        else:
+            qp = self._osqp_in_view()
+            qp.update(Px=P[_PX_ROWS, _PX_COLS], q=q, Ax=A2.ravel(order="F"), l=l2, u=u2)
+            zf = reg.z_free[r]
+            t0 = 1.0 / max(zf[2], 1e-3) if np.isfinite(zf[2]) and zf[2] > 0 else 1.0
+            qp.warm_start(x=warm[0] if warm is not None else np.array([zf[0] * t0, zf[1] * t0, t0]),
+                          y=warm[1] if warm is not None else np.zeros(2 * _ROWS))
+            res = qp.solve(raise_error=False)
+            self.stats["qp"] += 1
+            self.stats["qp_iters"] += int(res.info.iter)
+            got = _refine(P, q, A2, l2, u2, res.x)
+            if got is None:
+                self.stats["enumerated"] += 1
+                got = _enumerate_active_sets(P, q, A2, l2, u2)
+            y = np.asarray(res.y, dtype=np.float64).copy()
+        xi, lo, hi = got
+        self._warm[("view", key)] = (xi.copy(), y, lo, hi)
+        return np.array([xi[0], xi[1], 1.0]) / xi[2]
+
+    def _osqp_in_view(self) -> osqp.OSQP:
+        """The OSQP object of :meth:`_solve_region_in_view`: ``A`` dense ``(14, 3)``, all
+        of its values updated per region."""
+        if self._qp_view is None:
+            P = sp.csc_matrix((np.ones(6), _PX_ROWS, np.array([0, 1, 3, 6])), shape=(3, 3))
+            n = 2 * _ROWS
+            A = sp.csc_matrix((np.ones(3 * n), np.tile(np.arange(n), 3), np.arange(0, 3 * n + 1, n)), shape=(n, 3))
+            self._qp_view = osqp.OSQP()
+            self._qp_view.setup(P, np.zeros(3), A, -np.ones(n), np.ones(n), verbose=False, polishing=False,
+                                eps_abs=1e-7, eps_rel=1e-7, max_iter=4000, warm_starting=True, check_termination=5)
+        return self._qp_view
 
     def _osqp(self, A: np.ndarray) -> osqp.OSQP:
         """The one OSQP object; its pattern never changes, only its values."""

@@ -66,6 +66,10 @@ class ElementsError(ValueError):
         self.field = field
         self.message = message
 
+    def __reduce__(self):
+        # pickled whole (a worker process's error reaches its parent intact)
+        return type(self), (self.field, self.message)
+
 
 class LineKind(str, Enum):
     """Kind of a feature line by the 15° rule; the value is the JSON spelling."""

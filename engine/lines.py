@@ -10,7 +10,7 @@ import numpy as np
 
 from .elements import FeatureLine
 
-__all__ = ["detect_lines", "edge_strength", "line_detector", "merge_collinear", "scene_lines"]
+__all__ = ["bridge_hidden", "detect_lines", "edge_strength", "line_detector", "merge_collinear", "scene_lines"]
 
 
 def merge_collinear(segs: np.ndarray, *, angle_tol_deg: float, dist_tol: float, gap_tol: float) -> np.ndarray:
@@ -245,19 +245,102 @@ def scene_lines(gray: np.ndarray, saliency: np.ndarray, masks, *, to_input, to_f
         union |= m.astype(np.uint8)
     union = cv2.dilate(union, np.ones((5, 5), np.uint8)).astype(bool)
     t = np.linspace(0.0, 1.0, 32)[:, None]
-    lines: list[FeatureLine] = []
+
+    def on_objects(p0, p1) -> float:
+        """The share of the segment ``p0 → p1`` (input pixels) that lies on an object."""
+        pts = (p0 + t * (p1 - p0)) / to_input
+        return float(union[np.clip(pts[:, 1].astype(int), 0, mh - 1), np.clip(pts[:, 0].astype(int), 0, mw - 1)].mean())
+
     found = detect_lines(gray, saliency, min_length=min_length, max_lines=max_lines + 2, detector=detector)
     if fine is not None and found:
         segs = refine_segments(fine, np.array([f[0] for f in found]) * to_fine) / to_fine
         found = [(seg, sl) for seg, (_, sl) in zip(segs, found)]
+    pieces = []
     for seg, sl in found:
         p = np.clip(seg * to_frame, 0, [W0, H0, W0, H0])
-        pts = (p[:2] + t * (p[2:] - p[:2])) / to_input
-        inside = union[np.clip(pts[:, 1].astype(int), 0, mh - 1), np.clip(pts[:, 0].astype(int), 0, mw - 1)]
-        if inside.mean() > 0.5 or len(lines) >= max_lines:
-            continue
+        if on_objects(p[:2], p[2:]) <= 0.5:  # else it is an object's own edge
+            pieces.append((p, sl))
+    lines: list[FeatureLine] = []
+    for p, sl in bridge_hidden(pieces, on_objects, tol=0.02 * max(W0, H0))[:max_lines]:
+        p = np.clip(p, 0, [W0, H0, W0, H0])  # a joined line's fitted ends may lie a hair outside
         try:
             lines.append(FeatureLine.from_points(p[:2], p[2:], sl))
         except ValueError:
             continue
     return lines
+
+
+def bridge_hidden(pieces, on_objects, *, tol: float, angle_tol_deg: float = 3.0, hidden: float = 0.6):
+    """Join the pieces of one line that an object hides between them (a horizon behind a
+    subject): seen from further back, the line and its midpoint are then the same.
+
+    Parameters
+    ----------
+    pieces : list of (ndarray (4,), float)
+        Segments ``x0, y0, x1, y1`` and their saliencies, most salient first.
+    on_objects : callable
+        ``on_objects(p0, p1)``: the share of a segment that lies on an object.
+    tol : float
+        Two pieces are on one line when each end of the shorter lies this close to the
+        longer one's line, their directions within ``angle_tol_deg``.
+    hidden : float
+        ...and when at least this share of the gap between them lies on an object.
+
+    Returns
+    -------
+    list of (ndarray (4,), float)
+        A joined line spans both pieces, on the line fitted through their four ends
+        weighted by length; its saliency is their length-weighted mean. It takes the
+        place of the first of them.
+
+    Examples
+    --------
+    >>> a, b = np.array([0.0, 100, 40, 104]), np.array([60.0, 106, 100, 110])
+    >>> (p, sl), = bridge_hidden([(a, 1.0), (b, 0.5)], lambda p0, p1: 1.0, tol=3.0)
+    >>> (np.round(p, 6) + 0.0).tolist(), round(sl, 6)
+    ([0.0, 100.0, 100.0, 110.0], 0.75)
+    >>> len(bridge_hidden([(a, 1.0), (b, 0.5)], lambda p0, p1: 0.0, tol=3.0))  # nothing hides the gap
+    2
+    """
+    out = [(np.asarray(p, dtype=np.float64), float(sl)) for p, sl in pieces]
+    cos_tol = math.cos(math.radians(angle_tol_deg))
+    i = 0
+    while i < len(out):
+        for j in range(i + 1, len(out)):
+            joined = _join(out[i], out[j], on_objects, tol, cos_tol, hidden)
+            if joined is not None:
+                out[i] = joined
+                del out[j]
+                break
+        else:
+            i += 1
+    return out
+
+
+def _join(a, b, on_objects, tol: float, cos_tol: float, hidden: float):
+    """Pieces ``a`` and ``b`` as one line, or None (see :func:`bridge_hidden`)."""
+    (pa, sa), (pb, sb) = a, b
+    la, lb = np.hypot(*(pa[2:] - pa[:2])), np.hypot(*(pb[2:] - pb[:2]))
+    (p, lp), (q, _) = ((pa, la), (pb, lb)) if la >= lb else ((pb, lb), (pa, la))
+    d = (p[2:] - p[:2]) / lp
+    dq = q[2:] - q[:2]
+    if abs(d @ dq) < cos_tol * np.hypot(*dq):
+        return None
+    n = np.array([-d[1], d[0]])
+    if max(abs((q[:2] - p[:2]) @ n), abs((q[2:] - p[:2]) @ n)) > tol:
+        return None
+    ta, tb = sorted([0.0, lp]), sorted([(q[:2] - p[:2]) @ d, (q[2:] - p[:2]) @ d])
+    lo, hi = (ta, tb) if ta[0] <= tb[0] else (tb, ta)
+    if hi[0] <= lo[1]:
+        return None  # they overlap: not two pieces of a hidden line
+    g0, g1 = p[:2] + lo[1] * d, p[:2] + hi[0] * d
+    if on_objects(g0, g1) < hidden:
+        return None
+    ends = np.array([pa[:2], pa[2:], pb[:2], pb[2:]])
+    wts = np.array([la, la, lb, lb])
+    c = (wts[:, None] * ends).sum(0) / wts.sum()
+    _, _, vt = np.linalg.svd((ends - c) * np.sqrt(wts)[:, None])
+    u = vt[0] if vt[0] @ d >= 0 else -vt[0]
+    s = (ends - c) @ u
+    seg = np.concatenate([c + s.min() * u, c + s.max() * u])
+    return seg, float((sa * la + sb * lb) / (la + lb))

@@ -379,6 +379,13 @@ class Framing:
         cx, cy = win.center
         return self.filter(np.array([cx, cy, win.w]) / W, max_speed=max_speed)
 
+    def hold(self, v: np.ndarray) -> None:
+        """Set the filter's state to ``v`` ``(cx, cy, w) / W``: the filtered framing as
+        clipped to what can be reached (anti-windup: a target the bounds pinned does not
+        glide back from where the filter had run off to)."""
+        if self.filter.x is not None:
+            self.filter.x = np.asarray(v, dtype=np.float64).copy()
+
     def follow(self, win: CropWindow, W: float, H: float, R: float, w_min: float) -> CropWindow:
         """The window to show in ``'recompose'`` mode: a steady virtual camera that never
         moves more than the real one did.

@@ -312,3 +312,20 @@ def test_a_target_at_the_zoom_limit_is_a_step_and_says_so():
     # enough (good_enter 0) for the far subject, the state is good and the target final
     h = Coach(CoachConfig(good_enter=0.0, good_leave=0.0)).update(far)
     assert h.state == "good" and h.final is True
+
+
+def test_a_target_pinned_by_a_limit_moves_at_once_when_the_scene_asks():
+    """Anti-windup: a large subject asks for a zoom out (the target glides out past the
+    frame); once the lens is at its widest (the 'out' limit), the target is pinned to the
+    frame, and when the subject then wants a zoom in, the target starts toward it on the
+    next frame instead of first gliding back from where the filter had run off to."""
+    c = Coach()
+    big = Elements(640, 480, objects=(SalientObject.from_bbox((40, 30, 600, 450)),))
+    small = Elements(640, 480, objects=(SalientObject.from_bbox((300, 220, 340, 260)),))
+    for _ in range(30):
+        h = c.update(big)
+    assert h.target.w > 1.2 * 640
+    c.limits["out"] = 640.0
+    widths = [c.update(small).target.w for _ in range(5)]
+    assert widths[0] <= 640.0 + 1e-9
+    assert all(b < a for a, b in zip(widths, widths[1:])), widths  # toward the zoom in from the first frame

@@ -22,7 +22,7 @@ DEFAULTS = {
     CropConfig: dict(
         min_scale=None, aspect_wh=None, top_k=2, distinct_iou=0.8, weights=(0.1, 0.1, 0.03, 0.01),
         size_peaks=(0.1, 0.56, 0.82), shortcuts=True, keep_margin=0.0, plane_margin=0.0, max_scale=1.0,
-        exclusion=0.02, exclusion_scale=None, default_min_scale=0.5),
+        exclusion=0.02, exclusion_scale=None, default_min_scale=0.5, view_width=None),
     WarpConfig: dict(
         edge_length=None, target_vertices=350, weights=(0.1, 0.1, 0.01), lam=1.0, mu=5.0, gain=60.0,
         background_saliency=0.1, object_stiffness=2000.0, mesh_reuse=0.03, rigid_objects=True, canny=True,
@@ -32,7 +32,7 @@ DEFAULTS = {
     CoachConfig: dict(
         reach=0.25, max_zoom=1.5, keep_margin=0.05, area_doubt=0.08, area_samples=4, good_enter=85.0, good_leave=75.0,
         energy_floor=2e-3, edge_touch=0.01, step_back=1.2, searches=3, block_frames=15, block_share=0.05,
-        unblock_move=0.03, top_k=2),
+        unblock_move=0.03, top_k=2, unseen_share=0.15),
     HeadShouldersConfig: dict(
         head_side=0.25, head_top=0.4, chin=0.15, neck=0.25, shoulder_drop=0.3, shoulder_side=1.5, body_depth=1.5),
 }
@@ -75,6 +75,7 @@ BAD = [
     *[(CropConfig, "exclusion", v) for v in (-0.01, NAN, "0.02")],
     *[(CropConfig, "exclusion_scale", v) for v in (0.0, -1.0, INF)],
     *[(CropConfig, "shortcuts", v) for v in (1, None)],
+    *[(CropConfig, "view_width", v) for v in (0.0, -1.0, INF, NAN, "640")],
     *[(WarpConfig, f, v) for f in ("lam", "mu", "gain", "beta_weight", "boundary_stiffness", "eps")
       for v in (0.0, -1.0, NAN, INF)],
     *[(WarpConfig, "background_saliency", v) for v in (-0.1, 1.5)],
@@ -99,6 +100,7 @@ BAD = [
     (CoachConfig, "block_share", 1.5), (CoachConfig, "unblock_move", 1.5),
     *[(CoachConfig, f, v) for f in ("searches", "block_frames") for v in (0, 2.0)],
     *[(CoachConfig, "top_k", v) for v in (-1, 2.0)],
+    *[(CoachConfig, "unseen_share", v) for v in (-0.1, 1.5, NAN)],
     *[(HeadShouldersConfig, f, v) for f in ("head_side", "head_top", "neck", "shoulder_drop")
       for v in (-0.1, 2.5, NAN, "0.3")],
     *[(HeadShouldersConfig, "chin", v) for v in (-0.1, 1.5, NAN)],

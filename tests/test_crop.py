@@ -415,3 +415,63 @@ def test_the_crop_holds_a_face_with_its_head_and_shoulders():
                         and w.x + w.w >= hs[:, 0].max() - 1e-6 and w.y + w.h >= hs[:, 1].max() - 1e-6)
     assert inside(w1)
     assert not inside(w0)  # the face alone lets the window cut the shoulders
+
+
+# ----------------------------------------------------------------------------------
+# Windows scored as the pictures they make (CropConfig.view_width)
+# ----------------------------------------------------------------------------------
+def _scaled_copy(el: Elements, k: float) -> Elements:
+    """The same picture ``k`` times larger: every element and the frame scaled."""
+    objects = tuple(SalientObject.from_bbox(tuple(k * v for v in o.bbox), o.saliency) for o in el.objects)
+    lines = tuple(FeatureLine.from_points(tuple(k * v for v in ln.p0), tuple(k * v for v in ln.p1), ln.saliency)
+                  for ln in el.lines)
+    return Elements(k * el.width, k * el.height, objects=objects, lines=lines)
+
+
+def test_view_width_scores_a_zoomed_copy_alike():
+    """Eq. 5 in pixels grows with the square of the picture's size; seen at a fixed width
+    the same composition scores the same at any size (and the scaled energy is eq. 5's
+    times (view_width / w)², by the independent reference)."""
+    rng = np.random.RandomState(3)
+    for _ in range(20):
+        el = random_elements(rng)
+        el = Elements(el.width, el.height, objects=tuple(SalientObject.from_bbox(o.bbox, o.saliency)
+                                                         for o in el.objects), lines=el.lines)
+        R = el.height / el.width
+        w = rng.uniform(0.6, 1.0) * el.width
+        win = (rng.uniform(0, el.width - w), rng.uniform(0, el.height - R * w), w, R * w)
+        big, bwin = _scaled_copy(el, 2.5), tuple(2.5 * v for v in win)
+        plain, view = CropConfig(exclusion=None), CropConfig(exclusion=None, view_width=640.0)
+        assert crop_energy(big, bwin, config=plain) == pytest.approx(6.25 * crop_energy(el, win, config=plain), rel=1e-9)
+        assert crop_energy(big, bwin, config=view) == pytest.approx(crop_energy(el, win, config=view), rel=1e-9)
+        ref = float(reference_energy(el, win[0], win[1], win[2], R)) * (640.0 / w) ** 2
+        assert crop_energy(el, win, config=view) == pytest.approx(ref, rel=1e-9)
+
+
+@pytest.mark.slow
+def test_view_width_optimum_never_beaten_by_brute_force(monkeypatch):
+    """The optimum of E·(view_width / w)² against the brute force of the same scaled
+    reference energy, on 30 seeded random element sets, with and without shortcuts and
+    warm starts (the last 10 solved twice by one solver, as in a stream)."""
+    import test_crop
+
+    plain_ref = test_crop.reference_energy
+    monkeypatch.setattr(test_crop, "reference_energy",
+                        lambda el, X, Y, W, R: plain_ref(el, X, Y, W, R) * (640.0 / np.asarray(W)) ** 2)
+    rng = np.random.RandomState(5)
+    wider = 0
+    solver = CropSolver(CropConfig(exclusion=None, view_width=640.0))
+    for case in range(30):
+        el = random_elements(rng)
+        R = el.height / el.width
+        cfg = CropConfig(exclusion=None, view_width=640.0, shortcuts=case % 2 == 0)
+        res = (solver.update(el) and solver.update(el)) if case >= 20 else CropSolver(cfg).update(el)
+        assert res.ok, res.reason
+        _assert_feasible(el, res.window, R, el.min_scale)
+        w = res.window
+        assert res.energy == pytest.approx(plain_ref(el, w.x, w.y, w.w, R) * (640.0 / w.w) ** 2, rel=1e-7)
+        brute = _brute_force(el, R, el.min_scale)
+        assert brute >= res.energy * (1 - 1e-4), (case, brute, res.energy)
+        wider += w.w > CropSolver(CropConfig(exclusion=None)).update(el).window.w * (1 + 1e-6)
+    # not a copy of eq. 5's optimum: the scaled energy no longer favours small windows
+    assert wider >= 10, wider

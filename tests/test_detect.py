@@ -166,3 +166,32 @@ def test_refine_segments_places_a_coarse_line_on_the_edge():
         assert abs(y - edge_y(x)) < 0.2, (x, y, edge_y(x))
     flat = np.full((H, W), 90, np.uint8)
     np.testing.assert_array_equal(refine_segments(flat, off[None])[0], off)
+
+
+@pytest.mark.parametrize("tilt_deg", [0.0, 4.0])
+def test_a_horizon_behind_a_subject_is_one_line(detector, tilt_deg):
+    """Sky over ground, the horizon hidden in the middle by a subject: the detector gives
+    one horizon across the whole frame, on the true line (its midpoint then is the same
+    seen from anywhere that shows both sides), not two pieces beside the subject."""
+    W, H = 640, 480
+    y = np.arange(H)[:, None] - (240 + math.tan(math.radians(tilt_deg)) * (np.arange(W)[None, :] - W / 2))
+    frame = np.where((y >= 0)[..., None], np.uint8([40, 90, 60]), np.uint8([230, 200, 160])).astype(np.uint8)
+    cv2.ellipse(frame, (320, 240), (90, 130), 0, 0, 360, (30, 60, 220), -1)
+    lines = [ln for ln in detector.detect(frame).elements.lines if ln.kind is LineKind.HORIZONTAL]
+    assert len(lines) == 1, [(ln.p0, ln.p1) for ln in lines]
+    (x0, y0), (x1, y1) = lines[0].p0, lines[0].p1
+    assert min(x0, x1) < 0.1 * W and max(x0, x1) > 0.9 * W  # both sides of the subject
+    true_y = lambda x: 240 + math.tan(math.radians(tilt_deg)) * (x - W / 2)  # noqa: E731
+    assert abs(y0 - true_y(x0)) < 3 and abs(y1 - true_y(x1)) < 3
+
+
+def test_pieces_with_a_gap_no_object_hides_stay_apart():
+    from engine.lines import bridge_hidden
+
+    a, b = np.array([0.0, 100, 200, 100]), np.array([300.0, 100, 500, 100])
+    seen_gap = lambda p0, p1: 0.2  # noqa: E731  (a fifth of the gap on an object)
+    assert len(bridge_hidden([(a, 1.0), (b, 1.0)], seen_gap, tol=5.0)) == 2
+    c = np.array([300.0, 130, 500, 130])  # parallel but 30 px off the line
+    assert len(bridge_hidden([(a, 1.0), (c, 1.0)], lambda p0, p1: 1.0, tol=5.0)) == 2
+    joined = bridge_hidden([(a, 1.0), (b, 0.5)], lambda p0, p1: 1.0, tol=5.0)
+    assert len(joined) == 1 and np.allclose(joined[0][0], [0, 100, 500, 100]) and joined[0][1] == pytest.approx(0.75)

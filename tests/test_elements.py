@@ -560,3 +560,14 @@ def test_from_dict_bad_input_names_field(doc, expectation):
 def test_constructors_bad_input_names_field(make, expectation):
     with expectation:
         make()
+
+
+def test_elements_error_survives_pickling():
+    """A worker process's error (eval_coach --jobs, recompose batch) reaches its parent
+    whole, field and message kept, not as a pickling failure."""
+    import pickle
+
+    from engine.elements import ElementsError
+
+    e = pickle.loads(pickle.dumps(ElementsError("lines[0].p0", "lies outside the frame")))
+    assert isinstance(e, ElementsError) and e.field == "lines[0].p0" and str(e) == "lines[0].p0: lies outside the frame"

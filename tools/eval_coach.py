@@ -79,8 +79,11 @@ What is measured
   from afar is approached in steps) is not where the advice ends, and a camera there is
   rightly asked for more: the camera is then put exactly at it (no shake, a fresh
   engine, one frame) and at the next target, up to ``max_hops`` (6) times, until the
-  target is final; the check starts there. n/a while the hint has no ``state`` or
-  ``target``.
+  target is final; the check starts there. A target (or a step) that lies beyond the
+  scene's edge or the zoom limits by more than 1% of its width is not a place a camera
+  can be put: such checks are counted apart (``target_beyond_scene``; the loop meets
+  them as limits, blocked directions) and the share over every check is printed too
+  (``good_within_5_all``). n/a while the hint has no ``state`` or ``target``.
 - The zoom at the end, against the start (``w_start / w_end``) and against the widest
   window.
 
@@ -508,13 +511,19 @@ def measure(scene: Scene, tr: dict, cfg: LoopConfig, crop_config: CropConfig | N
     return out
 
 
-def target_window(scene: Scene, shown, target, cfg: LoopConfig) -> np.ndarray:
+def target_window(scene: Scene, shown, target, cfg: LoopConfig, *, clamped: list | None = None) -> np.ndarray:
     """The scene window ``(cx, cy, w)`` of a hint's ``target`` (view pixels) seen from the
-    window ``shown``, clamped to the scene and the zoom limits."""
+    window ``shown``, clamped to the scene and the zoom limits. ``clamped``, when given,
+    gets True appended if that moved the window by more than 1% of its width (a camera
+    cannot be put there: the scene ends, or the lens)."""
     x0, y0, w0, _ = window_xywh(shown)
     s = w0 / VIEW_WH[0]
     tx, ty, tw, th = target
-    return clamp_window(scene, (x0 + (tx + tw / 2) * s, y0 + (ty + th / 2) * s, tw * s), cfg.max_zoom)
+    raw = np.array([x0 + (tx + tw / 2) * s, y0 + (ty + th / 2) * s, tw * s])
+    out = clamp_window(scene, raw, cfg.max_zoom)
+    if clamped is not None:
+        clamped.append(bool(np.abs(out - raw).max() > 0.01 * raw[2]))
+    return out
 
 
 def run_one(scene: Scene, *, seed: int, index: int, make_engine, cfg: LoopConfig, keep_trace: bool = True,
@@ -538,20 +547,20 @@ def run_one(scene: Scene, *, seed: int, index: int, make_engine, cfg: LoopConfig
     check = {"available": False, "frames_to_good": None}
     t0, shown, final = tr["target"][0], tr["shown"][0], tr["final"][0]
     if t0 is not None and tr["state"][0] is not None:
-        hops = 0
-        at = target_window(scene, shown, t0, cfg)
+        hops, clamped = 0, []
+        at = target_window(scene, shown, t0, cfg, clamped=clamped)
         while not final and hops < cfg.max_hops:
             hops += 1
             hop = simulate(scene, make_engine(), start=at, follow_fraction=f, rng=np.random.RandomState([seed, index, 4]),
                            cfg=replace(cfg, shake_px=0.0, scale_jitter=0.0), frames=1)
             if hop["target"][0] is None:
                 break
-            at, final = target_window(scene, hop["shown"][0], hop["target"][0], cfg), hop["final"][0]
+            at, final = target_window(scene, hop["shown"][0], hop["target"][0], cfg, clamped=clamped), hop["final"][0]
         t2 = simulate(scene, make_engine(), start=at, follow_fraction=f, rng=np.random.RandomState([seed, index, 3]),
                       cfg=cfg, frames=cfg.target_frames, stop_when_good=True, camera=camera)
         good = [i for i, st in enumerate(t2["state"]) if st == "good"]
         check = {"available": True, "frames_to_good": (good[0] + 1) if good else None, "window": at.tolist(),
-                 "hops": hops, "final": bool(final)}
+                 "hops": hops, "final": bool(final), "beyond_scene": any(clamped)}
     res["target_check"] = check
     if keep_trace:
         res["trace"] = {k: tr[k] for k in ("held", "commanded", "asked", "state", "score", "text")}
@@ -574,7 +583,10 @@ def _pct(vals, q) -> float | None:
 def summarize(runs: list[dict], cfg: LoopConfig) -> dict:
     """The aggregate figures of a set of runs."""
     rest = [r for r in runs if r["at_rest"]]
-    checks = [r["target_check"] for r in runs if r["target_check"]["available"]]
+    every_check = [r["target_check"] for r in runs if r["target_check"]["available"]]
+    # a target beyond the scene's edge (or the zoom limits) is not a place a camera can
+    # be put: those checks are counted apart (the loop meets such targets as limits)
+    checks = [c for c in every_check if not c.get("beyond_scene", False)]
     has_state = any(r["state_end"] is not None for r in runs)
     out = {
         "n": len(runs), "n_at_rest": len(rest),
@@ -608,6 +620,9 @@ def summarize(runs: list[dict], cfg: LoopConfig) -> dict:
         "good_at_rest": _share(r["state_end"] == "good" for r in rest) if has_state and rest else None,
         "score_end_median": _pct([r["score_end"] for r in runs if isinstance(r["score_end"], (int, float))], 50),
         "target_checks": len(checks),
+        "target_beyond_scene": len(every_check) - len(checks),
+        "good_within_5_all": (_share(c["frames_to_good"] is not None and c["frames_to_good"] <= cfg.good_within
+                                     for c in every_check) if every_check else None),
         "good_within_5": (_share(c["frames_to_good"] is not None and c["frames_to_good"] <= cfg.good_within
                                  for c in checks) if checks else None),
         "frames_to_good_median": _pct([c["frames_to_good"] for c in checks], 50) if checks else None,
@@ -682,6 +697,7 @@ def report(summary: dict, title: str, *, with_acceptance: bool) -> str:
         ("state 'good' at rest; score at end (median)", f"{P('good_at_rest')}; {_fmt(s['score_end_median'])}"),
         ("at target: 'good' within 5 frames; frames to good (median)",
          f"{P('good_within_5')}; {_fmt(s['frames_to_good_median'])} ({s['target_checks']} checks)"),
+        ("  targets beyond the scene (not counted); all checks counted", f"{s['target_beyond_scene']}; {P('good_within_5_all')}"),
         ("  first target a step (hops to a final one) / still not final", f"{s['target_steps']} / {s['target_not_final']}"),
         ("last hint's text (most common)", "; ".join(f"{t!r} x{n}" for t, n in s["texts_end"])),
     ]
