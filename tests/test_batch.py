@@ -148,7 +148,8 @@ class _Killer(threading.Thread):
                     state = json.loads(f.read_text())
                 except (OSError, ValueError):
                     continue
-                if state["frames"] >= 3 and state["pid"] != os.getpid():
+                # in the middle: a starved thread that sees a finished video lets it be
+                if 3 <= state["frames"] <= CLIP_FRAMES - 5 and state["pid"] != os.getpid():
                     self.pid, self.item, self.frames = state["pid"], f.stem, state["frames"]
                     os.kill(self.pid, signal.SIGKILL)
                     return
@@ -229,7 +230,7 @@ def test_corrupt_inputs_are_lines_and_the_rest_is_done(first, corpus):
     assert "cannot be opened as a video" in by_input[str(corpus["root"] / "clips" / "noise.avi")]["reason"]
     done = {i for i, r in by_input.items() if r["status"] == "done"}
     assert done == {str(p) for p in corpus["photos"] + corpus["videos"]}
-    assert "batch: 33 done, 2 failed, 0 skipped" in first["stderr"]
+    assert "batch: 33 done, 2 failed, 0 skipped" in first["stderr"], first["stderr"]
 
 
 def test_each_input_once_and_nothing_else_written(first, corpus):
@@ -249,7 +250,7 @@ def test_a_killed_worker_is_retried_and_its_video_completes(first, corpus):
     rec = next(r for r in first["manifest"] if r["kind"] == "video" and
                __import__("hashlib").sha1(r["input"].encode()).hexdigest()[:16] == killer.item)
     assert 3 <= killer.frames < CLIP_FRAMES  # killed in the middle
-    assert rec["status"] == "done" and rec["frames"] == CLIP_FRAMES
+    assert rec["status"] == "done" and rec["frames"] == CLIP_FRAMES, (rec, first["stderr"])
     assert rec["worker"]["pid"] != killer.pid  # the retry ran in another worker process
     import psutil
 
@@ -299,7 +300,7 @@ def second(first, corpus):
 def test_a_rerun_skips_everything_done(second, first):
     code, _, stderr = second["again"]
     assert code == 2  # the two bad inputs were tried again, and failed again
-    assert "batch: 0 done, 2 failed, 33 skipped" in stderr
+    assert "batch: 0 done, 2 failed, 33 skipped" in stderr, stderr
     status = {r["input"]: r["status"] for r in second["manifest"]}
     assert sorted(status.values()).count("skipped") == 33 and len(status) == len(second["manifest"]) == 35
     # not one output was written again
