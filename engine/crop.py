@@ -1040,13 +1040,17 @@ class CropSolver:
                 if got[1] is not warm[2]:  # a degenerate set shrank to the rows that matter
                     self._warm[key] = (got[0], warm[1], got[1], got[2])
                 return got[0]
-        zf = reg.z_free[r]
         qp = self._osqp(A)
         qp.update(Px=P[_PX_ROWS, _PX_COLS], q=q, l=l, u=u)
-        if warm is not None:
-            qp.warm_start(x=warm[0], y=warm[1])
-        else:
-            qp.warm_start(x=np.clip(zf, -1.0, 2.0), y=np.zeros(_ROWS))
+        start = warm[:2] if warm is not None else (np.clip(reg.z_free[r], -1.0, 2.0), np.zeros(_ROWS))
+        z, y, lo, hi = self._exact(qp, start, P, q, A, l, u)
+        self._warm[key] = (z.copy(), y, lo, hi)
+        return z
+
+    def _exact(self, qp: osqp.OSQP, start, P, q, A, l, u):
+        """OSQP from ``start`` (x, y), then the exact optimum on the active set it points
+        to (or, failing that, found by enumeration): ``(z, y, lo, hi)``."""
+        qp.warm_start(x=start[0], y=start[1])
         res = qp.solve(raise_error=False)
         self.stats["qp"] += 1
         self.stats["qp_iters"] += int(res.info.iter)
@@ -1054,9 +1058,7 @@ class CropSolver:
         if got is None:
             self.stats["enumerated"] += 1
             got = _enumerate_active_sets(P, q, A, l, u)
-        z, lo, hi = got
-        self._warm[key] = (z.copy(), np.asarray(res.y, dtype=np.float64).copy(), lo, hi)
-        return z
+        return got[0], np.asarray(res.y, dtype=np.float64).copy(), got[1], got[2]
 
     def _solve_region_in_view(self, reg: _Regions, r: int, key: tuple, A: np.ndarray, shortcuts: bool,
                               penalty: float) -> np.ndarray:
@@ -1083,23 +1085,14 @@ class CropSolver:
         got = _active_set_optimum(P, q, A2, l2, u2, warm[2], warm[3]) if shortcuts and warm is not None else None
         if got is not None:
             self.stats["reused_active_set"] += 1
-            y = warm[1]
+            xi, y, lo, hi = got[0], warm[1], got[1], got[2]
         else:
             qp = self._osqp_in_view()
             qp.update(Px=P[_PX_ROWS, _PX_COLS], q=q, Ax=A2.ravel(order="F"), l=l2, u=u2)
             zf = reg.z_free[r]
-            t0 = 1.0 / max(zf[2], 1e-3) if np.isfinite(zf[2]) and zf[2] > 0 else 1.0
-            qp.warm_start(x=warm[0] if warm is not None else np.array([zf[0] * t0, zf[1] * t0, t0]),
-                          y=warm[1] if warm is not None else np.zeros(2 * _ROWS))
-            res = qp.solve(raise_error=False)
-            self.stats["qp"] += 1
-            self.stats["qp_iters"] += int(res.info.iter)
-            got = _refine(P, q, A2, l2, u2, res.x)
-            if got is None:
-                self.stats["enumerated"] += 1
-                got = _enumerate_active_sets(P, q, A2, l2, u2)
-            y = np.asarray(res.y, dtype=np.float64).copy()
-        xi, lo, hi = got
+            t0 = 1.0 / zf[2] if np.isfinite(zf[2]) and zf[2] > 1e-3 else 1.0
+            start = warm[:2] if warm is not None else (np.array([zf[0] * t0, zf[1] * t0, t0]), np.zeros(2 * _ROWS))
+            xi, y, lo, hi = self._exact(qp, start, P, q, A2, l2, u2)
         self._warm[("view", key)] = (xi.copy(), y, lo, hi)
         return np.array([xi[0], xi[1], 1.0]) / xi[2]
 
