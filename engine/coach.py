@@ -294,6 +294,20 @@ class Coach:
         self.limits: dict[str, float] = {}  # blocked direction -> its limit (frame pixels, scene-locked)
         self._asked: dict[str, float] = {}  # last hint's move per direction
         self._follow = {d: [0, 0.0, 0.0] for d in _DIRECTIONS}  # frames asked, amount asked, amount moved
+        self._cut: bool | None = None  # a subject cut by the frame, as last decided
+        self._cut_flips = 0  # frames in a row that said otherwise
+
+    def _debounced_cut(self, now: bool) -> bool:
+        """Whether a subject is cut by the frame: decided on the first frame, then changed
+        only when ``cut_frames`` frames in a row say otherwise (an outline that reaches
+        the side on one frame in three does not flip the advice to "step back")."""
+        if self._cut is None or now == self._cut:
+            self._cut, self._cut_flips = now, 0
+        else:
+            self._cut_flips += 1
+            if self._cut_flips >= self.config.cut_frames:
+                self._cut, self._cut_flips = now, 0
+        return self._cut
 
     def move(self, motion: Motion, W: float, H: float) -> None:
         """Carry the kept target and the limits with the camera, and note how the camera
@@ -444,6 +458,7 @@ class Coach:
         # framing to search: it is treated as having no subject
         if not elements.objects or not 1.0 / MAX_ASPECT <= W / H <= MAX_ASPECT:
             self.framing.clear()
+            self._cut = None
             self.raw, self.good, self._asked = None, False, {}
             return CameraHint((0.0, 0.0), (0.0, 0.0), 1.0, None if tilt is None else float(tilt), "",
                               "no subject", None, None)
@@ -462,7 +477,8 @@ class Coach:
         self.framing.hold(np.array([cx, cy, w]) / W)
         target = CropWindow(cx - w / 2, cy - R * w / 2, w, R * w)
         touch = cfg.edge_touch * W
-        cut = w_hi >= W * scfg.zoom_deadzone and any(_cut_by_the_frame(o, W, H, touch) for o in elements.objects)
+        cut = self._debounced_cut(w_hi >= W * scfg.zoom_deadzone
+                                  and any(_cut_by_the_frame(o, W, H, touch) for o in elements.objects))
         if cut and target.w < cfg.step_back * W:
             w = min(cfg.step_back * W, w_hi)
             target = CropWindow(cx - w / 2, cy - R * w / 2, w, R * w)

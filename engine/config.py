@@ -557,6 +557,11 @@ class CoachConfig:
         How many alternative framings each search keeps besides its best, for the
         hysteresis between near-equal framings (:class:`engine.motion.Framing`); at
         least 0.
+    cut_frames : int
+        A subject touching a side of the frame (``edge_touch``) asks to step back; once
+        decided, that changes only when this many frames in a row say otherwise (a
+        detected outline that reaches the side on one frame does not flip the advice);
+        at least 1.
     unseen_share : float
         A target with more than this share of its area outside the frame is not final:
         its score is a forecast from the part of the scene that is seen (a subject
@@ -580,10 +585,12 @@ class CoachConfig:
     unblock_move: float = 0.03
     top_k: int = 2
     unseen_share: float = 0.15
+    cut_frames: int = 3
 
     def __post_init__(self) -> None:
         check_number(self, "reach", 0.0, 2.0)
         check_number(self, "unseen_share", 0.0, 1.0)
+        check_int(self, "cut_frames", 1)
         check_number(self, "max_zoom", 1.0, 10.0)
         check_number(self, "keep_margin", 0.0, 0.2)
         check_number(self, "area_doubt", 0.0, 0.5)

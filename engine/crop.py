@@ -876,18 +876,8 @@ class CropSolver:
                                   "the objects do not fit in any window of the target aspect; "
                                   "the largest window centred on them is given", ok=False)
 
-        # score every optimum with the exact energy, conventions and all
         Z = np.array([f[4] for f in found])
-        terms = {name: np.zeros(len(found)) for name in ("ob", "li", "vb", "sz", "ex")}
-        for sc in {id(f[0]): f[0] for f in found}.values():
-            rows = np.array([f[0] is sc for f in found])
-            z = Z[rows]
-            for name, v in _energy_terms(sc, z[:, 0], z[:, 1], z[:, 2], sc.aspect * z[:, 2]).items():
-                terms[name][rows] = v
-            terms["ex"][rows] = sc.penalty
-        if found[0][0].view is not None:  # each window as seen view_width wide
-            for v in terms.values():
-                v *= found[0][0].view / Z[:, 2] ** 2
+        terms = self._terms(found, Z)
         energy = sum(terms.values())
         sc0 = found[0][0]
         ranked = self._distinct(sc0, Z, energy, cfg)
@@ -946,6 +936,22 @@ class CropSolver:
         return threshold
 
     # -- pieces ----------------------------------------------------------------------
+    @staticmethod
+    def _terms(found: list, Z: np.ndarray) -> dict[str, np.ndarray]:
+        """Every optimum scored with the exact energy, conventions and all: the terms
+        of eq. 5 and E_ex per optimum (times ``view / w²`` with ``view_width``)."""
+        terms = {name: np.zeros(len(found)) for name in ("ob", "li", "vb", "sz", "ex")}
+        for sc in {id(f[0]): f[0] for f in found}.values():
+            rows = np.array([f[0] is sc for f in found])
+            z = Z[rows]
+            for name, v in _energy_terms(sc, z[:, 0], z[:, 1], z[:, 2], sc.aspect * z[:, 2]).items():
+                terms[name][rows] = v
+            terms["ex"][rows] = sc.penalty
+        if found[0][0].view is not None:  # each window as seen view_width wide
+            for v in terms.values():
+                v *= found[0][0].view / Z[:, 2] ** 2
+        return terms
+
     @staticmethod
     def _region(reg: _Regions, f: int) -> tuple[int, int, int]:
         i, j, k = (int(v) for v in reg.idx[f])

@@ -251,7 +251,8 @@ def scene_lines(gray: np.ndarray, saliency: np.ndarray, masks, *, to_input, to_f
         pts = (p0 + t * (p1 - p0)) / to_input
         return float(union[np.clip(pts[:, 1].astype(int), 0, mh - 1), np.clip(pts[:, 0].astype(int), 0, mw - 1)].mean())
 
-    found = detect_lines(gray, saliency, min_length=min_length, max_lines=max_lines + 2, detector=detector)
+    # room for the objects' own edges (a box-like subject has four) besides the lines
+    found = detect_lines(gray, saliency, min_length=min_length, max_lines=max_lines + 6, detector=detector)
     if fine is not None and found:
         segs = refine_segments(fine, np.array([f[0] for f in found]) * to_fine) / to_fine
         found = [(seg, sl) for seg, (_, sl) in zip(segs, found)]

@@ -329,3 +329,19 @@ def test_a_target_pinned_by_a_limit_moves_at_once_when_the_scene_asks():
     widths = [c.update(small).target.w for _ in range(5)]
     assert widths[0] <= 640.0 + 1e-9
     assert all(b < a for a, b in zip(widths, widths[1:])), widths  # toward the zoom in from the first frame
+
+
+def test_an_outline_that_touches_the_side_on_one_frame_does_not_flip_the_advice():
+    """A subject 10 px from the side wants a zoom in; its outline reaching the side
+    (5 px, inside edge_touch) on one frame in three (a detector's noise) changes nothing;
+    on cut_frames frames in a row it asks to step back, and a fresh coach decides on its
+    first frame."""
+    inside = Elements(*VIEW, objects=(SalientObject.from_bbox((10, 200, 200, 330), 0.8),))
+    touching = Elements(*VIEW, objects=(SalientObject.from_bbox((5, 200, 200, 330), 0.8),))
+    step = CoachConfig().step_back * VIEW[0]
+    assert Coach().update(inside).target.w < VIEW[0] and Coach().update(touching).target.w >= step - 1e-9
+    c = Coach()
+    widths = [c.update(el).target.w for el in [inside] * 3 + [touching, inside, inside] * 4]
+    assert max(widths) < VIEW[0], widths
+    widths = [c.update(touching).target.w for _ in range(CoachConfig().cut_frames)]
+    assert widths[-2] < VIEW[0] and widths[-1] >= step - 1e-9, widths

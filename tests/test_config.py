@@ -32,7 +32,7 @@ DEFAULTS = {
     CoachConfig: dict(
         reach=0.25, max_zoom=1.5, keep_margin=0.05, area_doubt=0.08, area_samples=4, good_enter=85.0, good_leave=75.0,
         energy_floor=2e-3, edge_touch=0.01, step_back=1.2, searches=3, block_frames=15, block_share=0.05,
-        unblock_move=0.03, top_k=2, unseen_share=0.15),
+        unblock_move=0.03, top_k=2, unseen_share=0.15, cut_frames=3),
     HeadShouldersConfig: dict(
         head_side=0.25, head_top=0.4, chin=0.15, neck=0.25, shoulder_drop=0.3, shoulder_side=1.5, body_depth=1.5),
 }
@@ -101,6 +101,7 @@ BAD = [
     *[(CoachConfig, f, v) for f in ("searches", "block_frames") for v in (0, 2.0)],
     *[(CoachConfig, "top_k", v) for v in (-1, 2.0)],
     *[(CoachConfig, "unseen_share", v) for v in (-0.1, 1.5, NAN)],
+    *[(CoachConfig, "cut_frames", v) for v in (0, 2.0, True)],
     *[(HeadShouldersConfig, f, v) for f in ("head_side", "head_top", "neck", "shoulder_drop")
       for v in (-0.1, 2.5, NAN, "0.3")],
     *[(HeadShouldersConfig, "chin", v) for v in (-0.1, 1.5, NAN)],
