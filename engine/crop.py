@@ -1088,10 +1088,13 @@ class CropSolver:
         l2 = np.concatenate([np.where(lo_ok, -A[:, 2], -_INF), np.full(_ROWS, -_INF)])
         u2 = np.concatenate([np.full(_ROWS, _INF), np.where(hi_ok, -A[:, 2], _INF)])
         warm = self._warm.get(("view", key))
-        got = _active_set_optimum(P, q, A2, l2, u2, warm[2], warm[3]) if shortcuts and warm is not None else None
+        got = None
+        if shortcuts:  # last frame's active set, else none (the unconstrained minimum), certified
+            lo, hi = (warm[2], warm[3]) if warm is not None else (np.zeros(2 * _ROWS, bool),) * 2
+            got = _active_set_optimum(P, q, A2, l2, u2, lo, hi)
         if got is not None:
             self.stats["reused_active_set"] += 1
-            xi, y, lo, hi = got[0], warm[1], got[1], got[2]
+            xi, y, lo, hi = got[0], warm[1] if warm is not None else np.zeros(2 * _ROWS), got[1], got[2]
         else:
             qp = self._osqp_in_view()
             qp.update(Px=P[_PX_ROWS, _PX_COLS], q=q, Ax=A2.ravel(order="F"), l=l2, u=u2)
