@@ -223,6 +223,26 @@ def _unseen_share(t: CropWindow, W: float, H: float) -> float:
     return 1.0 - ix * iy / (t.w * t.h)
 
 
+def _toward_the_cut_sides(t: CropWindow, elements: Elements, touch: float, bounds) -> CropWindow:
+    """A target never pans away from a side that cuts an object: it reaches
+    past each such side at least as far as a zoom out about the frame's centre would
+    (a person who cannot step back, and only pans, then does not cut it more). An object
+    that runs from one side to the opposite one pins neither of the two."""
+    W, H = elements.width, elements.height
+    x, y = t.x, t.y
+    for o in elements.objects:
+        x0, y0, x1, y1 = o.bbox
+        left, right, top, bottom = x0 <= touch, x1 >= W - touch, y0 <= touch, y1 >= H - touch
+        if left != right:
+            x = min(x, (W - t.w) / 2) if left else max(x, (W - t.w) / 2)
+        if top != bottom:
+            y = min(y, (H - t.h) / 2) if top else max(y, (H - t.h) / 2)
+    bx0, by0, bx1, by1 = bounds[:4]
+    x = min(max(x, bx0), bx1 - t.w)
+    y = min(max(y, by0), by1 - t.h)
+    return CropWindow(x, y, t.w, t.h)
+
+
 def _cut_by_the_frame(o, W: float, H: float, touch: float) -> bool:
     """An object the frame cuts, that stepping back would show whole: it touches a side
     but does not run from one side to the opposite one (a band of ground or sky)."""
@@ -294,20 +314,14 @@ class Coach:
         self.limits: dict[str, float] = {}  # blocked direction -> its limit (frame pixels, scene-locked)
         self._asked: dict[str, float] = {}  # last hint's move per direction
         self._follow = {d: [0, 0.0, 0.0] for d in _DIRECTIONS}  # frames asked, amount asked, amount moved
-        self._cut: bool | None = None  # a subject cut by the frame, as last decided
-        self._cut_flips = 0  # frames in a row that said otherwise
+        self._cut_run = 0  # frames in a row with a subject cut by the frame
 
     def _debounced_cut(self, now: bool) -> bool:
-        """Whether a subject is cut by the frame: decided on the first frame, then changed
-        only when ``cut_frames`` frames in a row say otherwise (an outline that reaches
-        the side on one frame in three does not flip the advice to "step back")."""
-        if self._cut is None or now == self._cut:
-            self._cut, self._cut_flips = now, 0
-        else:
-            self._cut_flips += 1
-            if self._cut_flips >= self.config.cut_frames:
-                self._cut, self._cut_flips = now, 0
-        return self._cut
+        """Whether a subject is cut by the frame, for the step back. While the frame is
+        'good', only ``cut_frames`` frames in a row of it (an outline that reaches the
+        side on one frame in three does not break 'good'); otherwise at once."""
+        self._cut_run = self._cut_run + 1 if now else 0
+        return now and (not self.good or self._cut_run >= self.config.cut_frames)
 
     def move(self, motion: Motion, W: float, H: float) -> None:
         """Carry the kept target and the limits with the camera, and note how the camera
@@ -458,7 +472,7 @@ class Coach:
         # framing to search: it is treated as having no subject
         if not elements.objects or not 1.0 / MAX_ASPECT <= W / H <= MAX_ASPECT:
             self.framing.clear()
-            self._cut = None
+            self._cut_run = 0
             self.raw, self.good, self._asked = None, False, {}
             return CameraHint((0.0, 0.0), (0.0, 0.0), 1.0, None if tilt is None else float(tilt), "",
                               "no subject", None, None)
@@ -475,13 +489,13 @@ class Coach:
         cx = float(np.clip(v[0] * W, bx0 + w / 2, bx1 - w / 2))
         cy = float(np.clip(v[1] * W, by0 + R * w / 2, by1 - R * w / 2))
         self.framing.hold(np.array([cx, cy, w]) / W)
-        target = CropWindow(cx - w / 2, cy - R * w / 2, w, R * w)
         touch = cfg.edge_touch * W
         cut = self._debounced_cut(w_hi >= W * scfg.zoom_deadzone
                                   and any(_cut_by_the_frame(o, W, H, touch) for o in elements.objects))
-        if cut and target.w < cfg.step_back * W:
-            w = min(cfg.step_back * W, w_hi)
-            target = CropWindow(cx - w / 2, cy - R * w / 2, w, R * w)
+        if cut:
+            w = max(w, min(cfg.step_back * W, w_hi))
+        # never away from a side that cuts an object: its part beyond is not seen
+        target = _toward_the_cut_sides(CropWindow(cx - w / 2, cy - R * w / 2, w, R * w), elements, touch, bounds)
         self.good = not cut and score >= (cfg.good_leave if self.good else cfg.good_enter)
         # (a good frame is where the advice ends: final)
         final = not (cut or (e_t < e_0 and self._on_edge(raw.window, bounds, W, zoom_in=True))

@@ -331,17 +331,34 @@ def test_a_target_pinned_by_a_limit_moves_at_once_when_the_scene_asks():
     assert all(b < a for a, b in zip(widths, widths[1:])), widths  # toward the zoom in from the first frame
 
 
-def test_an_outline_that_touches_the_side_on_one_frame_does_not_flip_the_advice():
-    """A subject 10 px from the side wants a zoom in; its outline reaching the side
-    (5 px, inside edge_touch) on one frame in three (a detector's noise) changes nothing;
-    on cut_frames frames in a row it asks to step back, and a fresh coach decides on its
-    first frame."""
+def test_an_outline_that_touches_the_side_on_one_frame_does_not_break_good():
+    """Every frame whose subject is not cut is 'good' here (good_enter 0). The outline
+    reaching the side (5 px, inside edge_touch) on one frame in three (a detector's
+    noise) keeps it 'good'; on cut_frames frames in a row it asks to step back; a coach
+    that is not at 'good' asks at once."""
     inside = Elements(*VIEW, objects=(SalientObject.from_bbox((10, 200, 200, 330), 0.8),))
     touching = Elements(*VIEW, objects=(SalientObject.from_bbox((5, 200, 200, 330), 0.8),))
-    step = CoachConfig().step_back * VIEW[0]
-    assert Coach().update(inside).target.w < VIEW[0] and Coach().update(touching).target.w >= step - 1e-9
-    c = Coach()
-    widths = [c.update(el).target.w for el in [inside] * 3 + [touching, inside, inside] * 4]
-    assert max(widths) < VIEW[0], widths
-    widths = [c.update(touching).target.w for _ in range(CoachConfig().cut_frames)]
-    assert widths[-2] < VIEW[0] and widths[-1] >= step - 1e-9, widths
+    cfg = CoachConfig(good_enter=0.0, good_leave=0.0)
+    step = cfg.step_back * VIEW[0]
+    c = Coach(cfg)
+    hints = [c.update(el) for el in [inside] * 3 + [touching, inside, inside] * 4]
+    assert all(h.state == "good" for h in hints), [h.text for h in hints]
+    hints = [c.update(touching) for _ in range(cfg.cut_frames)]
+    assert hints[-2].state == "good" and hints[-1].state == "adjust" and hints[-1].target.w >= step - 1e-9
+    h = Coach(cfg).update(touching)
+    assert h.state == "adjust" and h.target.w >= step - 1e-9 and "step back" in h.text
+
+
+def test_a_step_back_never_pans_away_from_the_side_that_cuts_the_subject():
+    """A subject cut by the left side and wanting to sit further right: the step back's
+    target still reaches past the left side at least as far as a plain zoom out about the
+    frame's centre (panning right alone, when the person cannot step back, would cut it
+    more); likewise for the bottom."""
+    for box, side in (((0, 120, 300, 360), "left"), ((200, 150, 420, 480), "bottom")):
+        h = Coach().update(Elements(*VIEW, objects=(SalientObject.from_bbox(box, 0.8),)))
+        t = h.target
+        assert "step back" in h.text and t.w >= CoachConfig().step_back * VIEW[0] - 1e-9
+        if side == "left":
+            assert t.x <= (VIEW[0] - t.w) / 2 + 1e-9 and h.pan[0] <= 1e-9, (t, h.text)
+        else:
+            assert t.y + t.h >= VIEW[1] + (t.h - VIEW[1]) / 2 - 1e-9 and h.pan[1] >= -1e-9, (t, h.text)
