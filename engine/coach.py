@@ -33,9 +33,16 @@ frame"), so that a camera that follows it comes to rest:
 4. **Step back.** An object within ``edge_touch`` of a side of the frame (and not
    running from one side to the opposite one) may be cut by it: its outline there is not
    seen. The target is then widened to at least ``step_back`` times the frame about its
-   own centre ("step back / zoom out"), and the state is ``'adjust'`` whatever the score.
+   own centre ("step back / zoom out"), and the state is ``'adjust'`` whatever the score
+   (a frame that is ``'good'`` stays so until ``cut_frames`` frames in a row have the
+   subject touching: one frame's outline is noise). No target pans away from a side that
+   cuts an object: a person who cannot step back, and only pans, would cut it more.
 5. **Limits.** A direction the camera does not follow becomes a scene-locked limit of
    the target (:meth:`Coach.move`).
+6. **Windows are scored as pictures.** Eq. 5 is in the frame's pixels, where a window
+   half as wide with the same composition has a quarter of the energy; the search
+   scores each window as it looks shown at the frame's width (``CropConfig.view_width``),
+   so that following a hint never zooms in to a framing worse in its own view.
 """
 
 from __future__ import annotations

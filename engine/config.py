@@ -558,10 +558,10 @@ class CoachConfig:
         hysteresis between near-equal framings (:class:`engine.motion.Framing`); at
         least 0.
     cut_frames : int
-        A subject touching a side of the frame (``edge_touch``) asks to step back; once
-        decided, that changes only when this many frames in a row say otherwise (a
-        detected outline that reaches the side on one frame does not flip the advice);
-        at least 1.
+        A subject touching a side of the frame (``edge_touch``) asks to step back, at
+        once; but a frame that is ``'good'`` stays so until this many frames in a row
+        have it touching (a detected outline that reaches the side on one frame does not
+        break 'good'); at least 1.
     unseen_share : float
         A target with more than this share of its area outside the frame is not final:
         its score is a forecast from the part of the scene that is seen (a subject
