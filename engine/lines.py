@@ -271,9 +271,10 @@ def scene_lines(gray: np.ndarray, saliency: np.ndarray, masks, *, to_input, to_f
     return lines
 
 
-def bridge_hidden(pieces, on_objects, *, tol: float, angle_tol_deg: float = 3.0, hidden: float = 0.6):
-    """Join the pieces of one line that an object hides between them (a horizon behind a
-    subject): seen from further back, the line and its midpoint are then the same.
+def bridge_hidden(pieces, on_objects, *, tol: float, angle_tol_deg: float = 3.0, hidden: float = 0.6,
+                  max_tilt_deg: float = 15.0):
+    """Join the pieces of one horizon that an object hides between them (a horizon behind
+    a subject): seen from further back, the line and its midpoint are then the same.
 
     Parameters
     ----------
@@ -286,6 +287,10 @@ def bridge_hidden(pieces, on_objects, *, tol: float, angle_tol_deg: float = 3.0,
         longer one's line, their directions within ``angle_tol_deg``.
     hidden : float
         ...and when at least this share of the gap between them lies on an object.
+    max_tilt_deg : float
+        Only horizontal lines (DESIGN.md's 15° rule) are joined: a horizon is what a
+        subject stands in front of, while the edges of a leaf or a plank, joined one
+        frame and not the next, would make the crop jump.
 
     Returns
     -------
@@ -305,9 +310,13 @@ def bridge_hidden(pieces, on_objects, *, tol: float, angle_tol_deg: float = 3.0,
     """
     out = [(np.asarray(p, dtype=np.float64), float(sl)) for p, sl in pieces]
     cos_tol = math.cos(math.radians(angle_tol_deg))
+    flat = math.tan(math.radians(max_tilt_deg))
+    level = lambda p: abs(p[3] - p[1]) <= flat * abs(p[2] - p[0])  # noqa: E731
     i = 0
     while i < len(out):
         for j in range(i + 1, len(out)):
+            if not (level(out[i][0]) and level(out[j][0])):
+                continue
             joined = _join(out[i], out[j], on_objects, tol, cos_tol, hidden)
             if joined is not None:
                 out[i] = joined

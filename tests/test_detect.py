@@ -195,3 +195,8 @@ def test_pieces_with_a_gap_no_object_hides_stay_apart():
     assert len(bridge_hidden([(a, 1.0), (c, 1.0)], lambda p0, p1: 1.0, tol=5.0)) == 2
     joined = bridge_hidden([(a, 1.0), (b, 0.5)], lambda p0, p1: 1.0, tol=5.0)
     assert len(joined) == 1 and np.allclose(joined[0][0], [0, 100, 500, 100]) and joined[0][1] == pytest.approx(0.75)
+    # only horizons: the two halves of a 30-degree edge an object covers stay apart
+    k = math.tan(math.radians(30.0))
+    d0, d1 = np.array([0.0, 0, 200, 200 * k]), np.array([300.0, 300 * k, 500, 500 * k])
+    assert len(bridge_hidden([(d0, 1.0), (d1, 1.0)], lambda p0, p1: 1.0, tol=5.0)) == 2
+    assert len(bridge_hidden([(d0, 1.0), (d1, 1.0)], lambda p0, p1: 1.0, tol=5.0, max_tilt_deg=45.0)) == 1
