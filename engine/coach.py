@@ -238,8 +238,7 @@ def _toward_the_cut_sides(t: CropWindow, elements: Elements, touch: float, bound
     W, H = elements.width, elements.height
     x, y = t.x, t.y
     for o in elements.objects:
-        x0, y0, x1, y1 = o.bbox
-        left, right, top, bottom = x0 <= touch, x1 >= W - touch, y0 <= touch, y1 >= H - touch
+        left, right, top, bottom = _touched_sides(o, W, H, touch)
         if left != right:
             x = min(x, (W - t.w) / 2) if left else max(x, (W - t.w) / 2)
         if top != bottom:
@@ -250,11 +249,17 @@ def _toward_the_cut_sides(t: CropWindow, elements: Elements, touch: float, bound
     return CropWindow(x, y, t.w, t.h)
 
 
+def _touched_sides(o, W: float, H: float, touch: float) -> tuple[bool, bool, bool, bool]:
+    """Whether an object's box lies within ``touch`` of the left, right, top and bottom
+    sides of the frame ``W × H``."""
+    x0, y0, x1, y1 = o.bbox
+    return x0 <= touch, x1 >= W - touch, y0 <= touch, y1 >= H - touch
+
+
 def _cut_by_the_frame(o, W: float, H: float, touch: float) -> bool:
     """An object the frame cuts, that stepping back would show whole: it touches a side
     but does not run from one side to the opposite one (a band of ground or sky)."""
-    x0, y0, x1, y1 = o.bbox
-    left, top, right, bottom = x0 <= touch, y0 <= touch, x1 >= W - touch, y1 >= H - touch
+    left, right, top, bottom = _touched_sides(o, W, H, touch)
     return (left or top or right or bottom) and not (left and right) and not (top and bottom)
 
 
