@@ -3,6 +3,7 @@
 import math
 from types import SimpleNamespace
 
+import cv2
 import numpy as np
 import pytest
 
@@ -225,3 +226,38 @@ def test_best_whole_ratio_is_never_beaten_by_a_window_grid(seed):
                     grid = min(grid, ev.power_distance(cs, (W, H)) / d_in)
     assert got <= grid + 1e-9
     assert grid - got < 0.05 / d_in  # the grid's spacing, 1/40 of the frame, bounds the gap
+
+
+def test_cut_frames_say_how_many_had_no_whole_window():
+    clip = {"frames_in": 4, "frames_written": 4, "frames_cutting": 3, "frames_cutting_no_whole": 2,
+            "frames": [{"change": 1.0}]}
+    figure = {what: text for what, text, _ in ev.acceptance([], [clip])}
+    assert figure["frames whose shown window cuts an object (issue 11)"] == "3/4 (2 of them with no whole window at all)"
+    assert ev.acceptance([], [dict(clip, frames_cutting=0, frames_cutting_no_whole=0)])[1][1] == "0/4"
+    assert "3 frames whose window cuts an object (2 of them" in ev.retarget_lines([dict(clip, frames_squeezed=0)])[0][1]
+
+
+def test_a_stream_row_counts_the_cut_frames_with_no_whole_window(monkeypatch):
+    import engine.stream
+
+    el = Elements(160, 120, objects=[SalientObject.from_bbox((40, 30, 100, 90), 0.8)])
+    # (window, StreamEngine._whole's case): whole, cut on the way, cut with no whole window
+    script = [(CropWindow(20, 15, 120, 90), None), (CropWindow(60, 15, 80, 60), "approach"),
+              (CropWindow(70, 30, 80, 60), "kept"), (CropWindow(50, 20, 80, 60), "kept"),
+              (CropWindow(0, 0, 160, 120), "avoided")]
+
+    class Scripted:
+        def __init__(self, config):
+            self.k = 0
+
+        def update(self, frame):
+            win, case = script[self.k]
+            self.k += 1
+            return SimpleNamespace(elements=el, crop=win, image=frame.copy(), warp=None, reset=None,
+                                   stats={} if case is None else {"cut": case})
+
+    monkeypatch.setattr(engine.stream, "StreamEngine", Scripted)
+    row = ev._stream_row({"kind": "clip"}, [np.zeros((120, 160, 3), np.uint8)] * len(script))
+    assert [f["cuts"] for f in row["frames"]] == [0, 1, 1, 1, 0]
+    assert [f["cut_case"] for f in row["frames"]] == [None, "approach", "kept", "kept", "avoided"]
+    assert (row["frames_cutting"], row["frames_cutting_no_whole"]) == (3, 2)

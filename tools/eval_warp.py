@@ -315,7 +315,7 @@ def retarget_rows(rec, img: np.ndarray, elements) -> dict:
         warp = res.warp
         shown = warp is not None and warp.fallback is None
         row = {"warped": shown, "reason": res.reason, "squeeze": max(k, 1.0 / k), "object_anisotropy": 1.0,
-               "max_anisotropy": 1.0}
+               "max_anisotropy": 1.0, "cuts": cut_objects(res.elements, res.crop.window) if res.crop.ok else None}
         if shown:
             a = triangle_anisotropy(warp.source_vertices, warp.target_vertices, warp.triangles, (1.0, 1.0))
             row.update(object_anisotropy=object_anisotropy(warp) or 1.0, max_anisotropy=float(np.nanmax(a)))
@@ -753,7 +753,8 @@ def _stream_row(row: dict, frames, width_scale: float | None = None) -> dict:
         state, fallback = warp_state(stats)
         out = res.image
         rec.update(written=out is not None, warp=state, fallback=fallback, warp_failed=stats.get("warp_failed"),
-                   reset=res.reset, cuts=cut_objects(res.elements, res.crop))
+                   reset=res.reset, cuts=cut_objects(res.elements, res.crop),
+                   cut_case=stats.get("cut"))  # StreamEngine._whole's case on a frame it had to mend
         if out is not None:
             rec["size"] = [int(out.shape[1]), int(out.shape[0])]
             # the engine's own test: the window's I_S and the picture differ in aspect
@@ -775,6 +776,8 @@ def _stream_row(row: dict, frames, width_scale: float | None = None) -> dict:
     ratios = [r.get("change") for r in per]
     row.update(frames_written=sum(bool(r.get("written")) for r in per),
                frames_cutting=sum(bool(r.get("cuts")) for r in per),
+               # of those, the frames with no whole window at all (StreamEngine._whole's 'kept')
+               frames_cutting_no_whole=sum(bool(r.get("cuts")) and r.get("cut_case") == "kept" for r in per),
                frames_squeezed=sum(bool(r.get("squeezed")) for r in per),
                errors=sum("error" in r for r in per),
                warp_failed=sum(bool(r.get("warp_failed")) for r in per),
@@ -844,7 +847,8 @@ def acceptance(photos: list[dict], clips: list[dict]) -> list[tuple[str, str, bo
                         f"keep their shape, s1/s2 <= {LIMITS['object_anisotropy']}",
                         f"worst {worst_o:.3f} ({sum(v['warped'] for v in ret)} of {len(ret)} warped, the rest "
                         f"cropped again at the output's aspect); the background takes the change of aspect "
-                        f"(Fig. 7), worst s1/s2 {worst_a:.3f}", worst_o <= LIMITS["object_anisotropy"]))
+                        f"(Fig. 7), worst s1/s2 {worst_a:.3f}; windows cutting an object: "
+                        f"{sum(bool(v.get('cuts')) for v in ret)} of {len(ret)}", worst_o <= LIMITS["object_anisotropy"]))
         out.append(("  (context) the best any crop window holding the object whole reaches",
                     "n/a" if best is None else
                     f"median {best:.3f}; on the {len(room)} photos where it reaches <= {LIMITS['median_ratio']}, "
@@ -854,7 +858,8 @@ def acceptance(photos: list[dict], clips: list[dict]) -> list[tuple[str, str, bo
         n_out = sum(c.get("frames_written", 0) for c in clips)
         out.append(("every frame written", f"{n_out}/{n_in}", n_out == n_in and n_in > 0))
         n_cut = sum(c.get("frames_cutting", 0) for c in clips)
-        out.append(("frames whose shown window cuts an object (issue 11)", f"{n_cut}/{n_in}", n_cut == 0))
+        out.append(("frames whose shown window cuts an object (issue 11)", f"{n_cut}/{n_in}{_no_whole(clips)}",
+                    n_cut == 0))
         allp = percentiles([f.get("change") for c in clips for f in c.get("frames", [])])
         out.append((f"change ratio p95 <= {LIMITS['change_p95']}", _fmt(allp["p95"]),
                     allp["p95"] is not None and allp["p95"] <= LIMITS["change_p95"]))
@@ -880,8 +885,18 @@ def retarget_lines(rows: list[dict]) -> list[tuple[str, str, bool | None]]:
              f"(s1/s2 <= {LIMITS['object_anisotropy']})",
              f"{written}/{n} written, {squeezed} squeezed; {len(warped)} frames warped, their objects' worst s1/s2 "
              f"{worst:.3f} ({len(blends)} frames blending a new warp in: worst {max(blends, default=1.0):.3f}); "
-             f"change ratio p95 {_fmt(c['p95'])}, max {_fmt(c['max'])}",
+             f"change ratio p95 {_fmt(c['p95'])}, max {_fmt(c['max'])}; "
+             f"{sum(r.get('frames_cutting', 0) for r in rows)} frames whose window cuts an object{_no_whole(rows)}",
              written == n and squeezed == 0 and worst <= LIMITS["object_anisotropy"])]
+
+
+def _no_whole(rows: list[dict]) -> str:
+    """How many of the rows' cut frames had no whole window at all (the frame's own
+    optimum cuts or fails too: objects wider than a window of the output's aspect, or
+    side by side so that every window holding one cuts another)."""
+    n = sum(r.get("frames_cutting", 0) for r in rows)
+    k = sum(r.get("frames_cutting_no_whole", 0) for r in rows)
+    return f" ({k} of them with no whole window at all)" if n else ""
 
 
 def video_lines(videos: list[dict]) -> list[tuple[str, str, bool | None]]:
