@@ -52,12 +52,47 @@ def pixel_cover(window, frame_wh: tuple[int, int]) -> tuple[int, int, int, int]:
     return x0, y0, x1, y1
 
 
+#: A window within this share of the output's size is shown at scale 1: its pixels copied
+#: from the nearest whole-pixel position (no resampling blur).
+PIXEL_FOR_PIXEL = 0.01
+
+
 def crop_alone(img: np.ndarray, window, size_wh: tuple[int, int]) -> np.ndarray:
-    """The window of ``img`` (its pixel cover) resampled to ``size_wh``: I_U without the warp."""
+    """I_U without the warp: the window of ``img`` resampled to ``size_wh``.
+
+    - **Enlarged or kept** (the window no larger than the output): sampled where the
+      window is, to the sub-pixel, as :class:`~engine.render.WarpRenderer` samples a
+      uniform mesh (output pixel centre ``u + 0.5`` shows input ``x + (u + 0.5)·w/W_U``),
+      bilinear. A window moving by a fraction of a pixel moves the picture by that
+      fraction times the enlargement, never in whole input-pixel steps.
+    - **Within** :data:`PIXEL_FOR_PIXEL` **of the output's size**: the output-sized window
+      about its centre, at the nearest whole-pixel position, copied pixel for pixel (kept
+      inside the frame where the frame is large enough). A nearly whole frame is shown as
+      it is, not blurred by a resampling of under 1 % that comes and goes from frame to
+      frame (``../shared/photos/tree.avi``: its window of 318.6 × 238.9 of 320 × 240 was
+      shown resampled on some frames and copied on others).
+    - **Reduced**: the window's pixel cover (:func:`pixel_cover`) by area averaging.
+    """
     H, W = img.shape[:2]
-    x0, y0, x1, y1 = pixel_cover(window, (W, H))
-    return cv2.resize(img[y0:y1, x0:x1], tuple(size_wh),
-                      interpolation=cv2.INTER_AREA if size_wh[0] < x1 - x0 else cv2.INTER_LINEAR)
+    W_U, H_U = (int(v) for v in size_wh)
+    x, y, w, h = float(window.x), float(window.y), float(window.w), float(window.h)
+    sx, sy = w / W_U, h / H_U
+    if abs(sx - 1.0) <= PIXEL_FOR_PIXEL and abs(sy - 1.0) <= PIXEL_FOR_PIXEL:
+        x0 = int(round(x + 0.5 * (w - W_U)))
+        y0 = int(round(y + 0.5 * (h - H_U)))
+        x0 = min(max(x0, 0), W - W_U) if W >= W_U else x0
+        y0 = min(max(y0, 0), H - H_U) if H >= H_U else y0
+        if 0 <= x0 and x0 + W_U <= W and 0 <= y0 and y0 + H_U <= H:
+            return img[y0:y0 + H_U, x0:x0 + W_U].copy()
+        sx = sy = 1.0
+        x, y = float(x0), float(y0)
+    elif sx > 1.0 or sy > 1.0:
+        x0, y0, x1, y1 = pixel_cover(window, (W, H))
+        return cv2.resize(img[y0:y1, x0:x1], (W_U, H_U), interpolation=cv2.INTER_AREA)
+    # OpenCV's index coordinates (a pixel's centre at its index): src = s·dst + (x + s/2 - 1/2)
+    m = np.array([[sx, 0.0, x + 0.5 * sx - 0.5], [0.0, sy, y + 0.5 * sy - 0.5]])
+    return cv2.warpAffine(img, m, (W_U, H_U), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                          borderMode=cv2.BORDER_REPLICATE)
 
 
 def render_or_crop(renderer: WarpRenderer, img: np.ndarray, warp: WarpResult, window, size_u: tuple[int, int],

@@ -74,16 +74,63 @@ def _one_object(W=160, H=120):
     return Elements(W, H, objects=(SalientObject.from_bbox((40, 30, 80, 70), 0.9),))
 
 
+def _bilinear(img: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+    """Brute force: ``img`` sampled bilinearly at continuous points (a pixel's centre at
+    ``i + 0.5``), edges replicated; float."""
+    H, W = img.shape[:2]
+    fx, fy = np.clip(xs - 0.5, 0, W - 1), np.clip(ys - 0.5, 0, H - 1)
+    x0, y0 = np.minimum(np.floor(fx).astype(int), W - 2), np.minimum(np.floor(fy).astype(int), H - 2)
+    ax, ay = (fx - x0)[..., None], (fy - y0)[..., None]
+    f = img.astype(np.float64)
+    return ((1 - ay) * ((1 - ax) * f[y0, x0] + ax * f[y0, x0 + 1]) + ay * ((1 - ax) * f[y0 + 1, x0] + ax * f[y0 + 1, x0 + 1]))
+
+
+def _window_sampled(img, win, size_wh) -> np.ndarray:
+    """Output pixel centre (u + 0.5, v + 0.5) shows input (x + (u + 0.5)·w/W_U, y + ...)."""
+    W_U, H_U = size_wh
+    u, v = np.meshgrid(np.arange(W_U) + 0.5, np.arange(H_U) + 0.5)
+    return _bilinear(img, win.x + u * win.w / W_U, win.y + v * win.h / H_U)
+
+
 def test_without_the_warp_the_picture_is_the_window_resampled():
     img = _picture()
     res = Recomposer().run(img, elements=_one_object(), warp=False)
     win = res.crop.window
-    x0, y0, x1, y1 = pixel_cover(win, (160, 120))
     size = (160, max(1, int(round(160 * win.h / win.w))))
     assert res.warp is None and res.source_size_wh == size
-    expect = cv2.resize(img[y0:y1, x0:x1], size, interpolation=cv2.INTER_LINEAR if size[0] >= x1 - x0
-                        else cv2.INTER_AREA)
-    np.testing.assert_array_equal(res.image, expect)
+    assert win.w < 160 * (1 - 0.01)  # enlarged: sampled where the window is
+    assert np.abs(res.image - _window_sampled(img, win, size)).max() <= 1.0
+
+
+@pytest.mark.parametrize("dx", [0.0, 0.25, 0.5, 0.75])
+def test_an_enlarged_crop_alone_moves_by_fractions_of_a_pixel(dx):
+    # a window moved by a quarter pixel moves the picture by a quarter pixel times the
+    # enlargement (not in whole input-pixel steps), as the warp renderer's uniform mesh does
+    img = _picture()
+    win = CropWindow(30.3 + dx, 20.6, 53.0, 40.0)
+    out = crop_alone(img, win, (160, 120))
+    assert np.abs(out - _window_sampled(img, win, (160, 120))).max() <= 1.0
+    from engine.render import WarpRenderer
+
+    src = np.array([[0, 0], [160, 0], [160, 120], [0, 120]], np.float64)
+    tri = np.array([[0, 1, 2], [0, 2, 3]], np.int32)
+    smooth = cv2.GaussianBlur(img, (0, 0), 2.0)  # remap's maps are float32, its weights 1/32 px
+    uniform = WarpRenderer().render(smooth, src, src, tri, (160, 120), window=win, source_size_wh=(160, 120))
+    assert np.abs(crop_alone(smooth, win, (160, 120)).astype(int) - uniform).max() <= 1
+
+
+def test_a_crop_alone_within_a_percent_of_the_output_size_is_copied_pixel_for_pixel():
+    # ../shared/photos/tree.avi: a window of 318.6 x 238.9 in a 320 x 240 frame, shown at
+    # 320 x 240, was resampled (blurred) on some frames and copied on others
+    img = _picture(320, 240)
+    np.testing.assert_array_equal(crop_alone(img, CropWindow(0.5, 0.0, 318.6, 238.9), (320, 240)), img)
+    # the output-sized window about its centre, at the nearest whole pixel, inside the frame
+    out = crop_alone(img, CropWindow(40.4, 30.2, 160.9, 119.4), (160, 120))
+    np.testing.assert_array_equal(out, img[30:150, 41:201])
+    np.testing.assert_array_equal(crop_alone(img, CropWindow(240.3, 150.0, 80.6, 90.0), (80, 90)),
+                                  img[150:240, 240:320])  # pushed back inside
+    # beyond the percent it is resampled
+    assert not np.array_equal(crop_alone(img, CropWindow(0.0, 0.0, 316.0, 237.0), (320, 240)), img)
 
 
 class _BrokenRenderer:
