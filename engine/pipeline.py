@@ -60,18 +60,19 @@ PIXEL_FOR_PIXEL = 0.01
 def crop_alone(img: np.ndarray, window, size_wh: tuple[int, int]) -> np.ndarray:
     """I_U without the warp: the window of ``img`` resampled to ``size_wh``.
 
-    - **Enlarged or kept** (the window no larger than the output): sampled where the
-      window is, to the sub-pixel, as :class:`~engine.render.WarpRenderer` samples a
-      uniform mesh (output pixel centre ``u + 0.5`` shows input ``x + (u + 0.5)·w/W_U``),
-      bilinear. A window moving by a fraction of a pixel moves the picture by that
-      fraction times the enlargement, never in whole input-pixel steps.
     - **Within** :data:`PIXEL_FOR_PIXEL` **of the output's size**: the output-sized window
       about its centre, at the nearest whole-pixel position, copied pixel for pixel (kept
       inside the frame where the frame is large enough). A nearly whole frame is shown as
       it is, not blurred by a resampling of under 1 % that comes and goes from frame to
       frame (``../shared/photos/tree.avi``: its window of 318.6 × 238.9 of 320 × 240 was
       shown resampled on some frames and copied on others).
-    - **Reduced**: the window's pixel cover (:func:`pixel_cover`) by area averaging.
+    - **Enlarged** (in at least one direction): sampled where the
+      window is, to the sub-pixel, as :class:`~engine.render.WarpRenderer` samples a
+      uniform mesh (output pixel centre ``u + 0.5`` shows input ``x + (u + 0.5)·w/W_U``),
+      bilinear. A window moving by a fraction of a pixel moves the picture by that
+      fraction times the enlargement, never in whole input-pixel steps.
+    - **Reduced** both ways: the window's pixel cover (:func:`pixel_cover`) by area
+      averaging (placed to within an input pixel, which is under an output pixel).
     """
     H, W = img.shape[:2]
     W_U, H_U = (int(v) for v in size_wh)
@@ -86,7 +87,7 @@ def crop_alone(img: np.ndarray, window, size_wh: tuple[int, int]) -> np.ndarray:
             return img[y0:y0 + H_U, x0:x0 + W_U].copy()
         sx = sy = 1.0
         x, y = float(x0), float(y0)
-    elif sx > 1.0 or sy > 1.0:
+    elif sx >= 1.0 and sy >= 1.0:
         x0, y0, x1, y1 = pixel_cover(window, (W, H))
         return cv2.resize(img[y0:y1, x0:x1], (W_U, H_U), interpolation=cv2.INTER_AREA)
     # OpenCV's index coordinates (a pixel's centre at its index): src = s·dst + (x + s/2 - 1/2)

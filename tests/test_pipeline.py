@@ -119,6 +119,13 @@ def test_an_enlarged_crop_alone_moves_by_fractions_of_a_pixel(dx):
     assert np.abs(crop_alone(smooth, win, (160, 120)).astype(int) - uniform).max() <= 1
 
 
+def test_a_crop_alone_reduced_one_way_and_enlarged_the_other_is_sampled_where_the_window_is():
+    img = cv2.GaussianBlur(_picture(), (0, 0), 1.5)
+    win = CropWindow(20.4, 10.7, 100.0, 54.0)  # 1.25x narrower, 0.9x as high
+    out = crop_alone(img, win, (80, 60))
+    assert np.abs(out - _window_sampled(img, win, (80, 60))).max() <= 1.0
+
+
 def test_a_crop_alone_within_a_percent_of_the_output_size_is_copied_pixel_for_pixel():
     # ../shared/photos/tree.avi: a window of 318.6 x 238.9 in a 320 x 240 frame, shown at
     # 320 x 240, was resampled (blurred) on some frames and copied on others
