@@ -126,6 +126,32 @@ def _overlay_clip(clip: Path, out: Path, log, err) -> int:
     return EXIT_OK
 
 
+def _index_page(out: Path, entries: list[tuple[str, str, list[str]]], clips: list[str]) -> Path:
+    """``out/index.html``: every picture the demo wrote, each sample's under its name and
+    what the log said of it, to look at in a browser instead of opening files one by one."""
+    import html
+
+    parts = ["<!doctype html>", '<html lang="en"><head><meta charset="utf-8"><title>recompose demo</title>',
+             "<style>body{font-family:sans-serif;background:#181818;color:#ddd;margin:1.5em}"
+             "section{margin:0 0 2.5em}h2{font-size:1.1em;margin:.2em 0}p{font-size:.85em;color:#aaa;margin:.2em 0 .6em}"
+             "img{max-width:100%;display:block;margin:0 0 .6em}a{color:#8cf}</style></head><body>",
+             "<h1>recompose demo</h1>",
+             "<p>Green: the crop chosen, with its thirds grid, power points and diagonals; dashed: the next best "
+             "framings. The warp pictures show I_S with its mesh M_S, I_U with M_U (object triangles tinted blue, "
+             "line edges orange), and the result; the retarget row shows the picture at 80, 100 and 120% of its width.</p>"]
+    for title, caption, pictures in entries:
+        parts.append(f"<section><h2>{html.escape(title)}</h2><p>{html.escape(caption)}</p>")
+        parts += [f'<img src="{html.escape(name)}" alt="{html.escape(name)}" loading="lazy">' for name in pictures]
+        parts.append("</section>")
+    for name in clips:
+        parts.append(f'<section><h2>{html.escape(name)}</h2><p>the viewfinder overlay of the sample clip: '
+                     f'<a href="{html.escape(name)}">{html.escape(name)}</a> (a video file)</p></section>')
+    parts.append("</body></html>")
+    target = out / "index.html"
+    target.write_text("\n".join(parts) + "\n", encoding="utf-8")
+    return target
+
+
 def _heat(saliency: np.ndarray, size_wh: tuple[int, int]) -> np.ndarray:
     grey = cv2.resize(np.clip(saliency, 0, 1), size_wh, interpolation=cv2.INTER_LINEAR)
     return cv2.applyColorMap(np.round(grey * 255).astype(np.uint8), cv2.COLORMAP_INFERNO)
@@ -142,6 +168,7 @@ def run_demo(frames: Path, out: Path, *, config: CropConfig | None = None, salie
     - ``<name>_detected.png`` for each picture: the elements recompose finds itself and
       the crop they give, beside the saliency map.
     - ``crop.jsonl``: the crop JSON of every frame, as ``recompose crop`` prints it.
+    - ``index.html``: all of the pictures on one page, each with what was found.
     """
     from engine.detect import ElementDetector
     from engine.saliency.registry import make_saliency
@@ -155,6 +182,7 @@ def run_demo(frames: Path, out: Path, *, config: CropConfig | None = None, salie
     config = config or CropConfig()
     solver = CropSolver(config)
     records = []
+    entries = []  # (title, caption, pictures) for index.html
     log(f"recompose demo: {len(files)} elements files and {len(pictures)} pictures from {frames}/ -> {out}/")
     element_files = Inputs(files, read_elements, err)
     for path, elements in element_files:
@@ -178,6 +206,11 @@ def run_demo(frames: Path, out: Path, *, config: CropConfig | None = None, salie
         log(f"  {path.name:<28} crop x={win.x:7.1f} y={win.y:7.1f} w={win.w:7.1f} h={win.h:7.1f}  "
             f"E={result.energy:10.1f}  {len(result.alternatives)} alternatives  {ms:6.2f} ms  "
             f"-> {target}{note}  [{picture_name}]{warp_note}")
+        shown = [target.name] + [f"{path.stem}_{k}.png" for k in ("warp", "retarget")
+                                 if warp_note and (out / f"{path.stem}_{k}.png").is_file()]
+        entries.append((f"{path.name} (its elements file, on {picture_name})",
+                        f"crop x={win.x:.0f} y={win.y:.0f} w={win.w:.0f} h={win.h:.0f}{note}. "
+                        + warp_note.strip().rsplit(" -> ", 1)[0], shown))
 
     detector = ElementDetector(make_saliency(saliency)) if pictures else None
     picture_files = Inputs(pictures, read_image, err)
@@ -196,10 +229,18 @@ def run_demo(frames: Path, out: Path, *, config: CropConfig | None = None, salie
         log(f"  {path.name:<28} found {len(det.elements.objects)} objects ({det.faces} faces), "
             f"{len(det.elements.lines)} lines in {t.get('elements', 0):5.1f} ms "
             f"(saliency {t.get('saliency', 0):4.1f} ms) -> {target}")
+        entries.append((f"{path.name} (what recompose finds itself)",
+                        f"{len(det.elements.objects)} objects ({det.faces} faces) and {len(det.elements.lines)} "
+                        f"lines, and the crop they give; right: the saliency map", [target.name]))
+    clips = []
     for clip in sorted((frames / "clips").glob("*.avi")) if (frames / "clips").is_dir() else []:
         if _overlay_clip(clip, out, log, err) != EXIT_OK:
             picture_files.bad += 1
+        else:
+            clips.append(f"{clip.stem}_hints.avi")
     if records:
         (out / "crop.jsonl").write_text("".join(json_line(r) + "\n" for r in records), encoding="utf-8")
         log(f"  crop JSON of every elements file -> {out / 'crop.jsonl'}")
+    if entries or clips:
+        log(f"  every picture on one page -> {_index_page(out, entries, clips)}")
     return max(element_files.status, picture_files.status)

@@ -140,6 +140,44 @@ def test_demo_writes_pictures_and_keeps_going_past_a_bad_file(tmp_path, capsys):
     assert len(recs) == 3
 
 
+def test_demo_index_page_shows_every_picture_it_wrote(tmp_path, capsys):
+    import html.parser
+
+    frames = tmp_path / "frames"
+    frames.mkdir()
+    for stem in ("synthetic_seascape", "rocket"):
+        shutil.copy(SAMPLES / f"{stem}.json", frames)
+        shutil.copy(SAMPLES / f"{stem}.png", frames)
+    _write(frames, "broken.json", "{")
+    out = tmp_path / "out"
+    assert main(["demo", "--frames", str(frames), "--out", str(out)]) == 2
+    log, _ = capsys.readouterr()
+    assert f"every picture on one page -> {out / 'index.html'}" in log
+
+    class Page(html.parser.HTMLParser):
+        def __init__(self):
+            super().__init__()
+            self.images, self.headings, self._in_h2 = [], [], False
+
+        def handle_starttag(self, tag, attrs):
+            self._in_h2 = tag == "h2"
+            if tag == "img":
+                self.images.append(dict(attrs)["src"])
+
+        def handle_data(self, data):
+            if self._in_h2:
+                self.headings.append(data)
+
+    page = Page()
+    page.feed((out / "index.html").read_text(encoding="utf-8"))
+    written = sorted(p.name for p in out.glob("*.png"))
+    assert sorted(page.images) == written and len(written) == 2 * 3 + 2  # crop, warp, retarget; detected
+    assert all((out / src).is_file() for src in page.images)
+    assert not any("broken" in h for h in page.headings)
+    assert {h.split(" ")[0] for h in page.headings} == {"synthetic_seascape.json", "rocket.json",
+                                                        "synthetic_seascape.png", "rocket.png"}
+
+
 def test_demo_overlay_marks_the_chosen_crop(tmp_path, capsys):
     """The green crop rectangle is drawn where the JSON says the window is."""
     frames = tmp_path / "frames"
