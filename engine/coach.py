@@ -216,11 +216,10 @@ def expected_energies(elements: Elements, windows, *, config: CropConfig | None 
     >>> bool(np.allclose(e1, crop_energies(el, [(0, 0, 640, 480)])))
     True
     """
-    total = np.zeros(len(np.asarray(windows, dtype=np.float64).reshape(-1, 4)))
-    for f in np.linspace(1.0, 1.0 - doubt, samples):
-        el = replace(elements, objects=tuple(replace(o, area=o.area * f) for o in elements.objects))
-        total += crop_energies(el, windows, config=config)
-    return total / samples
+    # every area scaled alike moves E_sz only (E_ob, E_vb and E_ex weigh the objects by
+    # their share of σ̄): one scene, its size term at each area
+    return crop_energies(elements, windows, config=config,
+                         area_scales=tuple(float(f) for f in np.linspace(1.0, 1.0 - doubt, samples)))
 
 
 def _unseen_share(t: CropWindow, W: float, H: float) -> float:

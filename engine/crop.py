@@ -362,8 +362,10 @@ def _leave_out_options(elements: Elements, config: CropConfig, within=None):
 # ----------------------------------------------------------------------------------
 # The energy of any windows (eqs. 1–5), by the partition conventions of §5.2.
 # ----------------------------------------------------------------------------------
-def _energy_terms(sc: _Scene, x, y, w, h) -> dict[str, np.ndarray]:
-    """E_ob, E_li, E_vb, E_sz (each already weighted) for windows in normalised units."""
+def _energy_terms(sc: _Scene, x, y, w, h, area_scales=(1.0,)) -> dict[str, np.ndarray]:
+    """E_ob, E_li, E_vb, E_sz (each already weighted) for windows in normalised units;
+    E_sz is the mean over the objects' areas times each of ``area_scales`` (the only
+    term an area common to all objects changes: the others weigh them by σ̄/Σσ̄)."""
     x, y, w, h = (np.asarray(v, dtype=np.float64)[..., None] for v in (x, y, w, h))
     cx, cy = x + w / 2.0, y + h / 2.0
     zero = np.zeros(np.broadcast(x, y, w, h).shape[:-1])
@@ -374,9 +376,12 @@ def _energy_terms(sc: _Scene, x, y, w, h) -> dict[str, np.ndarray]:
         py = y + np.where(oy >= cy, 2.0, 1.0) / 3.0 * h
         out["ob"] = (sc.obj_ob * ((ox - px) ** 2 + (oy - py) ** 2)).sum(-1)
         out["vb"] = sc.weights[2] * ((sc.mass[0] - cx[..., 0]) ** 2 + (sc.mass[1] - cy[..., 0]) ** 2)
-        f = sc.obj_area / (w * h)
-        ws = np.sqrt(sc.obj_area / ((h / w) * size_peak(f, sc.peaks)))
-        out["sz"] = (sc.obj_sz * (w - ws) ** 2).sum(-1)
+        sz = 0.0
+        for k in area_scales:
+            area = k * sc.obj_area
+            ws = np.sqrt(area / ((h / w) * size_peak(area / (w * h), sc.peaks)))
+            sz = sz + (sc.obj_sz * (w - ws) ** 2).sum(-1)
+        out["sz"] = sz / len(area_scales)
     li = zero
     my, c = sc.horiz
     if my.size:
@@ -436,9 +441,12 @@ def crop_energy(elements: Elements, window, *, config: CropConfig | None = None)
     return float(crop_energies(elements, [vals], config=config)[0])
 
 
-def crop_energies(elements: Elements, windows, *, config: CropConfig | None = None) -> np.ndarray:
+def crop_energies(elements: Elements, windows, *, config: CropConfig | None = None,
+                  area_scales=(1.0,)) -> np.ndarray:
     """E_cr (eq. 5) + E_ex of many windows at once: ``windows`` is ``(n, 4)`` as
-    ``(x, y, w, h)`` in input pixels (each scored as :func:`crop_energy` does)."""
+    ``(x, y, w, h)`` in input pixels (each scored as :func:`crop_energy` does). With
+    ``area_scales``, the mean over the objects' areas each times one of them (the
+    elements' energies with every area so scaled, averaged; only E_sz differs)."""
     config = config or CropConfig()
     win = np.asarray(windows, dtype=np.float64).reshape(-1, 4)
     if not np.isfinite(win).all() or (win[:, 2:] <= 0).any():
@@ -461,7 +469,7 @@ def crop_energies(elements: Elements, windows, *, config: CropConfig | None = No
         kept = tuple(int(i) for i in np.flatnonzero(pattern))
         penalty = 0.0 if config.exclusion is None else _exclusion_weight(elements, config) * float(share[~pattern].sum())
         sc = crop_scene(elements, config, kept, penalty)
-        terms = _energy_terms(sc, *(win[rows] / s).T)
+        terms = _energy_terms(sc, *(win[rows] / s).T, area_scales=tuple(area_scales))
         out[rows] = (sum(terms.values()) + penalty) * s * s
     if config.view_width is not None:
         out *= (config.view_width / win[:, 2]) ** 2

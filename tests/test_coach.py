@@ -292,6 +292,29 @@ def test_the_energy_averaged_over_the_true_areas_has_no_full_jump_at_a_size_plan
     assert expected_energies(el, frame, doubt=0.08, samples=8)[0] == pytest.approx(ref, rel=1e-12)
 
 
+@pytest.mark.parametrize("seed", range(4))
+def test_the_energy_over_the_true_areas_is_the_mean_of_the_energies_at_each(seed):
+    # several objects, lines, windows that hold, miss or cut each object (every kept set
+    # of E_ex): one scene with its size term at each area is the mean of the elements'
+    # energies with every area so scaled, computed one by one
+    from engine import CropConfig
+
+    rng = np.random.default_rng(seed)
+    objs = []
+    for _ in range(4):
+        x0, y0 = rng.uniform(0, 500), rng.uniform(0, 380)
+        objs.append(SalientObject.from_bbox((x0, y0, x0 + rng.uniform(10, 140), y0 + rng.uniform(10, 100)),
+                                            float(rng.uniform(0.1, 1.0))))
+    lines = (FeatureLine.from_points((0, 300), (640, 330), 0.7), FeatureLine.from_points((100, 0), (500, 480), 0.4))
+    el = Elements(640, 480, objects=tuple(objs), lines=lines)
+    w = rng.uniform(100, 640, 200)
+    wins = np.column_stack([rng.uniform(-50, 300, 200), rng.uniform(-50, 200, 200), w, 0.75 * w])
+    for cfg in (CropConfig(), CropConfig(exclusion=None)):
+        ref = np.mean([crop_energies(replace(el, objects=tuple(replace(o, area=o.area * f) for o in objs)), wins,
+                                     config=cfg) for f in np.linspace(1.0, 0.92, 4)], axis=0)
+        np.testing.assert_allclose(expected_energies(el, wins, config=cfg, doubt=0.08, samples=4), ref, rtol=1e-12)
+
+
 def test_a_target_at_the_zoom_limit_is_a_step_and_says_so():
     # a 30 px subject wants a window of about 110 px (its share at F1 = 0.1): one hint
     # zooms in 1.5x at most, so its target is the narrowest window and not final
