@@ -119,14 +119,20 @@ def test_bad_arguments_exit_2_without_traceback(argv):
     assert "Traceback" not in proc.stderr and proc.stderr.strip()
 
 
-def test_demo_writes_pictures_and_keeps_going_past_a_bad_file(tmp_path, capsys):
+def _demo_frames(tmp_path, stems) -> Path:
+    """A frames folder with these samples (elements file and picture) and a broken elements file."""
     frames = tmp_path / "frames"
     frames.mkdir()
-    for stem in ("synthetic_seascape", "astronaut"):
+    for stem in stems:
         shutil.copy(SAMPLES / f"{stem}.json", frames)
         shutil.copy(SAMPLES / f"{stem}.png", frames)
-    _write(frames, "no_picture.json", GOOD)  # drawn on a blank canvas
     _write(frames, "broken.json", "{")
+    return frames
+
+
+def test_demo_writes_pictures_and_keeps_going_past_a_bad_file(tmp_path, capsys):
+    frames = _demo_frames(tmp_path, ("synthetic_seascape", "astronaut"))
+    _write(frames, "no_picture.json", GOOD)  # drawn on a blank canvas
     out = tmp_path / "out"
     code = main(["demo", "--frames", str(frames), "--out", str(out)])
     _, err = capsys.readouterr()
@@ -143,12 +149,7 @@ def test_demo_writes_pictures_and_keeps_going_past_a_bad_file(tmp_path, capsys):
 def test_demo_index_page_shows_every_picture_it_wrote(tmp_path, capsys):
     import html.parser
 
-    frames = tmp_path / "frames"
-    frames.mkdir()
-    for stem in ("synthetic_seascape", "rocket"):
-        shutil.copy(SAMPLES / f"{stem}.json", frames)
-        shutil.copy(SAMPLES / f"{stem}.png", frames)
-    _write(frames, "broken.json", "{")
+    frames = _demo_frames(tmp_path, ("synthetic_seascape", "rocket"))
     out = tmp_path / "out"
     assert main(["demo", "--frames", str(frames), "--out", str(out)]) == 2
     log, _ = capsys.readouterr()
