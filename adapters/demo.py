@@ -49,9 +49,10 @@ def _label_panel(img: np.ndarray, text: str) -> np.ndarray:
     return img
 
 
-def _warp_pictures(stem: str, picture: np.ndarray, elements, out: Path, config: CropConfig) -> str:
+def _warp_pictures(stem: str, picture: np.ndarray, elements, out: Path, config: CropConfig) -> tuple[str, list[str]]:
     """The whole chain on one sample: input and crop, I_S with M_S, I_U with M_U, I_U;
-    and the frame retargeted to 80%, 100% and 120% of its width (the paper's Fig. 7)."""
+    and the frame retargeted to 80%, 100% and 120% of its width (the paper's Fig. 7).
+    Returns what the warp did, and the names of the pictures written."""
     from engine.pipeline import Recomposer
 
     rec = Recomposer(crop_config=config)
@@ -62,7 +63,7 @@ def _warp_pictures(stem: str, picture: np.ndarray, elements, out: Path, config: 
         write_image(out / f"{stem}_warp.png", _side_by_side(
             _label_panel(draw_crop_overlay(picture, res.crop, elements, alternatives=0), "input and crop"),
             _label_panel(res.image, "crop only")))
-        return f"warp: none ({res.reason}) -> {stem}_warp.png"
+        return f"warp: none ({res.reason})", [f"{stem}_warp.png"]
     x0, y0, x1, y1 = pixel_cover(win, (picture.shape[1], picture.shape[0]))  # the pixels the engine cut out
     s_img = cv2.resize(picture[y0:y1, x0:x1], w.source_size_wh, interpolation=cv2.INTER_AREA)
     panels = [
@@ -92,11 +93,11 @@ def _warp_pictures(stem: str, picture: np.ndarray, elements, out: Path, config: 
     for p in strip[1:]:
         row = _side_by_side(row, p)
     write_image(out / f"{stem}_retarget.png", row)
-    files = f"{stem}_warp.png, {stem}_retarget.png"
+    files = [f"{stem}_warp.png", f"{stem}_retarget.png"]
     if w.fallback is not None:
-        return f"warp: the crop alone ({w.fallback}) -> {files}"
+        return f"warp: the crop alone ({w.fallback})", files
     return (f"warp: s1/s2 up to {w.distortion.max_anisotropy:.2f}, {w.distortion.stretched_share:.1%} stretched, "
-            f"{w.foldovers} fold-overs, E {w.energy_before:.4f} -> {w.energy:.4f} -> {files}")
+            f"{w.foldovers} fold-overs, E {w.energy_before:.4f} -> {w.energy:.4f}"), files
 
 
 def _overlay_clip(clip: Path, out: Path, log, err) -> int:
@@ -130,6 +131,7 @@ def _index_page(out: Path, entries: list[tuple[str, str, list[str]]], clips: lis
     """``out/index.html``: every picture the demo wrote, each sample's under its name and
     what the log said of it, to look at in a browser instead of opening files one by one."""
     import html
+    from urllib.parse import quote
 
     parts = ["<!doctype html>", '<html lang="en"><head><meta charset="utf-8"><title>recompose demo</title>',
              "<style>body{font-family:sans-serif;background:#181818;color:#ddd;margin:1.5em}"
@@ -141,11 +143,12 @@ def _index_page(out: Path, entries: list[tuple[str, str, list[str]]], clips: lis
              "line edges orange), and the result; the retarget row shows the picture at 80, 100 and 120% of its width.</p>"]
     for title, caption, pictures in entries:
         parts.append(f"<section><h2>{html.escape(title)}</h2><p>{html.escape(caption)}</p>")
-        parts += [f'<img src="{html.escape(name)}" alt="{html.escape(name)}" loading="lazy">' for name in pictures]
+        parts += [f'<img src="{html.escape(quote(name))}" alt="{html.escape(name)}" loading="lazy">'
+                  for name in pictures]
         parts.append("</section>")
     for name in clips:
         parts.append(f'<section><h2>{html.escape(name)}</h2><p>the viewfinder overlay of the sample clip: '
-                     f'<a href="{html.escape(name)}">{html.escape(name)}</a> (a video file)</p></section>')
+                     f'<a href="{html.escape(quote(name))}">{html.escape(name)}</a> (a video file)</p></section>')
     parts.append("</body></html>")
     target = out / "index.html"
     target.write_text("\n".join(parts) + "\n", encoding="utf-8")
@@ -195,10 +198,11 @@ def run_demo(frames: Path, out: Path, *, config: CropConfig | None = None, salie
         cropped = cv2.resize(picture[y0:y1, x0:x1], (W, H), interpolation=cv2.INTER_CUBIC)
         target = out / f"{path.stem}_crop.png"
         write_image(target, _side_by_side(overlay, cropped))
-        warp_note = ""
+        warp_note, warp_files = "", []
         if not picture_name.startswith("("):
             try:
-                warp_note = "  " + _warp_pictures(path.stem, picture, elements, out, config)
+                warp_summary, warp_files = _warp_pictures(path.stem, picture, elements, out, config)
+                warp_note = f"  {warp_summary} -> {', '.join(warp_files)}"
             except ValueError as e:  # one sample that cannot be warped never stops the demo
                 element_files.fail(f"{path}: {e}")
         win = result.window
@@ -206,11 +210,9 @@ def run_demo(frames: Path, out: Path, *, config: CropConfig | None = None, salie
         log(f"  {path.name:<28} crop x={win.x:7.1f} y={win.y:7.1f} w={win.w:7.1f} h={win.h:7.1f}  "
             f"E={result.energy:10.1f}  {len(result.alternatives)} alternatives  {ms:6.2f} ms  "
             f"-> {target}{note}  [{picture_name}]{warp_note}")
-        shown = [target.name] + [f"{path.stem}_{k}.png" for k in ("warp", "retarget")
-                                 if warp_note and (out / f"{path.stem}_{k}.png").is_file()]
         entries.append((f"{path.name} (its elements file, on {picture_name})",
                         f"crop x={win.x:.0f} y={win.y:.0f} w={win.w:.0f} h={win.h:.0f}{note}. "
-                        + warp_note.strip().rsplit(" -> ", 1)[0], shown))
+                        + (warp_summary if warp_files else ""), [target.name] + warp_files))
 
     detector = ElementDetector(make_saliency(saliency)) if pictures else None
     picture_files = Inputs(pictures, read_image, err)

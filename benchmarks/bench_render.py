@@ -151,7 +151,7 @@ def _bench(benchmark, size_wh, n_vertices, mode, *, fixed_point):
 
 # The crop alone (engine.pipeline.crop_alone: I_U when no warp is shown), 640x480 out of
 # a 640x480 frame, on windows that move a little every call: ``enlarged`` (a window of
-# about 400x300, sampled where it is), ``near-whole`` (within 1 % of the output's size:
+# about 400x300, sampled where it is), ``near-whole`` (within 2 px of the output's size:
 # copied pixel for pixel) and ``reduced`` (a 1280x960 frame's window, area-averaged).
 _CROP_CASES = {"enlarged": ((640, 480), (100.3, 80.7, 400.2, 300.15)),
                "near-whole": ((640, 480), (0.5, 0.2, 636.0, 477.0)),

@@ -451,6 +451,9 @@ def crop_energies(elements: Elements, windows, *, config: CropConfig | None = No
     win = np.asarray(windows, dtype=np.float64).reshape(-1, 4)
     if not np.isfinite(win).all() or (win[:, 2:] <= 0).any():
         raise ValueError("windows must be finite with positive size")
+    area_scales = tuple(float(k) for k in area_scales)
+    if not area_scales or not all(math.isfinite(k) and k > 0 for k in area_scales):
+        raise ValueError(f"area_scales must be positive numbers, at least one, got {area_scales!r}")
     s = max(elements.width, elements.height)
     n = len(elements.objects)
     held = np.ones((len(win), n), bool)
@@ -469,7 +472,7 @@ def crop_energies(elements: Elements, windows, *, config: CropConfig | None = No
         kept = tuple(int(i) for i in np.flatnonzero(pattern))
         penalty = 0.0 if config.exclusion is None else _exclusion_weight(elements, config) * float(share[~pattern].sum())
         sc = crop_scene(elements, config, kept, penalty)
-        terms = _energy_terms(sc, *(win[rows] / s).T, area_scales=tuple(area_scales))
+        terms = _energy_terms(sc, *(win[rows] / s).T, area_scales=area_scales)
         out[rows] = (sum(terms.values()) + penalty) * s * s
     if config.view_width is not None:
         out *= (config.view_width / win[:, 2]) ** 2

@@ -52,20 +52,23 @@ def pixel_cover(window, frame_wh: tuple[int, int]) -> tuple[int, int, int, int]:
     return x0, y0, x1, y1
 
 
-#: A window within this share of the output's size is shown at scale 1: its pixels copied
-#: from the nearest whole-pixel position (no resampling blur).
-PIXEL_FOR_PIXEL = 0.01
+#: A window within this many pixels of the output's size, each way, is shown at scale 1:
+#: its pixels copied from the nearest whole-pixel position (no resampling blur). Its
+#: edges are then off the window's by at most ``PIXEL_FOR_PIXEL + 1/2`` px (the whole-pixel
+#: position, and the frame's edge that may push it back), at any resolution: a share of
+#: the size would let a 1920-px output be 10 px off.
+PIXEL_FOR_PIXEL = 2.0
 
 
 def crop_alone(img: np.ndarray, window, size_wh: tuple[int, int]) -> np.ndarray:
     """I_U without the warp: the window of ``img`` resampled to ``size_wh``.
 
-    - **Within** :data:`PIXEL_FOR_PIXEL` **of the output's size**: the output-sized window
-      about its centre, at the nearest whole-pixel position, copied pixel for pixel (kept
-      inside the frame where the frame is large enough). A nearly whole frame is shown as
-      it is, not blurred by a resampling of under 1 % that comes and goes from frame to
-      frame (``../shared/photos/tree.avi``: its window of 318.6 × 238.9 of 320 × 240 was
-      shown resampled on some frames and copied on others).
+    - **Within** :data:`PIXEL_FOR_PIXEL` **px of the output's size**: the output-sized
+      window about its centre, at the nearest whole-pixel position, copied pixel for pixel
+      (kept inside the frame where the frame is large enough). A nearly whole frame is
+      shown as it is, not blurred by a resampling of under 1 % that comes and goes from
+      frame to frame (``../shared/photos/tree.avi``: its window of 318.6 × 238.9 of
+      320 × 240 was shown resampled on some frames and copied on others).
     - **Enlarged** (in at least one direction): sampled where the
       window is, to the sub-pixel, as :class:`~engine.render.WarpRenderer` samples a
       uniform mesh (output pixel centre ``u + 0.5`` shows input ``x + (u + 0.5)·w/W_U``),
@@ -73,12 +76,16 @@ def crop_alone(img: np.ndarray, window, size_wh: tuple[int, int]) -> np.ndarray:
       fraction times the enlargement, never in whole input-pixel steps.
     - **Reduced** both ways: the window's pixel cover (:func:`pixel_cover`) by area
       averaging (placed to within an input pixel, which is under an output pixel).
+
+    A window reaching past the frame (by more than half a pixel) is sampled where it is in
+    every case, the frame's edge pixels repeated beyond it.
     """
     H, W = img.shape[:2]
     W_U, H_U = (int(v) for v in size_wh)
     x, y, w, h = float(window.x), float(window.y), float(window.w), float(window.h)
     sx, sy = w / W_U, h / H_U
-    if abs(sx - 1.0) <= PIXEL_FOR_PIXEL and abs(sy - 1.0) <= PIXEL_FOR_PIXEL:
+    inside = x >= -0.5 and y >= -0.5 and x + w <= W + 0.5 and y + h <= H + 0.5
+    if inside and abs(w - W_U) <= PIXEL_FOR_PIXEL and abs(h - H_U) <= PIXEL_FOR_PIXEL:
         x0 = int(round(x + 0.5 * (w - W_U)))
         y0 = int(round(y + 0.5 * (h - H_U)))
         x0 = min(max(x0, 0), W - W_U) if W >= W_U else x0
@@ -87,7 +94,7 @@ def crop_alone(img: np.ndarray, window, size_wh: tuple[int, int]) -> np.ndarray:
             return img[y0:y0 + H_U, x0:x0 + W_U].copy()
         sx = sy = 1.0
         x, y = float(x0), float(y0)
-    elif sx >= 1.0 and sy >= 1.0:
+    elif inside and sx >= 1.0 and sy >= 1.0:
         x0, y0, x1, y1 = pixel_cover(window, (W, H))
         return cv2.resize(img[y0:y1, x0:x1], (W_U, H_U), interpolation=cv2.INTER_AREA)
     # OpenCV's index coordinates (a pixel's centre at its index): src = s·dst + (x + s/2 - 1/2)

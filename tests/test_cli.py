@@ -179,6 +179,17 @@ def test_demo_index_page_shows_every_picture_it_wrote(tmp_path, capsys):
                                                         "synthetic_seascape.png", "rocket.png"}
 
 
+def test_demo_index_page_links_names_a_browser_would_misread(tmp_path):
+    from urllib.parse import unquote
+
+    from adapters.demo import _index_page
+
+    page = _index_page(tmp_path, [("a#1 & <b>", "50% crop", ["a#1_crop.png", "b%20c.png"])], ["c?d_hints.avi"])
+    text = page.read_text(encoding="utf-8")
+    assert 'src="a%231_crop.png"' in text and 'src="b%2520c.png"' in text and 'href="c%3Fd_hints.avi"' in text
+    assert unquote("a%231_crop.png") == "a#1_crop.png" and "a#1 &amp; &lt;b&gt;" in text
+
+
 def test_demo_overlay_marks_the_chosen_crop(tmp_path, capsys):
     """The green crop rectangle is drawn where the JSON says the window is."""
     frames = tmp_path / "frames"

@@ -126,7 +126,7 @@ def test_a_crop_alone_reduced_one_way_and_enlarged_the_other_is_sampled_where_th
     assert np.abs(out - _window_sampled(img, win, (80, 60))).max() <= 1.0
 
 
-def test_a_crop_alone_within_a_percent_of_the_output_size_is_copied_pixel_for_pixel():
+def test_a_crop_alone_within_two_pixels_of_the_output_size_is_copied_pixel_for_pixel():
     # ../shared/photos/tree.avi: a window of 318.6 x 238.9 in a 320 x 240 frame, shown at
     # 320 x 240, was resampled (blurred) on some frames and copied on others
     img = _picture(320, 240)
@@ -134,10 +134,44 @@ def test_a_crop_alone_within_a_percent_of_the_output_size_is_copied_pixel_for_pi
     # the output-sized window about its centre, at the nearest whole pixel, inside the frame
     out = crop_alone(img, CropWindow(40.4, 30.2, 160.9, 119.4), (160, 120))
     np.testing.assert_array_equal(out, img[30:150, 41:201])
-    np.testing.assert_array_equal(crop_alone(img, CropWindow(240.3, 150.0, 80.6, 90.0), (80, 90)),
+    np.testing.assert_array_equal(crop_alone(img, CropWindow(241.0, 150.0, 79.4, 90.0), (80, 90)),
                                   img[150:240, 240:320])  # pushed back inside
-    # beyond the percent it is resampled
+    # farther than two pixels (however small a share of the size) it is resampled where it is
     assert not np.array_equal(crop_alone(img, CropWindow(0.0, 0.0, 316.0, 237.0), (320, 240)), img)
+
+
+@pytest.mark.parametrize("win", [(3.2, 2.4, 633.7, 475.3), (0.3, 0.6, 638.1, 478.3), (12.0, 7.0, 600.0, 450.0)])
+def test_a_crop_alone_is_never_more_than_two_and_a_half_pixels_off_the_window(win):
+    # a copy's edges are off the window's by at most PIXEL_FOR_PIXEL + 1/2 px; on a ramp
+    # the picture's values say where it samples (a window of 633.7 was 3.2 px off while
+    # the copy took windows within 1 % of the size)
+    img = np.repeat(np.tile(np.arange(640, dtype=np.uint16) * 64, (480, 1))[..., None], 3, axis=2)  # 64 a px
+    w = CropWindow(*win)
+    out = crop_alone(img, w, (640, 480))[240, 8:-8, 0].astype(np.float64)  # away from the replicated edges
+    want = _window_sampled(img, w, (640, 480))[240, 8:-8, 0]
+    assert np.abs(out - want).max() <= 64 * 2.5 + 1.0
+
+
+def test_a_crop_alone_reaching_past_the_frame_is_sampled_where_it_is():
+    img = cv2.GaussianBlur(_picture(), (0, 0), 1.5)
+    for win, size in ((CropWindow(-20.0, -10.0, 161.0, 121.0), (160, 120)),  # about the output's size
+                      (CropWindow(-30.0, 20.0, 200.0, 150.0), (80, 60))):  # reduced
+        u, v = np.meshgrid(np.arange(size[0]) + 0.5, np.arange(size[1]) + 0.5)
+        want = _bilinear(img, win.x + u * win.w / size[0], win.y + v * win.h / size[1])
+        assert np.abs(crop_alone(img, win, size) - want).max() <= 1.0
+
+
+def test_a_crop_alone_reduced_2_5_times_is_the_area_average():
+    # each output pixel the mean of the input it covers, partial pixels by their share
+    img = _picture()
+    out = crop_alone(img, CropWindow(10, 5, 100, 75), (40, 30))
+    f = img[5:80, 10:110].astype(np.float64)
+    wx = np.clip(np.minimum(np.arange(100)[None, :] + 1, (np.arange(40)[:, None] + 1) * 2.5)
+                 - np.maximum(np.arange(100)[None, :], np.arange(40)[:, None] * 2.5), 0, None) / 2.5  # (40, 100)
+    wy = np.clip(np.minimum(np.arange(75)[None, :] + 1, (np.arange(30)[:, None] + 1) * 2.5)
+                 - np.maximum(np.arange(75)[None, :], np.arange(30)[:, None] * 2.5), 0, None) / 2.5  # (30, 75)
+    box = np.einsum("vy,ux,yxc->vuc", wy, wx, f)
+    assert np.abs(out - box).max() <= 1.0
 
 
 class _BrokenRenderer:
