@@ -154,7 +154,7 @@ def _bench(benchmark, size_wh, n_vertices, mode, *, fixed_point):
 # about 400x300, sampled where it is), ``near-whole`` (within 2 px of the output's size:
 # copied pixel for pixel) and ``reduced`` (a 1280x960 frame's window, area-averaged).
 _CROP_CASES = {"enlarged": ((640, 480), (100.3, 80.7, 400.2, 300.15)),
-               "near-whole": ((640, 480), (0.5, 0.2, 636.0, 477.0)),
+               "near-whole": ((640, 480), (0.5, 0.2, 638.6, 478.9)),
                "reduced": ((1280, 960), (100.3, 80.7, 1000.2, 750.15))}
 
 
@@ -167,7 +167,7 @@ def test_bench_crop_alone(benchmark, case):
     cv2.setNumThreads(1)
     (W, H), (x, y, w, h) = _CROP_CASES[case]
     frame = np.random.default_rng(0).integers(0, 256, (H, W, 3), dtype=np.uint8)
-    windows = itertools.cycle([CropWindow(x + 0.37 * k % 3, y + 0.21 * k % 2, w, h) for k in range(N_SEQUENCE)])
+    windows = itertools.cycle([CropWindow(x + 0.37 * k % 0.8, y + 0.21 * k % 0.6, w, h) for k in range(N_SEQUENCE)])
     out = benchmark.pedantic(lambda: crop_alone(frame, next(windows), (640, 480)), rounds=ROUNDS * 5,
                              warmup_rounds=WARMUP_ROUNDS)
     assert out.shape == (480, 640, 3)
