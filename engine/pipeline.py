@@ -16,7 +16,7 @@ from .render import WarpRenderer
 from .types import CropResult
 from .warp import NUMERICAL_ERRORS, WarpConfig, WarpResult, WarpSolver, crop_alone_result, elements_in_window
 
-__all__ = ["crop_alone", "pixel_cover", "render_or_crop", "source_size", "RecomposeResult", "Recomposer", "output_size"]
+__all__ = ["aspect_changes", "crop_alone", "pixel_cover", "render_or_crop", "source_size", "RecomposeResult", "Recomposer", "output_size"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -126,7 +126,7 @@ def _uniform(warp: WarpResult) -> bool:
     return bool(np.allclose(warp.source_vertices * k, warp.target_vertices, atol=1e-6))
 
 
-def _aspect_changes(size_s: tuple[int, int], size_u: tuple[int, int]) -> bool:
+def aspect_changes(size_s: tuple[int, int], size_u: tuple[int, int]) -> bool:
     """Whether I_U's aspect differs from I_S's (retargeting) by more than a pixel's rounding."""
     return abs(size_u[0] / size_u[1] - size_s[0] / size_s[1]) > 1.0 / min(size_u)
 
@@ -249,7 +249,7 @@ class Recomposer:
         out, failed = render_or_crop(self.renderer, img, result, win, size_u, size_s)
         timings["render"] = (time.perf_counter() - t0) * 1e3
         why = failed or result.fallback  # no warp to show
-        if why is not None and _aspect_changes(size_s, size_u) and aspect_in_limits(size_u):
+        if why is not None and aspect_changes(size_s, size_u) and aspect_in_limits(size_u):
             return self._crop_at_aspect(img, elements, crop, size_u, reason, why, timings, warp_failed=failed)
         if failed is not None:  # one bad frame: the crop alone, and say why
             return RecomposeResult(elements, crop, size_s, None, out, _join(reason or crop.reason, failed), timings,

@@ -70,7 +70,7 @@ from .geometry import box_cut, box_iou
 from .motion import EDGE_SCALE, Framing, Motion, MotionEstimator, shift_elements, window_inside
 from .distortion import distortion, flipped
 from .mesh import locate
-from .pipeline import _aspect_changes, crop_alone, output_size, pixel_cover, render_or_crop, source_size
+from .pipeline import aspect_changes, crop_alone, output_size, pixel_cover, render_or_crop, source_size
 from .tracks import Tracks
 from .types import CropResult, CropWindow
 from .warp import NUMERICAL_ERRORS, WarpConfig, WarpResult, WarpSolver, elements_in_window
@@ -457,7 +457,7 @@ def stream_output_aspect(config: StreamConfig, frame_wh: tuple[int, int]) -> tup
         return None
     size_s = source_size(frame_wh, CropWindow(0.0, 0.0, *_base_aspect(config, frame_wh)))
     size_u = output_size(size_s, width_scale=config.width_scale, size_wh=config.out_size_wh)
-    if not _aspect_changes(size_s, size_u) or not aspect_in_limits(size_u):
+    if not aspect_changes(size_s, size_u) or not aspect_in_limits(size_u):
         return None
     return float(size_u[0]), float(size_u[1])
 

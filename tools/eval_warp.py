@@ -89,7 +89,7 @@ if str(REPO) not in sys.path:  # run as a script from anywhere
 from adapters.files import IMAGE_SUFFIXES  # noqa: E402
 from engine.geometry import box_cut, frame_sides, side_targets  # noqa: E402
 from engine.mesh import locate, triangle_areas  # noqa: E402
-from engine.pipeline import _aspect_changes, crop_alone, source_size  # noqa: E402
+from engine.pipeline import aspect_changes, crop_alone, source_size  # noqa: E402
 
 SAMPLES = REPO / "sample_frames"
 PHOTOS = REPO.parent / "shared" / "photos"
@@ -297,10 +297,13 @@ def object_anisotropy(warp) -> float | None:
     """The largest s1/s2 of the objects' triangles of a shown warp, nothing taken out
     (an object keeps its shape), or None when no object has a triangle."""
     obj = np.flatnonzero(np.asarray(getattr(warp, "object_of", None) if warp is not None else [], int) >= 0)
-    if not len(obj):
-        return None
-    a = triangle_anisotropy(warp.source_vertices, warp.target_vertices, warp.triangles[obj], (1.0, 1.0))
-    return float(np.nanmax(a))
+    return worst_anisotropy(warp, obj) if len(obj) else None
+
+
+def worst_anisotropy(warp, triangles=slice(None)) -> float:
+    """The largest s1/s2 of a warp's triangles (all, or those indexed), nothing taken out."""
+    return float(np.nanmax(triangle_anisotropy(warp.source_vertices, warp.target_vertices,
+                                               warp.triangles[triangles], (1.0, 1.0))))
 
 
 def retarget_rows(rec, img: np.ndarray, elements) -> dict:
@@ -317,8 +320,7 @@ def retarget_rows(rec, img: np.ndarray, elements) -> dict:
         row = {"warped": shown, "reason": res.reason, "squeeze": max(k, 1.0 / k), "object_anisotropy": 1.0,
                "max_anisotropy": 1.0, "cuts": cut_objects(res.elements, res.crop.window) if res.crop.ok else None}
         if shown:
-            a = triangle_anisotropy(warp.source_vertices, warp.target_vertices, warp.triangles, (1.0, 1.0))
-            row.update(object_anisotropy=object_anisotropy(warp) or 1.0, max_anisotropy=float(np.nanmax(a)))
+            row.update(object_anisotropy=object_anisotropy(warp) or 1.0, max_anisotropy=worst_anisotropy(warp))
         out[str(k)] = row
     return out
 
@@ -758,7 +760,7 @@ def _stream_row(row: dict, frames, width_scale: float | None = None) -> dict:
         if out is not None:
             rec["size"] = [int(out.shape[1]), int(out.shape[0])]
             # the engine's own test: the window's I_S and the picture differ in aspect
-            rec["squeezed"] = _aspect_changes(source_size(f.shape[1::-1], res.crop), out.shape[1::-1])
+            rec["squeezed"] = aspect_changes(source_size(f.shape[1::-1], res.crop), out.shape[1::-1])
             shown = res.warp if res.warp is not None and not fallback else None
             rec["blend"] = stats.get("warp_blend")  # the α of a blend shown, or None
             a = object_anisotropy(shown) if shown is not None else None
