@@ -261,3 +261,92 @@ def test_a_stream_row_counts_the_cut_frames_with_no_whole_window(monkeypatch):
     assert [f["cuts"] for f in row["frames"]] == [0, 1, 1, 1, 0]
     assert [f["cut_case"] for f in row["frames"]] == [None, "approach", "kept", "kept", "avoided"]
     assert (row["frames_cutting"], row["frames_cutting_no_whole"]) == (3, 2)
+
+
+def _explicit_axis(b0, b1, c, s, a):
+    """A 1-D piecewise-linear warp by hand: the background before the object scaled by
+    ``a``, the object by ``s``, the rest by whatever fills [0, 1]; the point's new place
+    and that last scale."""
+    rest = (1.0 - a * b0 - s * (b1 - b0)) / (1.0 - b1) if b1 < 1 else math.nan
+    return a * b0 + s * (c - b0), rest
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_axis_reach_holds_every_explicit_warp_and_its_ends_are_warps(seed):
+    """Every explicit warp within the bounds puts the point inside _axis_reach's interval,
+    and both ends of the interval are explicit warps within the bounds."""
+    rng = np.random.default_rng(seed)
+    lo_s, hi_s = 0.8, 1.25
+    for _ in range(200):
+        b0, b1 = np.sort(rng.uniform(0.01, 0.99, 2))
+        c = rng.uniform(b0, b1)
+        s = rng.uniform(0.8, 1.25)
+        r_lo, r_hi, ok = ev._axis_reach(b0, b1, c, s, (lo_s, hi_s))
+        inside = 0
+        for a in rng.uniform(lo_s, hi_s, 50):
+            t, rest = _explicit_axis(b0, b1, c, s, a)
+            if lo_s - 1e-12 <= rest <= hi_s + 1e-12:
+                inside += 1
+                assert ok and r_lo - 1e-12 <= t <= r_hi + 1e-12
+        if ok:
+            for end in (r_lo, r_hi):  # the end's left scale, and the right scale it leaves
+                a = (end - s * (c - b0)) / b0
+                t, rest = _explicit_axis(b0, b1, c, s, a)
+                assert lo_s - 1e-9 <= a <= hi_s + 1e-9 and lo_s - 1e-9 <= rest <= hi_s + 1e-9
+                assert t == pytest.approx(end)
+        else:
+            assert inside == 0
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_best_warped_ratio_is_the_whole_ratio_without_a_warp_and_never_above_it(seed):
+    from types import SimpleNamespace
+
+    rng = np.random.default_rng(10 + seed)
+    W, H = 320.0, 240.0
+    bw, bh = rng.uniform(10, 250), rng.uniform(10, 200)
+    x0, y0 = rng.uniform(0, W - bw), rng.uniform(0, H - bh)
+    obj = SimpleNamespace(bbox=(x0, y0, x0 + bw, y0 + bh),
+                          centroid=(x0 + rng.uniform(0.3, 0.7) * bw, y0 + rng.uniform(0.3, 0.7) * bh))
+    whole = ev.best_whole_ratio(obj, (W, H), H / W, 0.5 * W, steps=60)
+    rigid = ev.best_warped_ratio(obj, (W, H), H / W, 0.5 * W, bg_scale=(1, 1), object_scale=(1, 1), steps=60)
+    warped = ev.best_warped_ratio(obj, (W, H), H / W, 0.5 * W, steps=60)
+    tight = ev.best_warped_ratio(obj, (W, H), H / W, 0.5 * W, bg_scale=(1 / 1.2, 1.2), steps=60)
+    assert rigid == pytest.approx(whole, abs=1e-9)
+    assert warped <= tight + 1e-9 <= whole + 2e-9
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_best_warped_ratio_is_never_beaten_by_explicit_crops_and_warps(seed):
+    """Brute force: random windows that hold the box, each followed by an explicit
+    per-axis warp within the bounds (the object's scale shared by both axes), never give
+    a smaller ratio than best_warped_ratio, beyond its grid's spacing."""
+    from types import SimpleNamespace
+
+    rng = np.random.default_rng(20 + seed)
+    W, H = 320.0, 240.0
+    bw, bh = rng.uniform(40, 160), rng.uniform(30, 120)
+    x0, y0 = rng.uniform(0, W - bw), rng.uniform(0, H - bh)
+    obj = SimpleNamespace(bbox=(x0, y0, x0 + bw, y0 + bh),
+                          centroid=(x0 + rng.uniform(0.3, 0.7) * bw, y0 + rng.uniform(0.3, 0.7) * bh))
+    d_in = ev.power_distance(obj.centroid, (W, H))
+    got = ev.best_warped_ratio(obj, (W, H), H / W, 0.5 * W)
+    best = math.inf
+    for _ in range(20000):
+        w = rng.uniform(0.5 * W, W)
+        h = w * H / W
+        x, y = rng.uniform(0, W - w), rng.uniform(0, H - h)
+        if not (x <= x0 and y <= y0 and x + w >= x0 + bw and y + h >= y0 + bh):
+            continue
+        s = rng.uniform(0.8, 1.25)
+        t = []
+        for a0, a1, ca, org, size in ((x0, x0 + bw, obj.centroid[0], x, w), (y0, y0 + bh, obj.centroid[1], y, h)):
+            b0, b1, cc = (a0 - org) / size, (a1 - org) / size, (ca - org) / size
+            pos, rest = _explicit_axis(b0, b1, cc, s, rng.uniform(0.8, 1.25))
+            if not (0.8 <= rest <= 1.25) and not (b1 >= 1 and abs(pos + s * (b1 - cc) - 1) < 1e-9):
+                break
+            t.append(pos)
+        else:
+            best = min(best, ev.power_distance(t, (1.0, 1.0)) / d_in)
+    assert math.isfinite(best)
+    assert got <= best + 0.03 / d_in

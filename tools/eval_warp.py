@@ -37,7 +37,10 @@ Acceptance: every photo recomposed; s1/s2 <= 1.3 on every photo; median stretche
 nothing, ``ratio_best`` (:func:`best_whole_ratio`): the smallest ``d_crop / d_in`` that any
 window of the crop's aspect and size range reaches while it holds the object whole, its
 median, and the output's median on the photos where that best is at most 0.6 (where the
-composition has room to move a whole subject at all). A picture per photo in ``--out``:
+composition has room to move a whole subject at all); and ``ratio_warped`` and
+``ratio_warped_unstretched`` (:func:`best_warped_ratio`, the table's ``bwarp``): the same
+window followed by the best warp of a generous axis-aligned model, the background scaled
+within issue 10's [0.8, 1.25], or within [1/1.2, 1.2] so that nothing is stretched. A picture per photo in ``--out``:
 the input with its crop box | the output with the mesh, each triangle coloured by its
 s1/s2 (green 1 to yellow 1.2; red filled above 1.2).
 
@@ -237,6 +240,90 @@ def best_whole_ratio(obj, input_size_wh, aspect_hw: float, min_width: float, ste
         for p in power_points((1.0, 1.0)):
             xy = np.clip(c - p * [w, h], lo, hi)
             best = min(best, power_distance((c - xy) / [w, h], (1.0, 1.0)))
+    return None if not math.isfinite(best) else best / d_in
+
+
+def _axis_reach(b0, b1, c, s, bg_scale):
+    """Where a bounded warp can put a point of an object along one axis, window-normalised:
+    ``(lo, hi, ok)``, arrays broadcast. The object spans ``[b0, b1]`` of the window
+    ``[0, 1]`` and holds the point ``c``; it is scaled by ``s`` (a similarity: the same in
+    both axes), and the background before and after it by any factor within
+    ``bg_scale``, so the three lengths fill the output ``[0, 1]``: ``L + s(b1 - b0) + R = 1``
+    with ``L / b0`` and ``R / (1 - b1)`` in ``bg_scale``. ``ok`` is False where no such
+    warp exists (the object would overflow the output, or not fill what the background
+    cannot).
+
+    Examples
+    --------
+    >>> lo, hi, ok = _axis_reach(0.25, 0.75, 0.5, 1.0, (0.8, 1.25))   # half the width, centred
+    >>> round(float(lo), 4), round(float(hi), 4), bool(ok)
+    (0.45, 0.55, True)
+    >>> bool(_axis_reach(0.0, 1.0, 0.5, 1.1, (0.8, 1.25))[2])   # it fills the axis: no room to grow
+    False
+    """
+    blo, bhi = bg_scale
+    o = s * (b1 - b0)
+    L_lo = np.maximum(blo * b0, 1.0 - o - bhi * (1.0 - b1))
+    L_hi = np.minimum(bhi * b0, 1.0 - o - blo * (1.0 - b1))
+    return L_lo + s * (c - b0), L_hi + s * (c - b0), L_lo <= L_hi + 1e-12
+
+
+def best_warped_ratio(obj, input_size_wh, aspect_hw: float, min_width: float, bg_scale=(0.8, 1.25),
+                      object_scale=(0.8, 1.25), steps: int = 400, positions: int = 41, scales: int = 19
+                      ) -> float | None:
+    """The smallest ``d_out / d_in`` that a crop window holding the object whole and a
+    bounded warp after it could give in an axis-aligned model of the warp: context for
+    issue 10's median of 0.6, generous to the warp.
+
+    The model: each axis is warped on its own, piecewise linearly, the object as one
+    similarity (one scale ``s`` within ``object_scale`` of the global, in both axes; no
+    rotation: ``WarpConfig.max_rotation`` allows about 3°) and the background on either
+    side of the object's box scaled by any factor within ``bg_scale`` (:func:`_axis_reach`).
+    It is generous: it lets the background be squeezed along one axis and stretched
+    along the other at once (s1/s2 up to ``bg_scale[1] / bg_scale[0]``), keeps no other
+    element where it was, and weighs nothing but this one distance. ``bg_scale`` (0.8, 1.25)
+    is issue 10's bound on each scale (and on s1/s2 against an unscaled other axis);
+    (1/1.2, 1.2) leaves no triangle "stretched" (s1/s2 > 1.2, the stretched share).
+
+    Windows as :func:`best_whole_ratio` (its ``steps`` widths; per axis ``positions``
+    evenly spaced positions that hold the box, and those that put the centroid on a third),
+    ``scales`` object scales and 1. The identity is among the warps, so the result is
+    never above :func:`best_whole_ratio`'s. None as there.
+
+    Examples
+    --------
+    >>> from types import SimpleNamespace as O
+    >>> big = O(centroid=(150.0, 75.0), bbox=(0.0, 0.0, 300.0, 150.0))
+    >>> round(best_warped_ratio(big, (300, 150), 0.5, 150), 6)   # it fills the frame: nothing moves it
+    1.0
+    >>> mid = O(centroid=(150.0, 75.0), bbox=(100.0, 50.0, 200.0, 100.0))   # a third of the frame, centred
+    >>> round(best_whole_ratio(mid, (300, 150), 0.5, 300), 6), round(best_warped_ratio(mid, (300, 150), 0.5, 300), 4)
+    (1.0, 0.55)
+    """
+    W, H = (float(v) for v in input_size_wh)
+    c = np.asarray(obj.centroid, np.float64)
+    d_in = power_distance(c, (W, H))
+    if d_in < MIN_DISTANCE:
+        return None
+    x0, y0, x1, y1 = (float(v) for v in obj.bbox)
+    w_max = min(W, H / aspect_hw)
+    S = np.unique(np.r_[np.linspace(*object_scale, scales), 1.0])[:, None, None]
+    thirds = np.array([1.0, 2.0]) / 3
+    best = math.inf
+    for w in np.linspace(w_max, min(min_width, w_max), steps):
+        h = w * aspect_hw
+        lo = (max(0.0, x1 - w), max(0.0, y1 - h))
+        hi = (min(x0, W - w), min(y0, H - h))
+        if lo[0] > hi[0] + 1e-9 or lo[1] > hi[1] + 1e-9:
+            continue
+        reach = []
+        for k, (a0, a1, ca, size) in enumerate(((x0, x1, c[0], w), (y0, y1, c[1], h))):
+            at = np.r_[np.linspace(lo[k], max(lo[k], hi[k]), positions), np.clip(ca - thirds * size, lo[k], hi[k])]
+            at = at[:, None] if k == 0 else at[None, :]
+            r_lo, r_hi, ok = _axis_reach((a0 - at) / size, (a1 - at) / size, (ca - at) / size, S, bg_scale)
+            gap = np.min([np.maximum(0.0, np.maximum(r_lo - t, t - r_hi)) for t in thirds], axis=0)
+            reach.append(np.where(ok, gap, np.inf))
+        best = min(best, float(np.hypot(reach[0], reach[1]).min()))
     return None if not math.isfinite(best) else best / d_in
 
 
@@ -556,7 +643,10 @@ def run_photo(name: str, path: str, elements_path: str | None, out_dir: str | No
     obj = most_salient(res.elements)
     comp = composition(obj, win, (W, H), size_s, size_u, warp) if obj is not None else None
     if comp is not None:
-        comp["ratio_best"] = best_whole_ratio(obj, (W, H), win.h / win.w, _min_width(rec, res.elements, W, H, win))
+        args = (obj, (W, H), win.h / win.w, _min_width(rec, res.elements, W, H, win))
+        comp["ratio_best"] = best_whole_ratio(*args)
+        comp["ratio_warped"] = best_warped_ratio(*args)
+        comp["ratio_warped_unstretched"] = best_warped_ratio(*args, bg_scale=(1 / 1.2, 1.2))
     row["composition"] = comp
     row["retarget"] = retarget_rows(rec, img, res.elements)
     if out_dir:
@@ -855,6 +945,14 @@ def acceptance(photos: list[dict], clips: list[dict]) -> list[tuple[str, str, bo
                     "n/a" if best is None else
                     f"median {best:.3f}; on the {len(room)} photos where it reaches <= {LIMITS['median_ratio']}, "
                     f"out/in median {_fmt(r_med)}", None))
+        for what, key in (("(0.8-1.25, issue 10's bounds)", "ratio_warped"),
+                          ("(1/1.2-1.2, nothing stretched)", "ratio_warped_unstretched")):
+            v = [(r.get("composition") or {}).get(key) for r in photos]
+            med_w = _median(v)
+            out.append((f"  (context) ... and then the best warp of an axis-aligned model, background scaled {what}",
+                        "n/a" if med_w is None else f"median {med_w:.3f}; <= {LIMITS['median_ratio']} on "
+                        f"{sum(_at_most(x, LIMITS['median_ratio']) for x in v)} of {sum(x is not None for x in v)} photos",
+                        None))
     if clips:
         n_in = sum(c.get("frames_in", 0) for c in clips)
         n_out = sum(c.get("frames_written", 0) for c in clips)
@@ -925,7 +1023,7 @@ def _fmt(v, spec=".3f") -> str:
 def print_photos(rows: list[dict]) -> None:
     print(f"\nA. Photos ({len(rows)} runs; longer side {PHOTO_SIDE} px, never enlarged)")
     hdr = (f"  {'photo':<28} {'size':>9} {'out':>4} {'s1/s2':>6} {'strch':>6} {'fold':>4} {'s_min':>5} {'s_max':>5} "
-           f"{'d_in':>5} {'best':>5} {'crop':>5} {'warp':>5} {'ms':>5}  note")
+           f"{'d_in':>5} {'best':>5} {'bwarp':>5} {'crop':>5} {'warp':>5} {'ms':>5}  note")
     print(hdr)
     for r in rows:
         d = r.get("distortion") or {}
@@ -939,7 +1037,7 @@ def print_photos(rows: list[dict]) -> None:
               f"{_fmt(d.get('max_anisotropy'), '.2f'):>6} {_fmt(d.get('stretched_share'), '.1%'):>6} "
               f"{_fmt(d.get('foldovers'), 'd'):>4} {_fmt(d.get('min_scale'), '.2f'):>5} "
               f"{_fmt(d.get('max_scale'), '.2f'):>5} {_fmt(c.get('d_in'), '.3f'):>5} {_fmt(c.get('ratio_best'), '.2f'):>5} "
-              f"{_fmt(c.get('ratio_crop'), '.2f'):>5} {_fmt(c.get('ratio'), '.2f'):>5} "
+              f"{_fmt(c.get('ratio_warped_unstretched'), '.2f'):>5} {_fmt(c.get('ratio_crop'), '.2f'):>5} {_fmt(c.get('ratio'), '.2f'):>5} "
               f"{_fmt(r.get('wall_ms'), '.0f'):>5}  {' '.join(str(note).split())[:70]}")
     ms = [r["wall_ms"] for r in rows if "wall_ms" in r]
     if ms:
