@@ -50,6 +50,12 @@ would put it. All of it runs on a copy whose long side is ``object_side`` (128) 
 6. **No fragments.** An object lying within a larger object's outline (80 % of it inside
    that object's convex hull: an eye in a face, a spot on a wing) is part of it, not an
    object of its own.
+7. **The sky is not a subject.** Pixels that are smooth (the gradient about them under
+   0.6 of the frame's mean), light (at least the frame's 60th percentile of lightness)
+   and neither warm nor green (CIELAB a within ±15 and b at most 8 of neutral), joined to
+   the top side of the frame along a tenth of its width or more, are the sky. A
+   candidate lying 60 % or more in it is the sky between two houses or two trees,
+   which rule 2 misses because the sky does not reach the frame's sides: not an object.
 
 An object's saliency σ is how much it stands out: its colour-saliency contrast (rule 4)
 times the square root of its outline's sharpness, in [0, 1]. Objects come most salient
@@ -63,7 +69,7 @@ import math
 import cv2
 import numpy as np
 
-__all__ = ["colour_saliency", "find_objects", "reduced_frame", "working_size"]
+__all__ = ["colour_saliency", "find_objects", "reduced_frame", "sky_mask", "working_size"]
 
 _BINS = (8, 10, 10)  # L, a, b
 _AB_WIDTH = 12  # a and b bins of 12 levels around the neutral 128: ±60 covers natural colours
@@ -80,6 +86,11 @@ _GROWTH_CAP = 4.0  # hysteresis may at most quadruple an object
 _REACH = 1.0  # ... and grows no farther from it than its own width and height
 _FILL_KEPT = 0.7  # ... and keeps at least this share of the core's fill of its box
 _WITHIN = 0.8  # rule 6: an object with this share of it within a larger one's outline is part of it
+_SKY_SMOOTH = 0.6  # rule 7: the sky's gradient (5 × 5 mean) is under this share of the frame's mean
+_SKY_LIGHT = 60  # ... its lightness at least this percentile of the frame's
+_SKY_WARM, _SKY_RED = 8, 15  # ... CIELAB b at most this, |a| at most that, off neutral
+_SKY_TOP = 0.1  # ... and it joins the top side along this share of the width
+_SKY_SHARE = 0.6  # a candidate with this share of it in the sky is the sky
 
 
 def _smooth_bins(h: np.ndarray) -> np.ndarray:
@@ -133,14 +144,15 @@ def _bin_tables() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 _BIN_L, _BIN_A, _BIN_B = _bin_tables()
 
 
-def _colour_index(small: np.ndarray) -> np.ndarray:
-    """Each pixel's colour bin (flat), from an (h, w, 3) uint8 BGR picture: L in 8 equal
-    bins, a and b in bins of ``_AB_WIDTH`` levels around the neutral 128 (by table)."""
-    lab = cv2.cvtColor(small, cv2.COLOR_BGR2LAB).reshape(-1, 3)
+def _colour_index(lab: np.ndarray) -> np.ndarray:
+    """Each pixel's colour bin (flat), from an (h, w, 3) uint8 CIELAB picture: L in 8
+    equal bins, a and b in bins of ``_AB_WIDTH`` levels around the neutral 128 (by table)."""
+    lab = lab.reshape(-1, 3)
     return _BIN_L.take(lab[:, 0]) + _BIN_A.take(lab[:, 1]) + _BIN_B.take(lab[:, 2])
 
 
-def colour_saliency(small: np.ndarray, saliency: np.ndarray, *, backdrop_share: float = 0.05):
+def colour_saliency(small: np.ndarray, saliency: np.ndarray, *, backdrop_share: float = 0.05,
+                    lab: np.ndarray | None = None):
     """Rules 1 and 2: each pixel's colour saliency, and whether its colour is the backdrop's.
 
     Parameters
@@ -151,6 +163,8 @@ def colour_saliency(small: np.ndarray, saliency: np.ndarray, *, backdrop_share: 
         In [0, 1].
     backdrop_share : float, optional
         A colour holding this share of both the left and the right side is backdrop.
+    lab : ndarray of shape (h, w, 3), uint8, optional
+        ``small`` in CIELAB (``cv2.COLOR_BGR2LAB``), if the caller has it already.
 
     Returns
     -------
@@ -169,7 +183,7 @@ def colour_saliency(small: np.ndarray, saliency: np.ndarray, *, backdrop_share: 
     True
     """
     h, w = saliency.shape
-    q = _colour_index(small)
+    q = _colour_index(cv2.cvtColor(small, cv2.COLOR_BGR2LAB) if lab is None else lab)
     n = int(np.prod(_BINS))
     k = max(1, int(round(_EDGE_STRIP * w)))
     qq = q.reshape(h, w)
@@ -321,13 +335,51 @@ def find_objects(frame: np.ndarray, saliency: np.ndarray, *, config=None,
     if not peak > 1e-6 or float(sal.min()) > 0.98 * peak:
         return []
     sal /= peak
-    cs, back = colour_saliency(small, sal, backdrop_share=cfg.backdrop_share)
+    lab = cv2.cvtColor(small, cv2.COLOR_BGR2LAB)
+    cs, back = colour_saliency(small, sal, backdrop_share=cfg.backdrop_share, lab=lab)
 
     kernel = _disk(cfg.opening * min(h, w))
-    cands = _candidates(cs, _sharpness_map(small), cfg, kernel)
+    grad = _sharpness_map(small)
+    cands = _candidates(cs, grad, cfg, kernel)
+    sky = sky_mask(lab, grad)
+    if sky is not None:  # rule 7
+        cands = [c for c in cands if np.count_nonzero(c[1] & sky) < _SKY_SHARE * c[6]]
     if not cands:
         return []
     return _no_fragments(_whole(_select(cands, cfg.keep_ratio), cs, back, kernel))
+
+
+def sky_mask(lab: np.ndarray, grad: np.ndarray) -> np.ndarray | None:
+    """Rule 7's sky: a bool mask, or None where there is none.
+
+    Parameters
+    ----------
+    lab : ndarray of shape (h, w, 3), uint8
+        The picture in CIELAB (``cv2.COLOR_BGR2LAB``).
+    grad : ndarray of shape (h, w), float
+        Its gradient magnitude (:func:`_sharpness_map`).
+
+    Examples
+    --------
+    >>> lab = np.full((40, 60, 3), 128, np.uint8); lab[:20, :, 0] = 230  # light neutral above
+    >>> lab[20:, :, 0] = 60; lab[:20, :10] = (60, 150, 160)  # dark ground; a warm wall at the left
+    >>> grad = np.zeros((40, 60), np.float32); grad[20, :] = grad[:20, 10] = 1.0; grad[30:] = 0.5
+    >>> sky = sky_mask(lab, grad)
+    >>> bool(sky[5, 30]), bool(sky[5, 5]), bool(sky[35, 30])
+    (True, False, False)
+    """
+    h, w = grad.shape
+    L = lab[..., 0]
+    a = lab[..., 1].astype(np.int16) - 128
+    b = lab[..., 2].astype(np.int16) - 128
+    smooth = cv2.blur(grad, (5, 5)) < _SKY_SMOOTH * float(grad.mean())
+    light = L >= np.percentile(L, _SKY_LIGHT)
+    cool = (b <= _SKY_WARM) & (np.abs(a) <= _SKY_RED)
+    n, cc = cv2.connectedComponents((smooth & light & cool).view(np.uint8), connectivity=4)
+    on_top = np.flatnonzero(np.bincount(cc[0], minlength=n)[1:] >= _SKY_TOP * w) + 1
+    if not len(on_top):
+        return None
+    return np.isin(cc, on_top)
 
 
 def _scored(cc: np.ndarray, c: int, stats_row, cs: np.ndarray, ii: np.ndarray, total: float, grad: np.ndarray):

@@ -235,6 +235,54 @@ def test_backdrop_colours_are_damped_and_a_subjects_colour_fills_it():
     assert back[10, 10] == 1.0 and back[100, 10] == 1.0 and back[35, 115] == 0.0
 
 
+def _street(seed: int, W: int = 640, H: int = 480):
+    """A street: dark textured houses up to the top at both sides (the left one taller),
+    a pale sky between them, a textured road, and a red door: the sky reaches neither
+    side, so rule 2 cannot call it backdrop. The door's box."""
+    rng = np.random.RandomState(seed)
+    yy = np.arange(H, dtype=np.float32)[:, None, None]
+    f = np.clip(np.array([235, 232, 228], np.float32) - 0.03 * yy, 0, 255).repeat(W, 1).astype(np.uint8)
+    house = (rng.randint(0, 40, (H, 200, 3)) + np.array([40, 55, 110])).astype(np.uint8)
+    f[:, :200] = house
+    f[60:, W - 200:] = house[60:]
+    f[300:] = (rng.randint(0, 50, (H - 300, W, 3)) + np.array([90, 95, 100])).astype(np.uint8)
+    door = (260, 200, 361, 331)
+    cv2.rectangle(f, door[:2], (door[2] - 1, door[3] - 1), (40, 40, 200), -1)
+    return f, door
+
+
+@pytest.mark.parametrize("seed", [3, 4])
+@pytest.mark.parametrize("mirror", [False, True])
+def test_the_sky_between_houses_is_not_an_object(detector, seed, mirror):
+    """Rule 7: without it the pale sky between the houses is the one object (its box from
+    the top of the frame down past the door); with it the door is found."""
+    frame, door = _street(seed)
+    if mirror:
+        frame, door = frame[:, ::-1].copy(), (640 - door[2], door[1], 640 - door[0], door[3])
+    objs = detector.detect(frame).elements.objects
+    assert objs, "the door is found"
+    assert box_iou(objs[0].bbox, door) >= 0.8
+    assert all(o.bbox[1] > 100 for o in objs)  # nothing reaches up into the sky
+
+
+def test_the_sky_mask_holds_the_sky_and_not_the_houses_or_the_road():
+    from engine.objects import _sharpness_map, reduced_frame, sky_mask
+
+    frame, _ = _street(3)
+    small = reduced_frame(frame)
+    sky = sky_mask(cv2.cvtColor(small, cv2.COLOR_BGR2LAB), _sharpness_map(small))
+    h, w = sky.shape
+    k = w / 640
+    assert sky[: int(150 * k), int(220 * k):int(420 * k)].mean() > 0.95  # the sky above the door
+    assert not sky[:, : int(190 * k)].any() and not sky[int(70 * k):, int(450 * k):].any()  # the houses
+    assert not sky[int(310 * k):].any()  # the road
+    # a warm sky (a sunset) is not taken for a cool one: no sky at all
+    warm = frame.copy()
+    warm[:300, 200:440] = warm[:60, 440:] = (120, 170, 240)
+    small = reduced_frame(warm)
+    assert sky_mask(cv2.cvtColor(small, cv2.COLOR_BGR2LAB), _sharpness_map(small)) is None
+
+
 def test_a_road_across_the_frame_is_a_line_not_an_object(gbvs):
     """A grey road from corner to corner and a small tree: the road gives a feature line
     along it and no object, and the tree is the object."""
