@@ -343,7 +343,7 @@ def find_objects(frame: np.ndarray, saliency: np.ndarray, *, config=None,
     cands = _candidates(cs, grad, cfg, kernel)
     sky = sky_mask(lab, grad)
     if sky is not None:  # rule 7
-        cands = [c for c in cands if np.count_nonzero(c[1] & sky) < _SKY_SHARE * c[6]]
+        cands = [c for c in cands if _overlap(c[1], c[5], sky, (0, 0, w, h)) < _SKY_SHARE * c[6]]
     if not cands:
         return []
     return _no_fragments(_whole(_select(cands, cfg.keep_ratio), cs, back, kernel))
@@ -369,17 +369,21 @@ def sky_mask(lab: np.ndarray, grad: np.ndarray) -> np.ndarray | None:
     (True, False, False)
     """
     h, w = grad.shape
-    L = lab[..., 0]
-    a = lab[..., 1].astype(np.int16) - 128
-    b = lab[..., 2].astype(np.int16) - 128
+    L, a, b = lab[..., 0], lab[..., 1], lab[..., 2]
     smooth = cv2.blur(grad, (5, 5)) < _SKY_SMOOTH * float(grad.mean())
-    light = L >= np.percentile(L, _SKY_LIGHT)
-    cool = (b <= _SKY_WARM) & (np.abs(a) <= _SKY_RED)
+    # the lightness at the percentile, from the histogram (np.percentile's linear
+    # interpolation between the two values about it, as uint8 values come)
+    k = _SKY_LIGHT / 100 * (L.size - 1)
+    cum = np.cumsum(np.bincount(L.ravel(), minlength=256))
+    lo, hi = int(np.searchsorted(cum, int(k), "right")), int(np.searchsorted(cum, int(k) + 1, "right"))
+    light = L >= lo + (k - int(k)) * (hi - lo)
+    cool = (b <= 128 + _SKY_WARM) & (a >= 128 - _SKY_RED) & (a <= 128 + _SKY_RED)
     n, cc = cv2.connectedComponents((smooth & light & cool).view(np.uint8), connectivity=4)
-    on_top = np.flatnonzero(np.bincount(cc[0], minlength=n)[1:] >= _SKY_TOP * w) + 1
-    if not len(on_top):
+    on_top = np.bincount(cc[0], minlength=n) >= _SKY_TOP * w
+    on_top[0] = False
+    if not on_top.any():
         return None
-    return np.isin(cc, on_top)
+    return on_top[cc]
 
 
 def _scored(cc: np.ndarray, c: int, stats_row, cs: np.ndarray, ii: np.ndarray, total: float, grad: np.ndarray):
