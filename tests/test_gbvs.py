@@ -277,6 +277,20 @@ def test_decimate_matches_truncated_tap_reference(shape):
     np.testing.assert_allclose(got, expected, rtol=1e-5, atol=1e-6)
 
 
+@pytest.mark.parametrize("shape", [(11, 12, 3), (31, 24, 3), (40, 33), (481, 641, 3)])
+def test_decimate_of_uint8_matches_truncated_tap_reference(shape):
+    """The uint8 path (integer taps summed in int16, the scale folded into the row taps),
+    odd and even sides, and a white frame (the largest sums)."""
+    x = (_rng().rand(*shape) * 256).astype(np.uint8)
+    x[:4] = 255
+    ref = x.astype(np.float64) / 255.0
+    ref = ref.reshape(*shape[:2], -1)
+    expected = np.stack([_decimate_reference(_decimate_reference(ref[..., c]).T).T for c in range(ref.shape[2])], -1)
+    got = gb.decimate(x, 1.0 / 255.0)
+    assert got.dtype == np.float32 and got.shape == (shape[0] // 2, shape[1] // 2, *shape[2:])
+    np.testing.assert_allclose(got.reshape(expected.shape), expected, rtol=1e-5, atol=1e-6)
+
+
 def test_decimate_leaves_small_images_unchanged():
     x = _rng().rand(10, 30).astype(np.float32)
     np.testing.assert_array_equal(gb.decimate(x), x)

@@ -525,7 +525,8 @@ def _matmul_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 # ---------------------------------------------------------------------------
 # Pyramid (saltoolbox/mySubsample.cc).
 
-_LP6 = np.array([1.0, 5.0, 10.0, 10.0, 5.0, 1.0], dtype=np.float32) / np.float32(32.0)
+_LP6_INT = np.array([1.0, 5.0, 10.0, 10.0, 5.0, 1.0], dtype=np.float32)
+_LP6 = _LP6_INT / np.float32(32.0)
 
 
 def decimate(img: np.ndarray, scale: float = 1.0) -> np.ndarray:
@@ -566,18 +567,34 @@ def decimate(img: np.ndarray, scale: float = 1.0) -> np.ndarray:
         return out
     hh, wh = h // 2, w // 2
     k = _LP6 * np.float32(scale) if scale != 1.0 else _LP6
-    # dst(y) = sum_i k[i] src(y + i - anchor): anchor 2 puts the taps on
-    # y-2..y+3, so output j is dst(2j). Zero padding plus the edge fix-up
-    # below equals the truncated, renormalised taps.
-    full = cv2.sepFilter2D(
-        img, cv2.CV_32F, k, _LP6, anchor=(2, 2), borderType=cv2.BORDER_CONSTANT
-    )
-    # Every other row and column: nearest-neighbour resizing by exactly 1/2
-    # picks pixel (2j, 2i), the same samples as full[::2, ::2].copy() but
-    # a few times faster than numpy's strided copy of a 3-channel image.
-    t = cv2.resize(full[: 2 * hh, : 2 * wh], (wh, hh), interpolation=cv2.INTER_NEAREST)
-    if t.ndim < full.ndim:  # cv2 drops a trailing channel axis of size 1
-        t = t.reshape(hh, wh, *full.shape[2:])
+    # Output row j takes rows 2j-2..2j+3 (zero outside; the edge fix-up below
+    # renormalises): the even rows 2j-2, 2j, 2j+2 with taps 0, 2, 4 and the
+    # odd rows 2j-1, 2j+1, 2j+3 with taps 1, 3, 5, each a 3-tap filter at half
+    # the rows (strided row views, no copy), so only the rows kept are
+    # filtered. The columns are then filtered in full, dst(x) = sum_i k[i]
+    # src(x + i - 2), and every other one kept.
+    # (cv2.filter2D with a column or row kernel: one pass, where sepFilter2D
+    # would make a second one for the other axis's kernel [1].) A uint8 frame
+    # is summed in int16 with the integer taps (exact, at most 255 * 32, and
+    # OpenCV's fastest path from uint8), the 1/32 folded into the row taps.
+    if img.dtype == np.uint8:
+        even = cv2.filter2D(img[0::2], cv2.CV_16S, _LP6_INT[0::2, None], anchor=(0, 1), borderType=cv2.BORDER_CONSTANT)
+        odd = cv2.filter2D(img[1::2], cv2.CV_16S, _LP6_INT[1::2, None], anchor=(0, 1), borderType=cv2.BORDER_CONSTANT)
+        rows = cv2.add(even[:hh], odd[:hh]).astype(np.float32)
+        k_rows = _LP6 * np.float32(scale / 32.0)
+    else:
+        even = cv2.filter2D(img[0::2], cv2.CV_32F, k[0::2, None], anchor=(0, 1), borderType=cv2.BORDER_CONSTANT)
+        odd = cv2.filter2D(img[1::2], cv2.CV_32F, k[1::2, None], anchor=(0, 1), borderType=cv2.BORDER_CONSTANT)
+        rows = even[:hh]
+        rows += odd[:hh]
+        k_rows = _LP6
+    full = cv2.filter2D(rows, cv2.CV_32F, k_rows[None, :], anchor=(2, 0), borderType=cv2.BORDER_CONSTANT)
+    # Every other column: nearest-neighbour resizing by exactly 1/2 picks
+    # column 2i, the same samples as full[:, ::2].copy() but a few times
+    # faster than numpy's strided copy of a 3-channel image.
+    t = cv2.resize(full[:, : 2 * wh], (wh, hh), interpolation=cv2.INTER_NEAREST)
+    if t.ndim < img.ndim:  # cv2 drops a trailing channel axis of size 1
+        t = t.reshape(hh, wh, *img.shape[2:])
     first = np.float32(32.0 / 26.0)
     t[0] *= first
     t[-1] *= np.float32(32.0 / (26.0 if h % 2 == 0 else 31.0))
