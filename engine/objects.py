@@ -56,6 +56,9 @@ would put it. All of it runs on a copy whose long side is ``object_side`` (128) 
    the top side of the frame along a tenth of its width or more, are the sky. A
    candidate lying 60 % or more in it is the sky between two houses or two trees,
    which rule 2 misses because the sky does not reach the frame's sides: not an object.
+   But a figure on the sky (a white balloon cut by the top of the frame, smooth and
+   light itself) is kept: one whose surroundings are mostly sky of another colour
+   (CIELAB ΔE of 15 or more in 8-bit units).
 
 An object's saliency σ is how much it stands out: its colour-saliency contrast (rule 4)
 times the square root of its outline's sharpness, in [0, 1]. Objects come most salient
@@ -90,7 +93,8 @@ _SKY_SMOOTH = 0.6  # rule 7: the sky's gradient (5 × 5 mean) is under this shar
 _SKY_LIGHT = 60  # ... its lightness at least this percentile of the frame's
 _SKY_WARM, _SKY_RED = 8, 15  # ... CIELAB b at most this, |a| at most that, off neutral
 _SKY_TOP = 0.1  # ... and it joins the top side along this share of the width
-_SKY_SHARE = 0.6  # a candidate with this share of it in the sky is the sky
+_SKY_SHARE = 0.6  # a candidate with this share of it in the sky is the sky ...
+_SKY_FIGURE = 15.0  # ... unless sky around it differs in colour by this much (CIELAB, 8-bit units)
 
 
 def _smooth_bins(h: np.ndarray) -> np.ndarray:
@@ -288,7 +292,7 @@ def reduced_frame(frame: np.ndarray, config=None) -> np.ndarray:
 
 def find_objects(frame: np.ndarray, saliency: np.ndarray, *, config=None,
                  small: np.ndarray | None = None) -> list[tuple[np.ndarray, float]]:
-    """Salient objects as masks, whole subjects, by rules 1–6 of the module docstring.
+    """Salient objects as masks, whole subjects, by rules 1–7 of the module docstring.
 
     Parameters
     ----------
@@ -341,15 +345,51 @@ def find_objects(frame: np.ndarray, saliency: np.ndarray, *, config=None,
     kernel = _disk(cfg.opening * min(h, w))
     grad = _sharpness_map(small)
     cands = _candidates(cs, grad, cfg, kernel)
-    sky = sky_mask(lab, grad)
+    skylike = _sky_like(lab, grad) if cands else None
+    sky = sky_mask(lab, grad, sky_like=skylike) if cands else None
     if sky is not None:  # rule 7
-        cands = [c for c in cands if _overlap(c[1], c[5], sky, (0, 0, w, h)) < _SKY_SHARE * c[6]]
+        cands = [c for c in cands if not _is_sky(c, sky, skylike[0], lab)]
     if not cands:
         return []
     return _no_fragments(_whole(_select(cands, cfg.keep_ratio), cs, back, kernel))
 
 
-def sky_mask(lab: np.ndarray, grad: np.ndarray) -> np.ndarray | None:
+def _is_sky(cand: tuple, sky: np.ndarray, smooth_cool: np.ndarray, lab: np.ndarray) -> bool:
+    """Rule 7 for one candidate of :func:`_candidates`: ``_SKY_SHARE`` of it lies in the
+    sky, and it is not a figure on the sky (a white balloon cut by the top of the frame):
+    what surrounds it is not mostly smooth and cool (the sky, however dark it gets) of
+    another colour."""
+    h, w = sky.shape
+    _, m, _, _, _, box, area = cand
+    if _overlap(m, box, sky, (0, 0, w, h)) < _SKY_SHARE * area:
+        return False
+    r = max(2, int(round(_RING * math.sqrt(area))))
+    X0, Y0, X1, Y1 = max(0, box[0] - r), max(0, box[1] - r), min(w, box[2] + r), min(h, box[3] + r)
+    ring = ~m[Y0:Y1, X0:X1]
+    around = ring & smooth_cool[Y0:Y1, X0:X1]
+    n_around = int(np.count_nonzero(around))
+    if n_around < 0.5 * np.count_nonzero(ring):
+        return True
+    part = lab[Y0:Y1, X0:X1].astype(np.float32)
+    gap = part[m[Y0:Y1, X0:X1]].mean(0) - part[around].mean(0)
+    return float(np.sqrt(gap @ gap)) < _SKY_FIGURE
+
+
+def _sky_like(lab: np.ndarray, grad: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rule 7's pixels that are smooth and neither warm nor green, and those that are
+    light: two bool masks."""
+    L, a, b = lab[..., 0], lab[..., 1], lab[..., 2]
+    smooth = cv2.blur(grad, (5, 5)) < _SKY_SMOOTH * float(grad.mean())
+    cool = (b <= 128 + _SKY_WARM) & (a >= 128 - _SKY_RED) & (a <= 128 + _SKY_RED)
+    # the lightness at the percentile, from the histogram (np.percentile's linear
+    # interpolation between the two values about it, as uint8 values come)
+    k = _SKY_LIGHT / 100 * (L.size - 1)
+    cum = np.cumsum(np.bincount(L.ravel(), minlength=256))
+    lo, hi = int(np.searchsorted(cum, int(k), "right")), int(np.searchsorted(cum, int(k) + 1, "right"))
+    return smooth & cool, L >= lo + (k - int(k)) * (hi - lo)
+
+
+def sky_mask(lab: np.ndarray, grad: np.ndarray, *, sky_like=None) -> np.ndarray | None:
     """Rule 7's sky: a bool mask, or None where there is none.
 
     Parameters
@@ -358,6 +398,8 @@ def sky_mask(lab: np.ndarray, grad: np.ndarray) -> np.ndarray | None:
         The picture in CIELAB (``cv2.COLOR_BGR2LAB``).
     grad : ndarray of shape (h, w), float
         Its gradient magnitude (:func:`_sharpness_map`).
+    sky_like : tuple of ndarray, optional
+        :func:`_sky_like` of them, if the caller has it already.
 
     Examples
     --------
@@ -369,16 +411,8 @@ def sky_mask(lab: np.ndarray, grad: np.ndarray) -> np.ndarray | None:
     (True, False, False)
     """
     h, w = grad.shape
-    L, a, b = lab[..., 0], lab[..., 1], lab[..., 2]
-    smooth = cv2.blur(grad, (5, 5)) < _SKY_SMOOTH * float(grad.mean())
-    # the lightness at the percentile, from the histogram (np.percentile's linear
-    # interpolation between the two values about it, as uint8 values come)
-    k = _SKY_LIGHT / 100 * (L.size - 1)
-    cum = np.cumsum(np.bincount(L.ravel(), minlength=256))
-    lo, hi = int(np.searchsorted(cum, int(k), "right")), int(np.searchsorted(cum, int(k) + 1, "right"))
-    light = L >= lo + (k - int(k)) * (hi - lo)
-    cool = (b <= 128 + _SKY_WARM) & (a >= 128 - _SKY_RED) & (a <= 128 + _SKY_RED)
-    n, cc = cv2.connectedComponents((smooth & light & cool).view(np.uint8), connectivity=4)
+    smooth_cool, light = _sky_like(lab, grad) if sky_like is None else sky_like
+    n, cc = cv2.connectedComponents((smooth_cool & light).view(np.uint8), connectivity=4)
     on_top = np.bincount(cc[0], minlength=n) >= _SKY_TOP * w
     on_top[0] = False
     if not on_top.any():

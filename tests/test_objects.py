@@ -265,6 +265,27 @@ def test_the_sky_between_houses_is_not_an_object(detector, seed, mirror):
     assert all(o.bbox[1] > 100 for o in objs)  # nothing reaches up into the sky
 
 
+@pytest.mark.parametrize("seed", [0, 1])
+@pytest.mark.parametrize("shape", ["balloon", "block"])
+def test_a_light_figure_on_the_sky_cut_by_the_top_is_an_object(detector, shape, seed):
+    """Rule 7 keeps a figure on the sky: a white balloon or block cut by the top of the
+    frame is smooth, light and neutral itself (inside the sky mask), but the sky around
+    it is another colour. (Dropping it as sky lost it altogether.)"""
+    rng = np.random.RandomState(seed)
+    H, W = 480, 640
+    yy = np.arange(H, dtype=np.float32)[:, None, None]
+    frame = np.clip(np.array([225, 170, 110], np.float32) - 0.05 * yy, 0, 255).repeat(W, 1).astype(np.uint8)
+    frame[320:] = (rng.randint(0, 40, (H - 320, W, 3)) + np.array([40, 110, 60])).astype(np.uint8)
+    if shape == "balloon":
+        cv2.ellipse(frame, (300, 40), (110, 130), 0, 0, 360, (240, 240, 240), -1)
+        truth = (190, 0, 411, 171)
+    else:
+        cv2.rectangle(frame, (220, 0), (440, 200), (235, 235, 235), -1)
+        truth = (220, 0, 441, 201)
+    objs = detector.detect(frame).elements.objects
+    assert objs and box_iou(objs[0].bbox, truth) >= 0.8
+
+
 def test_the_sky_mask_holds_the_sky_and_not_the_houses_or_the_road():
     from engine.objects import _sharpness_map, reduced_frame, sky_mask
 
