@@ -320,17 +320,23 @@ def test_best_warped_ratio_is_the_whole_ratio_without_a_warp_and_never_above_it(
 def test_best_warped_ratio_is_never_beaten_by_explicit_crops_and_warps(seed):
     """Brute force: random windows that hold the box, each followed by an explicit
     per-axis warp within the bounds (the object's scale shared by both axes), never give
-    a smaller ratio than best_warped_ratio, beyond its grid's spacing."""
+    a smaller ratio than best_warped_ratio, beyond its grids' spacing. The object is
+    large, so no window alone puts it on a power point (the whole ratio is well above
+    0) and the warp has something to do."""
     from types import SimpleNamespace
 
     rng = np.random.default_rng(20 + seed)
     W, H = 320.0, 240.0
-    bw, bh = rng.uniform(40, 160), rng.uniform(30, 120)
-    x0, y0 = rng.uniform(0, W - bw), rng.uniform(0, H - bh)
-    obj = SimpleNamespace(bbox=(x0, y0, x0 + bw, y0 + bh),
-                          centroid=(x0 + rng.uniform(0.3, 0.7) * bw, y0 + rng.uniform(0.3, 0.7) * bh))
+    whole = 0.0
+    while whole <= 0.2:  # drawn until no window alone comes near a power point
+        bw, bh = rng.uniform(200, 280), rng.uniform(150, 210)
+        x0, y0 = rng.uniform(0, W - bw), rng.uniform(0, H - bh)
+        obj = SimpleNamespace(bbox=(x0, y0, x0 + bw, y0 + bh),
+                              centroid=(x0 + rng.uniform(0.4, 0.6) * bw, y0 + rng.uniform(0.4, 0.6) * bh))
+        whole = ev.best_whole_ratio(obj, (W, H), H / W, 0.5 * W) or 0.0
     d_in = ev.power_distance(obj.centroid, (W, H))
     got = ev.best_warped_ratio(obj, (W, H), H / W, 0.5 * W)
+    assert whole > 0.2 and got < whole  # the warp moves it nearer
     best = math.inf
     for _ in range(20000):
         w = rng.uniform(0.5 * W, W)
@@ -343,10 +349,10 @@ def test_best_warped_ratio_is_never_beaten_by_explicit_crops_and_warps(seed):
         for a0, a1, ca, org, size in ((x0, x0 + bw, obj.centroid[0], x, w), (y0, y0 + bh, obj.centroid[1], y, h)):
             b0, b1, cc = (a0 - org) / size, (a1 - org) / size, (ca - org) / size
             pos, rest = _explicit_axis(b0, b1, cc, s, rng.uniform(0.8, 1.25))
-            if not (0.8 <= rest <= 1.25) and not (b1 >= 1 and abs(pos + s * (b1 - cc) - 1) < 1e-9):
+            if not 0.8 <= rest <= 1.25:
                 break
             t.append(pos)
         else:
             best = min(best, ev.power_distance(t, (1.0, 1.0)) / d_in)
     assert math.isfinite(best)
-    assert got <= best + 0.03 / d_in
+    assert got <= best + 0.01

@@ -280,7 +280,7 @@ def test_decimate_matches_truncated_tap_reference(shape):
 @pytest.mark.parametrize("shape", [(11, 12, 3), (31, 24, 3), (40, 33), (481, 641, 3)])
 def test_decimate_of_uint8_matches_truncated_tap_reference(shape):
     """The uint8 path (integer taps summed in int16, the scale folded into the row taps),
-    odd and even sides, and a white frame (the largest sums)."""
+    odd and even sides, and a white band along the top (the largest sums)."""
     x = (_rng().rand(*shape) * 256).astype(np.uint8)
     x[:4] = 255
     ref = x.astype(np.float64) / 255.0
@@ -289,6 +289,14 @@ def test_decimate_of_uint8_matches_truncated_tap_reference(shape):
     got = gb.decimate(x, 1.0 / 255.0)
     assert got.dtype == np.float32 and got.shape == (shape[0] // 2, shape[1] // 2, *shape[2:])
     np.testing.assert_allclose(got.reshape(expected.shape), expected, rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.parametrize("shape", [(31, 24, 3), (40, 33)])
+def test_decimate_of_float_folds_a_scale_into_the_taps(shape):
+    x = _rng().rand(*shape).astype(np.float32)
+    ref = (2.5 * x.astype(np.float64)).reshape(*shape[:2], -1)
+    expected = np.stack([_decimate_reference(_decimate_reference(ref[..., c]).T).T for c in range(ref.shape[2])], -1)
+    np.testing.assert_allclose(gb.decimate(x, 2.5).reshape(expected.shape), expected, rtol=1e-5, atol=1e-6)
 
 
 def test_decimate_leaves_small_images_unchanged():

@@ -37,10 +37,9 @@ Acceptance: every photo recomposed; s1/s2 <= 1.3 on every photo; median stretche
 nothing, ``ratio_best`` (:func:`best_whole_ratio`): the smallest ``d_crop / d_in`` that any
 window of the crop's aspect and size range reaches while it holds the object whole, its
 median, and the output's median on the photos where that best is at most 0.6 (where the
-composition has room to move a whole subject at all); and ``ratio_warped`` and
-``ratio_warped_unstretched`` (:func:`best_warped_ratio`, the table's ``bwarp``): the same
-window followed by the best warp of a generous axis-aligned model, the background scaled
-within issue 10's [0.8, 1.25], or within [1/1.2, 1.2] so that nothing is stretched. A picture per photo in ``--out``:
+composition has room to move a whole subject at all); and ``ratio_warped``
+(:func:`best_warped_ratio`, the table's ``bwarp``): the same window followed by the best
+warp of an axis-aligned model that holds every warp issue 10's bounds allow. A picture per photo in ``--out``:
 the input with its crop box | the output with the mesh, each triangle coloured by its
 s1/s2 (green 1 to yellow 1.2; red filled above 1.2).
 
@@ -269,26 +268,31 @@ def _axis_reach(b0, b1, c, s, bg_scale):
 
 
 def best_warped_ratio(obj, input_size_wh, aspect_hw: float, min_width: float, bg_scale=(0.8, 1.25),
-                      object_scale=(0.8, 1.25), steps: int = 400, positions: int = 41, scales: int = 19
+                      object_scale=(0.8, 1.25), steps: int = 400, positions: int = 101, scales: int = 451
                       ) -> float | None:
     """The smallest ``d_out / d_in`` that a crop window holding the object whole and a
     bounded warp after it could give in an axis-aligned model of the warp: context for
     issue 10's median of 0.6, generous to the warp.
 
     The model: each axis is warped on its own, piecewise linearly, the object as one
-    similarity (one scale ``s`` within ``object_scale`` of the global, in both axes; no
-    rotation: ``WarpConfig.max_rotation`` allows about 3°) and the background on either
-    side of the object's box scaled by any factor within ``bg_scale`` (:func:`_axis_reach`).
-    It is generous: it lets the background be squeezed along one axis and stretched
-    along the other at once (s1/s2 up to ``bg_scale[1] / bg_scale[0]``), keeps no other
-    element where it was, and weighs nothing but this one distance. ``bg_scale`` (0.8, 1.25)
-    is issue 10's bound on each scale (and on s1/s2 against an unscaled other axis);
-    (1/1.2, 1.2) leaves no triangle "stretched" (s1/s2 > 1.2, the stretched share).
+    similarity (one scale ``s`` within ``object_scale`` of the global, in both axes:
+    objects move as ``β·p + τ`` and never rotate, ``engine.warp_system``) and the
+    background on either side of the object's box scaled along the axis by any factor
+    within ``bg_scale`` (:func:`_axis_reach`). With ``bg_scale`` issue 10's bound on
+    every triangle's scales, (0.8, 1.25), this holds every warp the issue allows that keeps
+    the frame's sides, whatever its triangles' rotation: the row from the window's left
+    side to the object's leftmost point maps to a path at most 1.25 times as long, and the
+    straight path back across the output to a path at most 1/0.8 times as long, so that
+    point lands between 0.8 and 1.25 times as far from the side. And it holds more: it lets
+    the background be squeezed along one axis and stretched along the other at once
+    (s1/s2 up to 1.56), keeps no other element where it was, and weighs nothing but this
+    one distance.
 
     Windows as :func:`best_whole_ratio` (its ``steps`` widths; per axis ``positions``
-    evenly spaced positions that hold the box, and those that put the centroid on a third),
-    ``scales`` object scales and 1. The identity is among the warps, so the result is
-    never above :func:`best_whole_ratio`'s. None as there.
+    evenly spaced positions that hold the box, and those that put the centroid on a
+    third), ``scales`` object scales and 1. The two axes share only ``s``, so for each
+    width and scale the best position is found per axis. The identity is among the
+    warps, so the result is never above :func:`best_whole_ratio`'s. None as there.
 
     Examples
     --------
@@ -307,7 +311,7 @@ def best_warped_ratio(obj, input_size_wh, aspect_hw: float, min_width: float, bg
         return None
     x0, y0, x1, y1 = (float(v) for v in obj.bbox)
     w_max = min(W, H / aspect_hw)
-    S = np.unique(np.r_[np.linspace(*object_scale, scales), 1.0])[:, None, None]
+    S = np.unique(np.r_[np.linspace(*object_scale, scales), 1.0])[:, None]
     thirds = np.array([1.0, 2.0]) / 3
     best = math.inf
     for w in np.linspace(w_max, min(min_width, w_max), steps):
@@ -316,14 +320,13 @@ def best_warped_ratio(obj, input_size_wh, aspect_hw: float, min_width: float, bg
         hi = (min(x0, W - w), min(y0, H - h))
         if lo[0] > hi[0] + 1e-9 or lo[1] > hi[1] + 1e-9:
             continue
-        reach = []
+        gaps = []  # per axis, per scale: the least distance to a third over the positions
         for k, (a0, a1, ca, size) in enumerate(((x0, x1, c[0], w), (y0, y1, c[1], h))):
             at = np.r_[np.linspace(lo[k], max(lo[k], hi[k]), positions), np.clip(ca - thirds * size, lo[k], hi[k])]
-            at = at[:, None] if k == 0 else at[None, :]
             r_lo, r_hi, ok = _axis_reach((a0 - at) / size, (a1 - at) / size, (ca - at) / size, S, bg_scale)
-            gap = np.min([np.maximum(0.0, np.maximum(r_lo - t, t - r_hi)) for t in thirds], axis=0)
-            reach.append(np.where(ok, gap, np.inf))
-        best = min(best, float(np.hypot(reach[0], reach[1]).min()))
+            gap = np.minimum(*(np.maximum(0.0, np.maximum(r_lo - t, t - r_hi)) for t in thirds))
+            gaps.append(np.where(ok, gap, np.inf).min(1))
+        best = min(best, float(np.hypot(gaps[0], gaps[1]).min()))
     return None if not math.isfinite(best) else best / d_in
 
 
@@ -646,7 +649,6 @@ def run_photo(name: str, path: str, elements_path: str | None, out_dir: str | No
         args = (obj, (W, H), win.h / win.w, _min_width(rec, res.elements, W, H, win))
         comp["ratio_best"] = best_whole_ratio(*args)
         comp["ratio_warped"] = best_warped_ratio(*args)
-        comp["ratio_warped_unstretched"] = best_warped_ratio(*args, bg_scale=(1 / 1.2, 1.2))
     row["composition"] = comp
     row["retarget"] = retarget_rows(rec, img, res.elements)
     if out_dir:
@@ -945,14 +947,12 @@ def acceptance(photos: list[dict], clips: list[dict]) -> list[tuple[str, str, bo
                     "n/a" if best is None else
                     f"median {best:.3f}; on the {len(room)} photos where it reaches <= {LIMITS['median_ratio']}, "
                     f"out/in median {_fmt(r_med)}", None))
-        for what, key in (("(0.8-1.25, issue 10's bounds)", "ratio_warped"),
-                          ("(1/1.2-1.2, nothing stretched)", "ratio_warped_unstretched")):
-            v = [(r.get("composition") or {}).get(key) for r in photos]
-            med_w = _median(v)
-            out.append((f"  (context) ... and then the best warp of an axis-aligned model, background scaled {what}",
-                        "n/a" if med_w is None else f"median {med_w:.3f}; <= {LIMITS['median_ratio']} on "
-                        f"{sum(_at_most(x, LIMITS['median_ratio']) for x in v)} of {sum(x is not None for x in v)} photos",
-                        None))
+        v = [(r.get("composition") or {}).get("ratio_warped") for r in photos]
+        med_w = _median(v)
+        out.append(("  (context) ... and then the best warp of a generous axis-aligned model within issue 10's bounds",
+                    "n/a" if med_w is None else f"median {med_w:.3f}; <= {LIMITS['median_ratio']} on "
+                    f"{sum(_at_most(x, LIMITS['median_ratio']) for x in v)} of {sum(x is not None for x in v)} photos",
+                    None))
     if clips:
         n_in = sum(c.get("frames_in", 0) for c in clips)
         n_out = sum(c.get("frames_written", 0) for c in clips)
@@ -1037,7 +1037,7 @@ def print_photos(rows: list[dict]) -> None:
               f"{_fmt(d.get('max_anisotropy'), '.2f'):>6} {_fmt(d.get('stretched_share'), '.1%'):>6} "
               f"{_fmt(d.get('foldovers'), 'd'):>4} {_fmt(d.get('min_scale'), '.2f'):>5} "
               f"{_fmt(d.get('max_scale'), '.2f'):>5} {_fmt(c.get('d_in'), '.3f'):>5} {_fmt(c.get('ratio_best'), '.2f'):>5} "
-              f"{_fmt(c.get('ratio_warped_unstretched'), '.2f'):>5} {_fmt(c.get('ratio_crop'), '.2f'):>5} {_fmt(c.get('ratio'), '.2f'):>5} "
+              f"{_fmt(c.get('ratio_warped'), '.2f'):>5} {_fmt(c.get('ratio_crop'), '.2f'):>5} {_fmt(c.get('ratio'), '.2f'):>5} "
               f"{_fmt(r.get('wall_ms'), '.0f'):>5}  {' '.join(str(note).split())[:70]}")
     ms = [r["wall_ms"] for r in rows if "wall_ms" in r]
     if ms:

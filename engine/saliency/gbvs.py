@@ -574,7 +574,7 @@ def decimate(img: np.ndarray, scale: float = 1.0) -> np.ndarray:
     # filtered. The columns are then filtered in full, dst(x) = sum_i k[i]
     # src(x + i - 2), and every other one kept.
     # (cv2.filter2D with a column or row kernel: one pass, where sepFilter2D
-    # would make a second one for the other axis's kernel [1].) A uint8 frame
+    # would make a second one with the other axis's one-tap kernel.) A uint8 frame
     # is summed in int16 with the integer taps (exact, at most 255 * 32, and
     # OpenCV's fastest path from uint8), the 1/32 folded into the row taps.
     if img.dtype == np.uint8:
