@@ -57,8 +57,9 @@ would put it. All of it runs on a copy whose long side is ``object_side`` (128) 
    candidate lying 60 % or more in it is the sky between two houses or two trees,
    which rule 2 misses because the sky does not reach the frame's sides: not an object.
    But a figure on the sky (a white balloon cut by the top of the frame, smooth and
-   light itself) is kept: one whose surroundings are mostly sky of another colour
-   (CIELAB ΔE of 15 or more in 8-bit units).
+   light itself) is kept: one whose surroundings are mostly smooth, cool pixels (the sky,
+   however dark it gets lower down) of another colour (CIELAB ΔE of 15 or more in 8-bit
+   units).
 
 An object's saliency σ is how much it stands out: its colour-saliency contrast (rule 4)
 times the square root of its outline's sharpness, in [0, 1]. Objects come most salient
@@ -345,10 +346,11 @@ def find_objects(frame: np.ndarray, saliency: np.ndarray, *, config=None,
     kernel = _disk(cfg.opening * min(h, w))
     grad = _sharpness_map(small)
     cands = _candidates(cs, grad, cfg, kernel)
-    skylike = _sky_like(lab, grad) if cands else None
-    sky = sky_mask(lab, grad, sky_like=skylike) if cands else None
-    if sky is not None:  # rule 7
-        cands = [c for c in cands if not _is_sky(c, sky, skylike[0], lab)]
+    if cands:  # rule 7
+        sky_like = _sky_like(lab, grad)
+        sky = sky_mask(lab, grad, sky_like=sky_like)
+        if sky is not None:
+            cands = [c for c in cands if not _is_sky(c, sky, sky_like[0], lab)]
     if not cands:
         return []
     return _no_fragments(_whole(_select(cands, cfg.keep_ratio), cs, back, kernel))
