@@ -198,7 +198,7 @@ def run_demo(frames: Path, out: Path, *, config: CropConfig | None = None, salie
         cropped = cv2.resize(picture[y0:y1, x0:x1], (W, H), interpolation=cv2.INTER_CUBIC)
         target = out / f"{path.stem}_crop.png"
         write_image(target, _side_by_side(overlay, cropped))
-        warp_note, warp_files = "", []
+        warp_note, warp_summary, warp_files = "", "", []
         if not picture_name.startswith("("):
             try:
                 warp_summary, warp_files = _warp_pictures(path.stem, picture, elements, out, config)
@@ -212,7 +212,7 @@ def run_demo(frames: Path, out: Path, *, config: CropConfig | None = None, salie
             f"-> {target}{note}  [{picture_name}]{warp_note}")
         entries.append((f"{path.name} (its elements file, on {picture_name})",
                         f"crop x={win.x:.0f} y={win.y:.0f} w={win.w:.0f} h={win.h:.0f}{note}. "
-                        + (warp_summary if warp_files else ""), [target.name] + warp_files))
+                        + warp_summary, [target.name] + warp_files))
 
     detector = ElementDetector(make_saliency(saliency)) if pictures else None
     picture_files = Inputs(pictures, read_image, err)

@@ -201,6 +201,22 @@ def composition(obj, window, input_size_wh, source_size_wh, output_size_wh, warp
             "ratio_crop": d_crop / d_in if ok else None, "ratio": d_out / d_in if ok else None}
 
 
+def _windows_holding(box, input_size_wh, aspect_hw: float, min_width: float, steps: int):
+    """The windows of aspect ``aspect_hw`` (h / w) inside the frame and at least
+    ``min_width`` px wide that hold ``box``: for each of ``steps`` widths from the widest
+    down to ``min_width`` where one does, ``(w, h, lo, hi)`` with ``lo``, ``hi`` the
+    least and greatest (x, y) of its top-left corner."""
+    W, H = (float(v) for v in input_size_wh)
+    x0, y0, x1, y1 = (float(v) for v in box)
+    w_max = min(W, H / aspect_hw)
+    for w in np.linspace(w_max, min(min_width, w_max), steps):
+        h = w * aspect_hw
+        lo = np.array([max(0.0, x1 - w), max(0.0, y1 - h)])
+        hi = np.array([min(x0, W - w), min(y0, H - h)])
+        if not np.any(lo > hi + 1e-9):
+            yield w, h, lo, hi
+
+
 def best_whole_ratio(obj, input_size_wh, aspect_hw: float, min_width: float, steps: int = 400) -> float | None:
     """The smallest ``d_crop / d_in`` any crop window can give while it holds the object
     whole: what the crop could reach at best, whatever else it weighs.
@@ -222,20 +238,11 @@ def best_whole_ratio(obj, input_size_wh, aspect_hw: float, min_width: float, ste
     >>> round(best_whole_ratio(big, (300, 150), 0.5, 150), 6)   # only the whole frame holds it
     1.0
     """
-    W, H = (float(v) for v in input_size_wh)
-    c = np.asarray(obj.centroid, np.float64)
-    d_in = power_distance(c, (W, H))
+    c, d_in = np.asarray(obj.centroid, np.float64), power_distance(obj.centroid, input_size_wh)
     if d_in < MIN_DISTANCE:
         return None
-    x0, y0, x1, y1 = (float(v) for v in obj.bbox)
-    w_max = min(W, H / aspect_hw)
     best = math.inf
-    for w in np.linspace(w_max, min(min_width, w_max), steps):
-        h = w * aspect_hw
-        lo = np.array([max(0.0, x1 - w), max(0.0, y1 - h)])
-        hi = np.array([min(x0, W - w), min(y0, H - h)])
-        if np.any(lo > hi + 1e-9):
-            continue
+    for w, h, lo, hi in _windows_holding(obj.bbox, input_size_wh, aspect_hw, min_width, steps):
         for p in power_points((1.0, 1.0)):
             xy = np.clip(c - p * [w, h], lo, hi)
             best = min(best, power_distance((c - xy) / [w, h], (1.0, 1.0)))
@@ -304,22 +311,14 @@ def best_warped_ratio(obj, input_size_wh, aspect_hw: float, min_width: float, bg
     >>> round(best_whole_ratio(mid, (300, 150), 0.5, 300), 6), round(best_warped_ratio(mid, (300, 150), 0.5, 300), 4)
     (1.0, 0.55)
     """
-    W, H = (float(v) for v in input_size_wh)
-    c = np.asarray(obj.centroid, np.float64)
-    d_in = power_distance(c, (W, H))
+    c, d_in = np.asarray(obj.centroid, np.float64), power_distance(obj.centroid, input_size_wh)
     if d_in < MIN_DISTANCE:
         return None
     x0, y0, x1, y1 = (float(v) for v in obj.bbox)
-    w_max = min(W, H / aspect_hw)
     S = np.unique(np.r_[np.linspace(*object_scale, scales), 1.0])[:, None]
     thirds = np.array([1.0, 2.0]) / 3
     best = math.inf
-    for w in np.linspace(w_max, min(min_width, w_max), steps):
-        h = w * aspect_hw
-        lo = (max(0.0, x1 - w), max(0.0, y1 - h))
-        hi = (min(x0, W - w), min(y0, H - h))
-        if lo[0] > hi[0] + 1e-9 or lo[1] > hi[1] + 1e-9:
-            continue
+    for w, h, lo, hi in _windows_holding(obj.bbox, input_size_wh, aspect_hw, min_width, steps):
         gaps = []  # per axis, per scale: the least distance to a third over the positions
         for k, (a0, a1, ca, size) in enumerate(((x0, x1, c[0], w), (y0, y1, c[1], h))):
             at = np.r_[np.linspace(lo[k], max(lo[k], hi[k]), positions), np.clip(ca - thirds * size, lo[k], hi[k])]
