@@ -37,7 +37,7 @@ from .config import DetectConfig
 from .validate import as_bgr8
 from .elements import Elements, FeatureLine, SalientObject
 from .lines import detect_lines, line_detector, scene_lines
-from .objects import find_objects, reduced_frame, working_size
+from .objects import find_objects, hull_mask, reduced_frame, working_size
 from .warp_inputs import head_and_shoulders, head_box
 
 __all__ = ["resize_long", "DetectConfig", "DetectResult", "ElementDetector", "detect_elements", "detect_lines", "find_objects"]
@@ -202,9 +202,7 @@ def _join_person(masks, face_box, face: dict, size_wh, cfg: DetectConfig):
         union |= m.astype(np.uint8)
     cv2.rectangle(union, (int(x0), int(y0)), (int(np.ceil(x1)) - 1, int(np.ceil(y1)) - 1), 1, -1)
     if cv2.connectedComponents(union, connectivity=8)[0] > 2:
-        outlines, _ = cv2.findContours(union, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-        hull = cv2.convexHull(np.concatenate(outlines))  # the hull of all its pixels, from fewer points
-        cv2.fillConvexPoly(union, hull, 1)
+        union = hull_mask(union).view(np.uint8)
     extra = {}
     for _, _, e in members:
         extra.update(e)

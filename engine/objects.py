@@ -60,10 +60,15 @@ would put it. All of it runs on a copy whose long side is ``object_side`` (128) 
    light itself) is kept: one whose surroundings are mostly smooth, cool pixels (the sky,
    however dark it gets lower down) of another colour (CIELAB ΔE of 15 or more in 8-bit
    units).
+8. **Subjects are compact.** A subject fills most of its convex hull; what stands out
+   as much but wraps around other things (the sky between a rocket's towers, a wall
+   around a doorway, a curved strip of leaf, a patch of cloud) does not. Each object's
+   σ is multiplied by its solidity (its area over its filled convex hull's, in (0, 1])
+   cubed, so such a region no longer outranks the compact subject beside it.
 
 An object's saliency σ is how much it stands out: its colour-saliency contrast (rule 4)
-times the square root of its outline's sharpness, in [0, 1]. Objects come most salient
-first by σ·A (the paper's area-weighted saliency).
+times the square root of its outline's sharpness, times its solidity cubed (rule 8), in
+[0, 1]. Objects come most salient first by σ·A (the paper's area-weighted saliency).
 """
 
 from __future__ import annotations
@@ -90,6 +95,7 @@ _GROWTH_CAP = 4.0  # hysteresis may at most quadruple an object
 _REACH = 1.0  # ... and grows no farther from it than its own width and height
 _FILL_KEPT = 0.7  # ... and keeps at least this share of the core's fill of its box
 _WITHIN = 0.8  # rule 6: an object with this share of it within a larger one's outline is part of it
+_COMPACTNESS = 3.0  # rule 8: σ is multiplied by the object's solidity to this power
 _SKY_SMOOTH = 0.6  # rule 7: the sky's gradient (5 × 5 mean) is under this share of the frame's mean
 _SKY_LIGHT = 60  # ... its lightness at least this percentile of the frame's
 _SKY_WARM, _SKY_RED = 8, 15  # ... CIELAB b at most this, |a| at most that, off neutral
@@ -293,7 +299,7 @@ def reduced_frame(frame: np.ndarray, config=None) -> np.ndarray:
 
 def find_objects(frame: np.ndarray, saliency: np.ndarray, *, config=None,
                  small: np.ndarray | None = None) -> list[tuple[np.ndarray, float]]:
-    """Salient objects as masks, whole subjects, by rules 1–7 of the module docstring.
+    """Salient objects as masks, whole subjects, by rules 1–8 of the module docstring.
 
     Parameters
     ----------
@@ -548,27 +554,33 @@ def _whole(taken: list[tuple], cs: np.ndarray, back: np.ndarray, kernel) -> list
 
 def _no_fragments(out: list[tuple[np.ndarray, float]]) -> list[tuple[np.ndarray, float]]:
     """Rule 6: an object lying within a larger one's outline (its convex hull) is part
-    of it; the rest most salient (σ·A) first."""
+    of it; and rule 8: each σ times the object's solidity (its share of its convex hull)
+    to the power ``_COMPACTNESS``. The rest most salient (σ·A) first."""
     if not out:
         return out
-    h, w = out[0][0].shape
     boxes = [_box(m) for m, _ in out]
     areas = [int(np.count_nonzero(m)) for m, _ in out]
-    hulls = {}  # made when first needed: a larger object whose box meets the smaller one's
+    hulls = [hull_mask(m) for m, _ in out]
 
     def within(i: int, j: int) -> bool:
         bi, bj = boxes[i], boxes[j]
         if areas[j] <= areas[i] or bi[0] >= bj[2] or bj[0] >= bi[2] or bi[1] >= bj[3] or bj[1] >= bi[3]:
             return False
-        if j not in hulls:
-            hull = np.zeros((h, w), np.uint8)
-            # the hull of its outer outlines' points: the same hull as of all its pixels
-            # (a pixel off the outer outline is not extreme), from far fewer points
-            outlines, _ = cv2.findContours(out[j][0].view(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-            cv2.fillConvexPoly(hull, cv2.convexHull(np.concatenate(outlines)), 1)
-            hulls[j] = hull > 0
         return _overlap(out[i][0], bi, hulls[j], bj) >= _WITHIN * areas[i]
 
     keep = [i for i in range(len(out)) if not any(j != i and within(i, j) for j in range(len(out)))]
-    keep.sort(key=lambda i: -out[i][1] * areas[i])
-    return [out[i] for i in keep]
+    # the hull holds the whole mask (it is drawn through the outline's pixels, filled)
+    sigma = [out[i][1] * (areas[i] / max(1, int(np.count_nonzero(hulls[i])))) ** _COMPACTNESS for i in keep]
+    order = sorted(range(len(keep)), key=lambda k: -sigma[k] * areas[keep[k]])
+    return [(out[keep[k]][0], sigma[k]) for k in order]
+
+
+def hull_mask(m: np.ndarray) -> np.ndarray:
+    """The filled convex hull of a mask's pixels (bool or 0/1 uint8), a bool mask
+    holding every pixel of ``m``: the hull of its outer outlines' points (a pixel off the
+    outer outline is not extreme), from far fewer points."""
+    outlines, _ = cv2.findContours(m.view(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    hull = np.zeros(m.shape, np.uint8)
+    if outlines:
+        cv2.fillConvexPoly(hull, cv2.convexHull(np.concatenate(outlines)), 1)
+    return hull.view(bool)

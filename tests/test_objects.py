@@ -14,7 +14,7 @@ import pytest
 
 from conftest import SAMPLES, load_tool, sample_photo
 from engine.detect import DetectConfig, ElementDetector
-from engine.objects import colour_saliency, find_objects, working_size
+from engine.objects import colour_saliency, find_objects, hull_mask, working_size
 from engine.saliency.registry import make_saliency
 
 pytestmark = pytest.mark.slow  # the whole module (pytest -m "not slow" leaves it out)
@@ -286,6 +286,45 @@ def test_a_light_figure_on_the_sky_cut_by_the_top_is_an_object(detector, shape, 
     assert objs and box_iou(objs[0].bbox, truth) >= 0.8
 
 
+def _u_and_disc(seed: int):
+    """A magenta band bent into a U (its opening down) beside a red disc of a third of
+    its area, on a plain light frame, and a saliency map lighting both alike: the frame,
+    the map, and both masks at the object stage's working size (128 x 96)."""
+    rng = np.random.RandomState(seed)
+    H, W = 480, 640
+    frame = np.clip(rng.normal(200, 4, (H, W, 3)), 0, 255).astype(np.uint8)
+    u = np.zeros((H, W), np.uint8)
+    cv2.rectangle(u, (40, 100), (339, 359), 1, -1)
+    cv2.rectangle(u, (80, 140), (299, 359), 0, -1)
+    disc = np.zeros((H, W), np.uint8)
+    cv2.circle(disc, (490, 230), 60, 1, -1)
+    frame[u > 0], frame[disc > 0] = (200, 60, 200), (40, 40, 220)
+    sal = cv2.GaussianBlur((u | disc).astype(np.float32), (0, 0), 3)
+    small = [cv2.resize(m, (128, 96), interpolation=cv2.INTER_AREA) > 0 for m in (u, disc)]
+    return frame, sal, *small
+
+
+def _share(a: np.ndarray, b: np.ndarray) -> float:
+    return np.count_nonzero(a & b) / max(1, np.count_nonzero(a | b))
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_a_compact_subject_outranks_a_larger_bent_band(seed, monkeypatch):
+    """Rule 8: the U stands out as much as the disc and has three times its area, but
+    fills under half of its hull; the disc comes first, the U second. Without the rule
+    (solidity to the power 0) the U comes first."""
+    import engine.objects as objects
+
+    frame, sal, u, disc = _u_and_disc(seed)
+    objs = find_objects(frame, sal)
+    assert len(objs) == 2
+    assert _share(objs[0][0], disc) >= 0.8 and _share(objs[1][0], u) >= 0.8
+    assert np.count_nonzero(objs[1][0]) > 2 * np.count_nonzero(objs[0][0])
+    monkeypatch.setattr(objects, "_COMPACTNESS", 0.0)
+    objs = find_objects(frame, sal)
+    assert _share(objs[0][0], u) >= 0.8 and _share(objs[1][0], disc) >= 0.8
+
+
 def test_the_sky_mask_holds_the_sky_and_not_the_houses_or_the_road():
     from engine.objects import _sharpness_map, reduced_frame, sky_mask
 
@@ -349,9 +388,10 @@ def test_config_is_checked(options, expectation):
 
 
 def test_the_hull_of_the_outer_outlines_is_the_hull_of_all_pixels():
-    """Rule 6 (and a face's person) fill the convex hull of an object's outer outlines
-    instead of that of every pixel: on random blobs, ellipses, lines and single pixels
-    (several pieces, holes) the filled hulls are the same, pixel for pixel."""
+    """Rules 6 and 8 (and a face's person) fill the convex hull of an object's outer
+    outlines (``hull_mask``) instead of that of every pixel: on random blobs, ellipses,
+    lines and single pixels (several pieces, holes) the filled hulls are the same, pixel
+    for pixel, and hold the whole mask."""
     rng = np.random.RandomState(5)
     for _ in range(400):
         m = (cv2.GaussianBlur(rng.rand(96, 128).astype(np.float32), (0, 0), rng.uniform(0.7, 6))
@@ -369,10 +409,8 @@ def test_the_hull_of_the_outer_outlines_is_the_hull_of_all_pixels():
             continue
         every = np.zeros_like(m)
         cv2.fillConvexPoly(every, cv2.convexHull(cv2.findNonZero(m)), 1)
-        outlines, _ = cv2.findContours(m, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-        outer = np.zeros_like(m)
-        cv2.fillConvexPoly(outer, cv2.convexHull(np.concatenate(outlines)), 1)
-        np.testing.assert_array_equal(outer, every)
+        np.testing.assert_array_equal(hull_mask(m), every > 0)
+        assert not (m.view(bool) & ~hull_mask(m.view(bool))).any()  # it holds the whole mask
 
 
 def test_a_reduced_frame_handed_over_gives_the_same_objects(gbvs):

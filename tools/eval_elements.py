@@ -28,6 +28,7 @@ import math
 import sys
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import cv2
 import numpy as np
@@ -63,7 +64,7 @@ def horizon_error(elements, truth, width, height):
     return abs(y_mid - truth.horizon_y) / height, abs(angle - truth.horizon_angle_deg)
 
 
-def measure(det, scenes) -> list[dict]:
+def measure(det, scenes, failures: list | None = None) -> list[dict]:
     """Run an element detector on generated scenes and score each against its truth.
 
     Parameters
@@ -73,6 +74,9 @@ def measure(det, scenes) -> list[dict]:
         a result with ``.elements`` (objects most salient first, and lines).
     scenes : iterable of (frame, SceneTruth)
         As :func:`hard_scenes` or :func:`pasted_scenes` yield them.
+    failures : list, optional
+        Gets ``(frame, truth, objects)`` of every scene whose most salient object misses
+        the main subject (IoU under 0.6), for :func:`contact_sheet`.
 
     Returns
     -------
@@ -95,6 +99,8 @@ def measure(det, scenes) -> list[dict]:
             hz = h is not None and h[0] <= 0.02 and h[1] <= 2.0
         rows.append(dict(top=ious[0] if ious else 0.0, best=max(ious, default=0.0), horizon=hz, s=dt,
                          traits=truth.traits))
+        if failures is not None and rows[-1]["top"] < 0.6:
+            failures.append((frame, truth, tuple(res.elements.objects)))
     return rows
 
 
@@ -146,27 +152,34 @@ def pasted_scenes(n: int, seed: int = 2376609660, photos_dir=PHOTOS):
         yield paste_subjects(cache[i], rng, size_wh=size_wh)
 
 
-def evaluate_hard(n: int, saliency: str = "gbvs", seed: int = 2376609660, det=None) -> dict:
+def evaluate_hard(n: int, saliency: str = "gbvs", seed: int = 2376609660, det=None, failures=None) -> dict:
     """:func:`evaluate`'s figures on :func:`hard_scenes`, and ``by_trait``:
-    {trait: (scenes, most salient share, best share)}."""
+    {trait: (scenes, most salient share, best share)}; ``failures`` as :func:`measure`'s."""
     det = det or ElementDetector(make_saliency(saliency))
-    return _summary(measure(det, hard_scenes(n, seed)))
+    return _summary(measure(det, hard_scenes(n, seed), failures))
 
 
-def evaluate_pasted(n: int, saliency: str = "gbvs", seed: int = 2376609660, photos_dir=PHOTOS, det=None):
+def evaluate_pasted(n: int, saliency: str = "gbvs", seed: int = 2376609660, photos_dir=PHOTOS, det=None,
+                    failures=None):
     """:func:`evaluate_hard`'s figures on :func:`pasted_scenes` (``horizon`` None), or
     None if ``photos_dir`` holds no JPEG."""
     if not _backgrounds(photos_dir):
         return None
     det = det or ElementDetector(make_saliency(saliency))
-    return _summary(measure(det, pasted_scenes(n, seed, photos_dir)))
+    return _summary(measure(det, pasted_scenes(n, seed, photos_dir), failures))
 
 
-def contact_sheet(scenes, *, columns: int = 6, tile_w: int = 320) -> np.ndarray:
+def contact_sheet(scenes, *, columns: int = 6, tile_w: int = 320, found=None, windows=None) -> np.ndarray:
     """One picture of the scenes side by side, truth boxes drawn (main red, others
-    yellow), the horizon green, the traits written under each."""
+    yellow), the horizon green, the traits written under each.
+
+    ``found``, one tuple of objects per scene, draws what the detector found over the
+    truth: the most salient object's outline cyan, with its box IoU with the main
+    subject written under the tile, the others magenta. ``windows``, one ``(x, y, w, h)``
+    or None per scene, draws a crop window green.
+    """
     tiles = []
-    for frame, truth in scenes:
+    for i, (frame, truth) in enumerate(scenes):
         k = tile_w / max(frame.shape[:2])
         img = cv2.resize(frame, (round(frame.shape[1] * k), round(frame.shape[0] * k)), interpolation=cv2.INTER_AREA)
         if truth.horizon_y is not None:
@@ -177,11 +190,25 @@ def contact_sheet(scenes, *, columns: int = 6, tile_w: int = 320) -> np.ndarray:
         for j, b in enumerate(truth.subject_boxes):
             cv2.rectangle(img, (round(b[0] * k), round(b[1] * k)), (round(b[2] * k) - 1, round(b[3] * k) - 1),
                           (0, 0, 255) if j == 0 else (0, 230, 255), 2 if j == 0 else 1)
+        text = " ".join(sorted(t.replace("_", " ") for t in truth.traits if t != "pasted"))
+        if found is not None:
+            objects = found[i]
+            for j in reversed(range(len(objects))):  # the most salient drawn last, on top
+                o = objects[j]
+                pts = o.polygon if o.polygon is not None else np.array(
+                    [[o.bbox[0], o.bbox[1]], [o.bbox[2], o.bbox[1]], [o.bbox[2], o.bbox[3]], [o.bbox[0], o.bbox[3]]])
+                cv2.polylines(img, [np.round(np.asarray(pts) * k).astype(np.int32)], True,
+                              (255, 255, 0) if j == 0 else (255, 0, 255), 2 if j == 0 else 1, cv2.LINE_AA)
+            top = box_iou(objects[0].bbox, truth.subject_boxes[0]) if objects else 0.0
+            text = f"IoU {top:.2f}, {len(objects)} object{'s' * (len(objects) != 1)}: {text}"
+        if windows is not None and windows[i] is not None:
+            x, y, w, h = windows[i]
+            cv2.rectangle(img, (round(x * k), round(y * k)), (round((x + w) * k) - 1, round((y + h) * k) - 1),
+                          (0, 220, 0), 2)
         tile = np.full((tile_w + 40, tile_w + 4, 3), 255, np.uint8)  # a square for any frame, text under it
         tile[:img.shape[0], :img.shape[1]] = img
-        text = " ".join(sorted(t.replace("_", " ") for t in truth.traits if t != "pasted"))
-        for i, chunk in enumerate((text[:52], text[52:104])):
-            cv2.putText(tile, chunk, (3, tile_w + 15 + 15 * i), cv2.FONT_HERSHEY_SIMPLEX, 0.38,
+        for r, chunk in enumerate((text[:52], text[52:104])):
+            cv2.putText(tile, chunk, (3, tile_w + 15 + 15 * r), cv2.FONT_HERSHEY_SIMPLEX, 0.38,
                         (0, 0, 0), 1, cv2.LINE_AA)
         tiles.append(tile)
     while len(tiles) % columns:
@@ -226,8 +253,11 @@ def labelled_pictures(labels_path=REPO / "sample_frames" / "labels.json"):
             yield key, path, [s["box"] for s in rec["subjects"]]
 
 
-def evaluate_labels(saliency: str = "gbvs", side: int = 640) -> dict:
-    """The element stage and the crop against the hand-marked subjects."""
+def evaluate_labels(saliency: str = "gbvs", side: int = 640, failures: list | None = None) -> dict:
+    """The element stage and the crop against the hand-marked subjects. ``failures``
+    gets ``(picture, truth, objects, window)`` of every picture whose most salient object
+    misses its marked subjects (IoU under 0.6) or whose crop cuts one, for
+    :func:`contact_sheet`."""
     from engine.crop import CropSolver
 
     det = ElementDetector(make_saliency(saliency))
@@ -263,6 +293,10 @@ def evaluate_labels(saliency: str = "gbvs", side: int = 640) -> dict:
                          and o for t, o in zip(truth, overlaps))
         row["misses"] = not any(overlaps)  # the crop holds none of the marked subjects
         rows.append(row)
+        if failures is not None and (row.get("top_iou", 0.0) < 0.6 or row["cut"]):
+            name = key.rsplit("/", 1)[-1] + ("  CUT" if row["cut"] else "")
+            failures.append((small, SimpleNamespace(horizon_y=None, subject_boxes=truth, traits=[name]),
+                             tuple(el.objects), (win.x, win.y, win.w, win.h)))
     n = len(rows)
     return dict(pictures=n, rows=rows,
                 top=sum(r.get("top_iou", 0) >= 0.6 for r in rows) / n,
@@ -295,9 +329,13 @@ def main(argv=None) -> int:
     ap.add_argument("--hard", type=int, default=0, help="also N harder generated scenes (make_hard_scene)")
     ap.add_argument("--pasted", type=int, default=0, help="also N photos of ../shared/photos with pasted subjects")
     ap.add_argument("--sheet", default=None, help="write contact sheets of hard and pasted scenes to this folder")
+    ap.add_argument("--failures", default=None, metavar="DIR",
+                    help="write contact sheets of the misses of --hard, --pasted and --labels to this folder: "
+                         "truth red, the most salient object cyan, the others magenta, the crop green")
     a = ap.parse_args(argv)
+    missed = {}  # set -> its misses, when --failures
     if a.labels:
-        r = evaluate_labels(a.saliency)
+        r = evaluate_labels(a.saliency, failures=missed.setdefault("labels", []) if a.failures else None)
         print(f"{r['pictures']} hand-marked pictures with a subject, saliency {a.saliency}:")
         for row in r["rows"]:
             print(f"  {row['key']:<40} objects {row['objects']:>2}  top IoU {row.get('top_iou', 0):.2f}  "
@@ -320,9 +358,11 @@ def main(argv=None) -> int:
         print(f"  median element stage: {r['median_ms']:.1f} ms per frame")
     det = ElementDetector(make_saliency(a.saliency)) if a.hard > 0 or a.pasted > 0 else None
     if a.hard > 0:
-        _print_set(f"{a.hard} harder generated scenes", evaluate_hard(a.hard, a.saliency, a.seed, det=det), a.saliency)
+        r = evaluate_hard(a.hard, a.saliency, a.seed, det=det, failures=missed.setdefault("hard", []) if a.failures else None)
+        _print_set(f"{a.hard} harder generated scenes", r, a.saliency)
     if a.pasted > 0:
-        r = evaluate_pasted(a.pasted, a.saliency, a.seed, det=det)
+        r = evaluate_pasted(a.pasted, a.saliency, a.seed, det=det,
+                            failures=missed.setdefault("pasted", []) if a.failures else None)
         if r is None:
             print(f"no photographs in {PHOTOS}: the pasted scenes are skipped")
         else:
@@ -335,7 +375,28 @@ def main(argv=None) -> int:
         if pasted:
             cv2.imwrite(str(out / "pasted_scenes.png"), contact_sheet(pasted, columns=4))
         print(f"contact sheets written to {out}")
+    if a.failures:
+        write_failure_sheets(missed, Path(a.failures))
     return 0
+
+
+def write_failure_sheets(missed: dict, out: Path) -> list[Path]:
+    """One contact sheet per set of ``missed`` (``{set name: failures}``, as
+    :func:`measure` and :func:`evaluate_labels` collect them), ``<set>_failures.png`` in
+    ``out``; a set with none gets no sheet. Returns the sheets written."""
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    for name, items in missed.items():
+        if not items:
+            print(f"{name}: no misses, no sheet")
+            continue
+        windows = [it[3] for it in items] if len(items[0]) > 3 else None
+        sheet = contact_sheet([it[:2] for it in items], columns=6, found=[it[2] for it in items], windows=windows)
+        path = out / f"{name}_failures.png"
+        cv2.imwrite(str(path), sheet)
+        written.append(path)
+        print(f"{name}: {len(items)} misses -> {path}")
+    return written
 
 
 if __name__ == "__main__":
