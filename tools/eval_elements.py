@@ -199,7 +199,9 @@ def contact_sheet(scenes, *, columns: int = 6, tile_w: int = 320, found=None, wi
                     [[o.bbox[0], o.bbox[1]], [o.bbox[2], o.bbox[1]], [o.bbox[2], o.bbox[3]], [o.bbox[0], o.bbox[3]]])
                 cv2.polylines(img, [np.round(np.asarray(pts) * k).astype(np.int32)], True,
                               (255, 255, 0) if j == 0 else (255, 0, 255), 2 if j == 0 else 1, cv2.LINE_AA)
-            top = box_iou(objects[0].bbox, truth.subject_boxes[0]) if objects else 0.0
+            # the main subject's (a generated scene's first box), or any one's (marked photos)
+            boxes = truth.subject_boxes if getattr(truth, "equal_subjects", False) else truth.subject_boxes[:1]
+            top = max(box_iou(objects[0].bbox, b) for b in boxes) if objects else 0.0
             text = f"IoU {top:.2f}, {len(objects)} object{'s' * (len(objects) != 1)}: {text}"
         if windows is not None and windows[i] is not None:
             x, y, w, h = windows[i]
@@ -295,7 +297,8 @@ def evaluate_labels(saliency: str = "gbvs", side: int = 640, failures: list | No
         rows.append(row)
         if failures is not None and (row.get("top_iou", 0.0) < 0.6 or row["cut"]):
             name = key.rsplit("/", 1)[-1] + ("  CUT" if row["cut"] else "")
-            failures.append((small, SimpleNamespace(horizon_y=None, subject_boxes=truth, traits=[name]),
+            failures.append((small, SimpleNamespace(horizon_y=None, subject_boxes=truth, traits=[name],
+                                                    equal_subjects=True),
                              tuple(el.objects), (win.x, win.y, win.w, win.h)))
     n = len(rows)
     return dict(pictures=n, rows=rows,
