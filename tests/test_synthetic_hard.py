@@ -293,3 +293,29 @@ def test_eval_skips_the_horizon_where_there_is_none():
 
 def test_eval_pasted_without_photos_is_skipped(tmp_path):
     assert evaluate_pasted(3, photos_dir=tmp_path) is None
+
+
+def test_eval_collects_the_misses_and_draws_each_on_a_sheet(tmp_path):
+    """``--failures``: ``measure`` keeps exactly the scenes whose most salient object
+    misses (IoU under 0.6), and each set with misses gets one sheet drawing them (the
+    most salient object's outline cyan over the truth), a set without none."""
+    mask = np.zeros((60, 80), bool)
+    mask[10:40, 20:50] = True
+    truth = SceneTruth((20.0, 10.0, 50.0, 40.0), mask, None, None)
+    frame = np.full((60, 80, 3), 128, np.uint8)
+    hit, miss = (20.0, 10.0, 50.0, 40.0), (60.0, 45.0, 78.0, 58.0)
+    failures: list = []
+    for box in (hit, miss, hit):
+        det = _fake_detector([box])
+        det.detect(frame).elements.objects[0].polygon = None  # drawn as its box
+        measure(det, [(frame, truth)], failures)
+    assert len(failures) == 1 and failures[0][2][0].bbox == miss
+    written = _ev.write_failure_sheets({"hard": failures, "pasted": []}, tmp_path)
+    assert written == [tmp_path / "hard_failures.png"] and not (tmp_path / "pasted_failures.png").exists()
+    sheet = cv2.imread(str(written[0]))
+    tile_w = 320
+    assert sheet.shape == (tile_w + 40, 6 * (tile_w + 4), 3)  # one row of six tiles
+    cyan = np.all(sheet == (255, 255, 0), axis=2)
+    ys, xs = np.nonzero(cyan)
+    k = tile_w / 80  # the miss's box, scaled to the tile
+    assert xs.min() >= 60 * k - 2 and xs.max() <= 78 * k + 2 and ys.min() >= 45 * k - 2
