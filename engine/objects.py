@@ -62,9 +62,9 @@ would put it. All of it runs on a copy whose long side is ``object_side`` (128) 
    units).
 8. **Subjects are compact.** A subject fills most of its convex hull; what stands out
    as much but wraps around other things (the sky between a rocket's towers, a wall
-   around a doorway, a curved strip of leaf, a patch of cloud) does not. Each object's
-   σ is multiplied by its solidity (its area over its filled convex hull's, in (0, 1])
-   cubed, so such a region no longer outranks the compact subject beside it.
+   around a doorway, a curved strip of leaf, a ragged run of clouds) does not. Each
+   object's σ is multiplied by its solidity (its area over its filled convex hull's, in
+   (0, 1]) cubed, so such a region no longer outranks the compact subject beside it.
 
 An object's saliency σ is how much it stands out: its colour-saliency contrast (rule 4)
 times the square root of its outline's sharpness, times its solidity cubed (rule 8), in
@@ -78,7 +78,7 @@ import math
 import cv2
 import numpy as np
 
-__all__ = ["colour_saliency", "find_objects", "reduced_frame", "sky_mask", "working_size"]
+__all__ = ["colour_saliency", "find_objects", "hull_mask", "reduced_frame", "sky_mask", "working_size"]
 
 _BINS = (8, 10, 10)  # L, a, b
 _AB_WIDTH = 12  # a and b bins of 12 levels around the neutral 128: ±60 covers natural colours
