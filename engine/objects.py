@@ -28,7 +28,7 @@ would put it. All of it runs on a copy whose long side is ``object_side`` (128) 
    frame leaves too little of that, the rest of the frame), times its area to the 1/4 (a
    large subject over a small spot of glare on it), times the square root of its
    outline's sharpness (the gradient along its outline: a subject in focus has a crisp
-   outline; bokeh, clouds and glow do not). Of candidates that overlap (nested levels of
+   outline; bokeh, clouds and glow do not), times its solidity (rule 8). Of candidates that overlap (nested levels of
    one subject), the best-scoring one stays, or the larger one when it scores at least
    0.8 times as much (a whole subject over its most salient part: a cup with its
    saucer, not the cup alone; and a choice that does not flip from frame to frame when
@@ -62,9 +62,11 @@ would put it. All of it runs on a copy whose long side is ``object_side`` (128) 
    units).
 8. **Subjects are compact.** A subject fills most of its convex hull; what stands out
    as much but wraps around other things (the sky between a rocket's towers, a wall
-   around a doorway, a curved strip of leaf, a ragged run of clouds) does not. Each
-   object's σ is multiplied by its solidity (its area over its filled convex hull's, in
-   (0, 1]) cubed, so such a region no longer outranks the compact subject beside it.
+   around a doorway, a curved strip of leaf, a ragged run of clouds) does not. A
+   candidate's figure score (rule 4) is multiplied by its solidity (its area over its
+   filled convex hull's, in (0, 1]), so that of nested candidates the compact one tends
+   to stay, and each object's σ by its solidity cubed, so such a region no longer
+   outranks the compact subject beside it.
 
 An object's saliency σ is how much it stands out: its colour-saliency contrast (rule 4)
 times the square root of its outline's sharpness, times its solidity cubed (rule 8), in
@@ -96,6 +98,7 @@ _REACH = 1.0  # ... and grows no farther from it than its own width and height
 _FILL_KEPT = 0.7  # ... and keeps at least this share of the core's fill of its box
 _WITHIN = 0.8  # rule 6: an object with this share of it within a larger one's outline is part of it
 _COMPACTNESS = 3.0  # rule 8: σ is multiplied by the object's solidity to this power
+_SCORE_COMPACTNESS = 1.0  # ... and a candidate's figure score (rule 4) by its solidity to this one
 _SKY_SMOOTH = 0.6  # rule 7: the sky's gradient (5 × 5 mean) is under this share of the frame's mean
 _SKY_LIGHT = 60  # ... its lightness at least this percentile of the frame's
 _SKY_WARM, _SKY_RED = 8, 15  # ... CIELAB b at most this, |a| at most that, off neutral
@@ -461,7 +464,11 @@ def _scored(cc: np.ndarray, c: int, stats_row, cs: np.ndarray, ii: np.ndarray, t
         pts = pts[(pts[:, 0] > 0) & (pts[:, 1] > 0) & (pts[:, 0] < w - 1) & (pts[:, 1] < h - 1)]
     g = grad[pts[:, 1], pts[:, 0]]
     sharp = float(np.sqrt(np.partition(g, (3 * len(g)) // 4)[(3 * len(g)) // 4])) if len(g) else 1.0
-    score = (inside - around) * (area / (h * w)) ** 0.25 * sharp
+    # rule 8: of a compact subject and a region bent around it that stand out alike, the subject
+    hull = np.zeros_like(part)
+    cv2.fillConvexPoly(hull, cv2.convexHull(np.concatenate(contours)), 1)
+    solidity = area / max(1, cv2.countNonZero(hull))
+    score = (inside - around) * (area / (h * w)) ** 0.25 * sharp * solidity**_SCORE_COMPACTNESS
     if not score > 0:
         return None
     full = np.zeros((h, w), bool)
