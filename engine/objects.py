@@ -33,7 +33,7 @@ would put it. All of it runs on a copy whose long side is ``object_side`` (128) 
    0.8 times as much (a whole subject over its most salient part: a cup with its
    saucer, not the cup alone; and a choice that does not flip from frame to frame when
    the two score about the same). Candidates under ``keep_ratio`` (a quarter) of the
-   best one's score are too weak to be subjects.
+   best one's score (without rule 8's solidity) are too weak to be subjects.
 5. **Whole subjects.** Parts of a subject less salient than its core (a person's head and
    legs next to a bright shirt) join it when they touch it and stand out from what
    surrounds it: colour saliency a quarter of the way from the surroundings' level to the
@@ -64,9 +64,10 @@ would put it. All of it runs on a copy whose long side is ``object_side`` (128) 
    as much but wraps around other things (the sky between a rocket's towers, a wall
    around a doorway, a curved strip of leaf, a ragged run of clouds) does not. A
    candidate's figure score (rule 4) is multiplied by its solidity (its area over its
-   filled convex hull's, in (0, 1]), so that of nested candidates the compact one tends
-   to stay, and each object's σ by its solidity cubed, so such a region no longer
-   outranks the compact subject beside it.
+   filled convex hull's, in (0, 1]), so that of overlapping candidates the compact one
+   tends to stay (which are too weak is still decided without it), and each object's σ
+   by its solidity cubed, so such a region no longer outranks the compact subject
+   beside it.
 
 An object's saliency σ is how much it stands out: its colour-saliency contrast (rule 4)
 times the square root of its outline's sharpness, times its solidity cubed (rule 8), in
@@ -371,7 +372,7 @@ def _is_sky(cand: tuple, sky: np.ndarray, smooth_cool: np.ndarray, lab: np.ndarr
     what surrounds it is not mostly smooth and cool (the sky, however dark it gets) of
     another colour."""
     h, w = sky.shape
-    _, m, _, _, _, box, area = cand
+    _, m, _, _, _, box, area, _ = cand
     if _overlap(m, box, sky, (0, 0, w, h)) < _SKY_SHARE * area:
         return False
     r = max(2, int(round(_RING * math.sqrt(area))))
@@ -433,7 +434,10 @@ def sky_mask(lab: np.ndarray, grad: np.ndarray, *, sky_like=None) -> np.ndarray 
 
 def _scored(cc: np.ndarray, c: int, stats_row, cs: np.ndarray, ii: np.ndarray, total: float, grad: np.ndarray):
     """Rule 4 for component ``c`` of ``cc`` (its holes filled): ``(score, mask, inside,
-    around, sharpness, box, area)``, or None when it is ground or does not stand out."""
+    around, sharpness, box, area, strength)``, or None when it is ground or does not
+    stand out. ``score`` is rule 4's figure score with rule 8's solidity in it (for the
+    choice among overlapping candidates); ``strength`` is the score without it (for
+    which candidates are too weak: a matter of standing out, not of shape)."""
     h, w = cs.shape
     x, y, bw, bh, area0 = stats_row.tolist()
     r = max(2, int(round(_RING * math.sqrt(area0))))
@@ -457,6 +461,8 @@ def _scored(cc: np.ndarray, c: int, stats_row, cs: np.ndarray, ii: np.ndarray, t
         around = (float(ii[Y1, X1] - ii[Y0, X1] - ii[Y1, X0] + ii[Y0, X0]) - inside_sum) / ring_n
     else:
         around = (total - inside_sum) / max(1.0, h * w - area)
+    if not inside > around:
+        return None  # does not stand out: its score is not positive, whatever its outline
     # sharpness: the gradient on the outline (not on the frame's sides)
     pts = (contours[0].reshape(-1, 2) if len(contours) == 1
            else np.concatenate([k.reshape(-1, 2) for k in contours])) + (X0, Y0)
@@ -468,12 +474,13 @@ def _scored(cc: np.ndarray, c: int, stats_row, cs: np.ndarray, ii: np.ndarray, t
     hull = np.zeros_like(part)
     cv2.fillConvexPoly(hull, cv2.convexHull(np.concatenate(contours)), 1)
     solidity = area / max(1, cv2.countNonZero(hull))
-    score = (inside - around) * (area / (h * w)) ** 0.25 * sharp * solidity**_SCORE_COMPACTNESS
-    if not score > 0:
+    strength = (inside - around) * (area / (h * w)) ** 0.25 * sharp
+    if not strength > 0:
         return None
     full = np.zeros((h, w), bool)
     full[Y0:Y1, X0:X1] = m
-    return score, full, inside, around, sharp, (x, y, x + bw, y + bh), area
+    return (strength * solidity**_SCORE_COMPACTNESS, full, inside, around, sharp, (x, y, x + bw, y + bh), area,
+            strength)
 
 
 def _sharpness_map(small: np.ndarray) -> np.ndarray:
@@ -523,13 +530,13 @@ def _candidates(cs: np.ndarray, grad: np.ndarray, cfg, kernel) -> list[tuple]:
 
 def _select(cands: list[tuple], keep_ratio: float) -> list[tuple]:
     """Rule 4's choice among overlapping candidates (``cands`` best first), and the weak
-    ones dropped."""
-    best = cands[0][0]
+    ones (by strength, :func:`_scored`) dropped."""
+    best = max(c[7] for c in cands)
     taken = []
     for cand in cands:
-        score, m, _, _, _, box, area = cand
-        if score < keep_ratio * best:
-            break
+        score, m, _, _, _, box, area, strength = cand
+        if strength < keep_ratio * best:
+            continue
         hit = [i for i, t in enumerate(taken) if _overlap(m, box, t[1], t[5]) > _OVERLAP * min(area, t[6])]
         if not hit:
             taken.append(cand)
@@ -544,7 +551,7 @@ def _whole(taken: list[tuple], cs: np.ndarray, back: np.ndarray, kernel) -> list
     k3 = np.ones((3, 3), np.uint8)
     figure = cv2.medianBlur(((1.0 - back) * 255).astype(np.uint8), 3) >= 128
     out = []
-    for _, m, inside, around, sharp, _, _ in taken:
+    for _, m, inside, around, sharp, _, _, _ in taken:
         g = _grow(m, cs >= around + _HYSTERESIS * (inside - around), kernel, _GROWTH_CAP, 8)
         if g is not None:
             m = g
