@@ -28,12 +28,13 @@ would put it. All of it runs on a copy whose long side is ``object_side`` (128) 
    frame leaves too little of that, the rest of the frame), times its area to the 1/4 (a
    large subject over a small spot of glare on it), times the square root of its
    outline's sharpness (the gradient along its outline: a subject in focus has a crisp
-   outline; bokeh, clouds and glow do not), times its solidity (rule 8). Of candidates that overlap (nested levels of
-   one subject), the best-scoring one stays, or the larger one when it scores at least
-   0.8 times as much (a whole subject over its most salient part: a cup with its
-   saucer, not the cup alone; and a choice that does not flip from frame to frame when
-   the two score about the same). Candidates under ``keep_ratio`` (a quarter) of the
-   best one's score (without rule 8's solidity) are too weak to be subjects.
+   outline; bokeh, clouds and glow do not), times its solidity (rule 8). Of candidates
+   that overlap (nested levels of one subject), the best-scoring one stays, or the
+   larger one when it scores at least 0.8 times as much (a whole subject over its most
+   salient part: a cup with its saucer, not the cup alone; and a choice that does not
+   flip from frame to frame when the two score about the same). Candidates under
+   ``keep_ratio`` (a quarter) of the best one's score (without rule 8's solidity) are
+   too weak to be subjects.
 5. **Whole subjects.** Parts of a subject less salient than its core (a person's head and
    legs next to a bright shirt) join it when they touch it and stand out from what
    surrounds it: colour saliency a quarter of the way from the surroundings' level to the
@@ -470,13 +471,13 @@ def _scored(cc: np.ndarray, c: int, stats_row, cs: np.ndarray, ii: np.ndarray, t
         pts = pts[(pts[:, 0] > 0) & (pts[:, 1] > 0) & (pts[:, 0] < w - 1) & (pts[:, 1] < h - 1)]
     g = grad[pts[:, 1], pts[:, 0]]
     sharp = float(np.sqrt(np.partition(g, (3 * len(g)) // 4)[(3 * len(g)) // 4])) if len(g) else 1.0
+    strength = (inside - around) * (area / (h * w)) ** 0.25 * sharp
+    if not strength > 0:
+        return None
     # rule 8: of a compact subject and a region bent around it that stand out alike, the subject
     hull = np.zeros_like(part)
     cv2.fillConvexPoly(hull, cv2.convexHull(np.concatenate(contours)), 1)
     solidity = area / max(1, cv2.countNonZero(hull))
-    strength = (inside - around) * (area / (h * w)) ** 0.25 * sharp
-    if not strength > 0:
-        return None
     full = np.zeros((h, w), bool)
     full[Y0:Y1, X0:X1] = m
     return (strength * solidity**_SCORE_COMPACTNESS, full, inside, around, sharp, (x, y, x + bw, y + bh), area,

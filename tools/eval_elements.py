@@ -2,7 +2,7 @@
 hand-marked photos.
 
     python tools/eval_elements.py [--scenes N] [--hard N] [--pasted N] [--saliency gbvs|onnx|...]
-                                  [--seed S] [--labels] [--sheet DIR]
+                                  [--seed S] [--labels] [--sheet DIR] [--failures DIR]
 
 Prints the share of scenes whose subject is found with box IoU >= 0.6 (by the most
 salient object, and by the best-matching one) and whose horizon is found within 2% of
@@ -14,7 +14,11 @@ pasted on them (``paste_subjects``; no horizon there; not on the three photos of
 animal, whose own subject a person would pick). The subject is the main one.
 ``--sheet DIR`` writes contact sheets of the first 24 hard and 12 pasted scenes with
 their truth boxes (main red, others yellow) to DIR/hard_scenes.png and
-DIR/pasted_scenes.png. ``--labels`` also measures the pictures of
+DIR/pasted_scenes.png. ``--failures DIR`` writes a contact sheet per set measured
+(``hard_failures.png``, ``pasted_failures.png``, ``labels_failures.png``) of its misses: the
+scenes and photos whose most salient object misses the subject, and the photos whose crop
+cuts one, with the truth red, the most salient object's outline cyan (its IoU written
+under it), the other objects magenta and the crop green. ``--labels`` also measures the pictures of
 ``sample_frames/labels.json`` (issue 11): the most salient object's and the crop's kept set's
 box IoU with the marked subject, how often the crop takes 95 % or more of the frame, and
 how often it cuts a marked subject.
