@@ -78,6 +78,7 @@ times the square root of its outline's sharpness, times its solidity cubed (rule
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import cv2
 import numpy as np
@@ -367,17 +368,16 @@ def find_objects(frame: np.ndarray, saliency: np.ndarray, *, config=None,
     return _no_fragments(_whole(_select(cands, cfg.keep_ratio), cs, back, kernel))
 
 
-def _is_sky(cand: tuple, sky: np.ndarray, smooth_cool: np.ndarray, lab: np.ndarray) -> bool:
+def _is_sky(cand: "_Candidate", sky: np.ndarray, smooth_cool: np.ndarray, lab: np.ndarray) -> bool:
     """Rule 7 for one candidate of :func:`_candidates`: ``_SKY_SHARE`` of it lies in the
     sky, and it is not a figure on the sky (a white balloon cut by the top of the frame):
     what surrounds it is not mostly smooth and cool (the sky, however dark it gets) of
     another colour."""
     h, w = sky.shape
-    _, m, _, _, _, box, area, _ = cand
+    m, box, area = cand.mask, cand.box, cand.area
     if _overlap(m, box, sky, (0, 0, w, h)) < _SKY_SHARE * area:
         return False
-    r = max(2, int(round(_RING * math.sqrt(area))))
-    X0, Y0, X1, Y1 = max(0, box[0] - r), max(0, box[1] - r), min(w, box[2] + r), min(h, box[3] + r)
+    X0, Y0, X1, Y1 = _around(box, area, w, h)
     ring = ~m[Y0:Y1, X0:X1]
     around = ring & smooth_cool[Y0:Y1, X0:X1]
     n_around = int(np.count_nonzero(around))
@@ -433,18 +433,35 @@ def sky_mask(lab: np.ndarray, grad: np.ndarray, *, sky_like=None) -> np.ndarray 
     return on_top[cc]
 
 
-def _scored(cc: np.ndarray, c: int, stats_row, cs: np.ndarray, ii: np.ndarray, total: float, grad: np.ndarray):
-    """Rule 4 for component ``c`` of ``cc`` (its holes filled): ``(score, mask, inside,
-    around, sharpness, box, area, strength)``, or None when it is ground or does not
-    stand out. ``score`` is rule 4's figure score with rule 8's solidity in it (for the
-    choice among overlapping candidates); ``strength`` is the score without it (for
-    which candidates are too weak: a matter of standing out, not of shape)."""
+class _Candidate(NamedTuple):
+    """A candidate region of rules 3 and 4 (:func:`_scored`)."""
+
+    score: float  # rule 4's figure score with rule 8's solidity in it: the choice among overlapping ones
+    mask: np.ndarray  # (h, w) bool, holes filled
+    inside: float  # its mean colour saliency
+    around: float  # its surroundings'
+    sharp: float  # its outline's sharpness (the root of the gradient along it)
+    box: tuple  # (x0, y0, x1, y1), exclusive ends
+    area: float  # pixels
+    strength: float  # the score without the solidity: which ones are too weak (standing out, not shape)
+
+
+def _around(box, area: float, w: int, h: int) -> tuple[int, int, int, int]:
+    """A region's surroundings (rule 4): its box widened by ``_RING`` of the root of its
+    area on every side (at least 2 px), within the frame."""
+    r = max(2, int(round(_RING * math.sqrt(area))))
+    return max(0, box[0] - r), max(0, box[1] - r), min(w, box[2] + r), min(h, box[3] + r)
+
+
+def _scored(cc: np.ndarray, c: int, stats_row, cs: np.ndarray, ii: np.ndarray, total: float,
+            grad: np.ndarray) -> _Candidate | None:
+    """Rule 4 for component ``c`` of ``cc`` (its holes filled), or None when it is ground
+    or does not stand out."""
     h, w = cs.shape
     x, y, bw, bh, area0 = stats_row.tolist()
-    r = max(2, int(round(_RING * math.sqrt(area0))))
     if x == 0 and x + bw == w:
         return None  # a band from side to side: ground, whatever its area (_is_ground)
-    X0, Y0, X1, Y1 = max(0, x - r), max(0, y - r), min(w, x + bw + r), min(h, y + bh + r)
+    X0, Y0, X1, Y1 = _around((x, y, x + bw, y + bh), area0, w, h)
     contours, _ = cv2.findContours(np.equal(cc[Y0:Y1, X0:X1], c).view(np.uint8), cv2.RETR_EXTERNAL,
                                    cv2.CHAIN_APPROX_NONE)
     part = np.zeros((Y1 - Y0, X1 - X0), np.uint8)
@@ -480,8 +497,8 @@ def _scored(cc: np.ndarray, c: int, stats_row, cs: np.ndarray, ii: np.ndarray, t
     solidity = area / max(1, cv2.countNonZero(hull))
     full = np.zeros((h, w), bool)
     full[Y0:Y1, X0:X1] = m
-    return (strength * solidity**_SCORE_COMPACTNESS, full, inside, around, sharp, (x, y, x + bw, y + bh), area,
-            strength)
+    return _Candidate(strength * solidity**_SCORE_COMPACTNESS, full, inside, around, sharp, (x, y, x + bw, y + bh),
+                      area, strength)
 
 
 def _sharpness_map(small: np.ndarray) -> np.ndarray:
@@ -496,7 +513,7 @@ def _sharpness_map(small: np.ndarray) -> np.ndarray:
     return np.minimum(grad / max(1e-6, top), 1.0)
 
 
-def _candidates(cs: np.ndarray, grad: np.ndarray, cfg, kernel) -> list[tuple]:
+def _candidates(cs: np.ndarray, grad: np.ndarray, cfg, kernel) -> list[_Candidate]:
     """Rules 3 and 4: the regions of ``cs`` over each level, not ground, scored by
     :func:`_scored`; best first."""
     h, w = cs.shape
@@ -525,34 +542,35 @@ def _candidates(cs: np.ndarray, grad: np.ndarray, cfg, kernel) -> list[tuple]:
             cand = _scored(cc, c, stats[c], cs, ii, total, grad)
             if cand is not None:
                 cands.append(cand)
-    cands.sort(key=lambda c: -c[0])
+    cands.sort(key=lambda c: -c.score)
     return cands
 
 
-def _select(cands: list[tuple], keep_ratio: float) -> list[tuple]:
+def _select(cands: list[_Candidate], keep_ratio: float) -> list[_Candidate]:
     """Rule 4's choice among overlapping candidates (``cands`` best first), and the weak
     ones (by strength, :func:`_scored`) dropped."""
-    best = max(c[7] for c in cands)
-    taken = []
+    best = max(c.strength for c in cands)
+    taken: list[_Candidate] = []
     for cand in cands:
-        score, m, _, _, _, box, area, strength = cand
-        if strength < keep_ratio * best:
+        if cand.strength < keep_ratio * best:
             continue
-        hit = [i for i, t in enumerate(taken) if _overlap(m, box, t[1], t[5]) > _OVERLAP * min(area, t[6])]
+        hit = [i for i, t in enumerate(taken)
+               if _overlap(cand.mask, cand.box, t.mask, t.box) > _OVERLAP * min(cand.area, t.area)]
         if not hit:
             taken.append(cand)
-        elif len(hit) == 1 and area > taken[hit[0]][6] and score >= _WHOLE_BIAS * taken[hit[0]][0]:
+        elif len(hit) == 1 and cand.area > taken[hit[0]].area and cand.score >= _WHOLE_BIAS * taken[hit[0]].score:
             taken[hit[0]] = cand  # the whole subject, not its most salient part
     return taken
 
 
-def _whole(taken: list[tuple], cs: np.ndarray, back: np.ndarray, kernel) -> list[tuple[np.ndarray, float]]:
+def _whole(taken: list[_Candidate], cs: np.ndarray, back: np.ndarray, kernel) -> list[tuple[np.ndarray, float]]:
     """Rule 5: each chosen candidate grown into the whole subject, its outline set
     half-way; ``(mask, σ)`` each."""
     k3 = np.ones((3, 3), np.uint8)
     figure = cv2.medianBlur(((1.0 - back) * 255).astype(np.uint8), 3) >= 128
     out = []
-    for _, m, inside, around, sharp, _, _, _ in taken:
+    for cand in taken:
+        m, inside, around = cand.mask, cand.inside, cand.around
         g = _grow(m, cs >= around + _HYSTERESIS * (inside - around), kernel, _GROWTH_CAP, 8)
         if g is not None:
             m = g
@@ -563,7 +581,7 @@ def _whole(taken: list[tuple], cs: np.ndarray, back: np.ndarray, kernel) -> list
         # the object's: pixels on the mask's edge below that are mostly background
         edge = m & ~cv2.erode(m.view(np.uint8), k3).view(bool)
         m = m & ~(edge & (cs < around + 0.5 * (inside - around)))
-        out.append((m, float(np.clip(inside - around, 0.0, 1.0) * sharp)))
+        out.append((m, float(np.clip(inside - around, 0.0, 1.0) * cand.sharp)))
     return out
 
 

@@ -566,7 +566,6 @@ def decimate(img: np.ndarray, scale: float = 1.0) -> np.ndarray:
             out *= np.float32(scale)
         return out
     hh, wh = h // 2, w // 2
-    k = _LP6 * np.float32(scale) if scale != 1.0 else _LP6
     # Output row j takes rows 2j-2..2j+3 (zero outside; the edge fix-up below
     # renormalises): the even rows 2j-2, 2j, 2j+2 with taps 0, 2, 4 and the
     # odd rows 2j-1, 2j+1, 2j+3 with taps 1, 3, 5, each a 3-tap filter at half
@@ -583,6 +582,7 @@ def decimate(img: np.ndarray, scale: float = 1.0) -> np.ndarray:
         rows = cv2.add(even[:hh], odd[:hh]).astype(np.float32)
         k_rows = _LP6 * np.float32(scale / 32.0)
     else:
+        k = _LP6 * np.float32(scale) if scale != 1.0 else _LP6
         even = cv2.filter2D(img[0::2], cv2.CV_32F, k[0::2, None], anchor=(0, 1), borderType=cv2.BORDER_CONSTANT)
         odd = cv2.filter2D(img[1::2], cv2.CV_32F, k[1::2, None], anchor=(0, 1), borderType=cv2.BORDER_CONSTANT)
         rows = even[:hh]
