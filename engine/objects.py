@@ -28,13 +28,12 @@ would put it. All of it runs on a copy whose long side is ``object_side`` (128) 
    frame leaves too little of that, the rest of the frame), times its area to the 1/4 (a
    large subject over a small spot of glare on it), times the square root of its
    outline's sharpness (the gradient along its outline: a subject in focus has a crisp
-   outline; bokeh, clouds and glow do not), times its solidity (rule 8). Of candidates
-   that overlap (nested levels of one subject), the best-scoring one stays, or the
-   larger one when it scores at least 0.8 times as much (a whole subject over its most
-   salient part: a cup with its saucer, not the cup alone; and a choice that does not
-   flip from frame to frame when the two score about the same). Candidates under
-   ``keep_ratio`` (a quarter) of the best one's score (without rule 8's solidity) are
-   too weak to be subjects.
+   outline; bokeh, clouds and glow do not). Of candidates that overlap (nested levels of
+   one subject), the best-scoring one stays, or the larger one when it scores at least
+   0.8 times as much (a whole subject over its most salient part: a cup with its
+   saucer, not the cup alone; and a choice that does not flip from frame to frame when
+   the two score about the same). Candidates under ``keep_ratio`` (a quarter) of the
+   best one's score are too weak to be subjects.
 5. **Whole subjects.** Parts of a subject less salient than its core (a person's head and
    legs next to a bright shirt) join it when they touch it and stand out from what
    surrounds it: colour saliency a quarter of the way from the surroundings' level to the
@@ -63,12 +62,11 @@ would put it. All of it runs on a copy whose long side is ``object_side`` (128) 
    units).
 8. **Subjects are compact.** A subject fills most of its convex hull; what stands out
    as much but wraps around other things (the sky between a rocket's towers, a wall
-   around a doorway, a curved strip of leaf, a ragged run of clouds) does not. A
-   candidate's figure score (rule 4) is multiplied by its solidity (its area over its
-   filled convex hull's, in (0, 1]), so that of overlapping candidates the compact one
-   tends to stay (which are too weak is still decided without it), and each object's σ
-   by its solidity cubed, so such a region no longer outranks the compact subject
-   beside it.
+   around a doorway, a curved strip of leaf, a ragged run of clouds) does not. Each
+   object's σ is multiplied by its solidity (its area over its filled convex hull's, in
+   (0, 1]) cubed, so such a region no longer outranks the compact subject beside it.
+   (Not the candidates' score: the choice among nested candidates then dropped what
+   runs through a picture, a forest path, for a patch of sky.)
 
 An object's saliency σ is how much it stands out: its colour-saliency contrast (rule 4)
 times the square root of its outline's sharpness, times its solidity cubed (rule 8), in
@@ -101,7 +99,6 @@ _REACH = 1.0  # ... and grows no farther from it than its own width and height
 _FILL_KEPT = 0.7  # ... and keeps at least this share of the core's fill of its box
 _WITHIN = 0.8  # rule 6: an object with this share of it within a larger one's outline is part of it
 _COMPACTNESS = 3.0  # rule 8: σ is multiplied by the object's solidity to this power
-_SCORE_COMPACTNESS = 1.0  # ... and a candidate's figure score (rule 4) by its solidity to this one
 _SKY_SMOOTH = 0.6  # rule 7: the sky's gradient (5 × 5 mean) is under this share of the frame's mean
 _SKY_LIGHT = 60  # ... its lightness at least this percentile of the frame's
 _SKY_WARM, _SKY_RED = 8, 15  # ... CIELAB b at most this, |a| at most that, off neutral
@@ -436,14 +433,13 @@ def sky_mask(lab: np.ndarray, grad: np.ndarray, *, sky_like=None) -> np.ndarray 
 class _Candidate(NamedTuple):
     """A candidate region of rules 3 and 4 (:func:`_scored`)."""
 
-    score: float  # rule 4's figure score with rule 8's solidity in it: the choice among overlapping ones
+    score: float  # rule 4's figure score
     mask: np.ndarray  # (h, w) bool, holes filled
     inside: float  # its mean colour saliency
     around: float  # its surroundings'
     sharp: float  # its outline's sharpness (the root of the gradient along it)
     box: tuple  # (x0, y0, x1, y1), exclusive ends
     area: float  # pixels
-    strength: float  # the score without the solidity: which ones are too weak (standing out, not shape)
 
 
 def _around(box, area: float, w: int, h: int) -> tuple[int, int, int, int]:
@@ -488,17 +484,12 @@ def _scored(cc: np.ndarray, c: int, stats_row, cs: np.ndarray, ii: np.ndarray, t
         pts = pts[(pts[:, 0] > 0) & (pts[:, 1] > 0) & (pts[:, 0] < w - 1) & (pts[:, 1] < h - 1)]
     g = grad[pts[:, 1], pts[:, 0]]
     sharp = float(np.sqrt(np.partition(g, (3 * len(g)) // 4)[(3 * len(g)) // 4])) if len(g) else 1.0
-    strength = (inside - around) * (area / (h * w)) ** 0.25 * sharp
-    if not strength > 0:
+    score = (inside - around) * (area / (h * w)) ** 0.25 * sharp
+    if not score > 0:
         return None
-    # rule 8: of a compact subject and a region bent around it that stand out alike, the subject
-    hull = np.zeros_like(part)
-    cv2.fillConvexPoly(hull, cv2.convexHull(np.concatenate(contours)), 1)
-    solidity = area / max(1, cv2.countNonZero(hull))
     full = np.zeros((h, w), bool)
     full[Y0:Y1, X0:X1] = m
-    return _Candidate(strength * solidity**_SCORE_COMPACTNESS, full, inside, around, sharp, (x, y, x + bw, y + bh),
-                      area, strength)
+    return _Candidate(score, full, inside, around, sharp, (x, y, x + bw, y + bh), area)
 
 
 def _sharpness_map(small: np.ndarray) -> np.ndarray:
@@ -548,12 +539,12 @@ def _candidates(cs: np.ndarray, grad: np.ndarray, cfg, kernel) -> list[_Candidat
 
 def _select(cands: list[_Candidate], keep_ratio: float) -> list[_Candidate]:
     """Rule 4's choice among overlapping candidates (``cands`` best first), and the weak
-    ones (by strength, :func:`_scored`) dropped."""
-    best = max(c.strength for c in cands)
+    ones dropped."""
+    best = cands[0].score
     taken: list[_Candidate] = []
     for cand in cands:
-        if cand.strength < keep_ratio * best:
-            continue
+        if cand.score < keep_ratio * best:
+            break
         hit = [i for i, t in enumerate(taken)
                if _overlap(cand.mask, cand.box, t.mask, t.box) > _OVERLAP * min(cand.area, t.area)]
         if not hit:

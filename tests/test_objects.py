@@ -325,33 +325,6 @@ def test_a_compact_subject_outranks_a_larger_bent_band(seed, monkeypatch):
     assert _share(objs[0][0], u) >= 0.8 and _share(objs[1][0], disc) >= 0.8
 
 
-@pytest.mark.parametrize("seed", [0, 1])
-def test_of_nested_candidates_the_compact_subject_stays(seed, monkeypatch):
-    """Rule 8 in rule 4's score: a red disc, lit fully, with a green band hooked round from
-    its side, lit a little over half as much. The level that holds both holds a region
-    bent about nothing, scoring about as well as the disc (its area makes up for its
-    lower contrast); with its solidity in the score the disc alone is the object. Without
-    it (solidity to the power 0 in the score) the disc and the band are one object."""
-    import engine.objects as objects
-
-    rng = np.random.RandomState(seed)
-    H, W = 480, 640
-    frame = np.clip(rng.normal(200, 4, (H, W, 3)), 0, 255).astype(np.uint8)
-    disc, band = np.zeros((H, W), np.uint8), np.zeros((H, W), np.uint8)
-    cv2.circle(disc, (220, 240), 60, 1, -1)
-    for x0, y0, x1, y1 in ((270, 225, 560, 255), (530, 60, 560, 255), (330, 60, 560, 90)):
-        cv2.rectangle(band, (x0, y0), (x1, y1), 1, -1)
-    band[disc > 0] = 0
-    frame[band > 0], frame[disc > 0] = (60, 160, 60), (40, 40, 220)
-    sal = cv2.GaussianBlur(disc.astype(np.float32) + 0.55 * band.astype(np.float32), (0, 0), 3)
-    small = cv2.resize(disc, (128, 96), interpolation=cv2.INTER_AREA) > 0
-    objs = find_objects(frame, sal)
-    assert len(objs) == 1 and _share(objs[0][0], small) >= 0.9
-    monkeypatch.setattr(objects, "_SCORE_COMPACTNESS", 0.0)
-    objs = find_objects(frame, sal)
-    assert _share(objs[0][0], small) < 0.5  # the disc and the band as one
-
-
 def test_the_sky_mask_holds_the_sky_and_not_the_houses_or_the_road():
     from engine.objects import _sharpness_map, reduced_frame, sky_mask
 
