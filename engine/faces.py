@@ -38,6 +38,12 @@ __all__ = ["clear_cache", "detect_faces", "face_backend", "library_weights", "me
 
 #: YuNet's confidence (0–100) a face needs. A face turned away scores about 57.
 MIN_SCORE = 50
+#: A box covering more than BIG_FACE_SHARE of the picture needs BIG_FACE_SCORE. Texture at
+#: that scale fools the network: the bokeh of seeds_bokeh is a "face" of 88 % of the frame
+#: at 59, while real faces cropped to fill the frame (the astronaut, the cameraman, a man of
+#: two_people_grey, from 0.45 to 1.0 of it) score 87–95.
+BIG_FACE_SHARE = 0.5
+BIG_FACE_SCORE = 80
 #: overlap (IoU) above which the lower-scored of two YuNet boxes is dropped (the library's)
 NMS_IOU = 0.3
 
@@ -420,4 +426,6 @@ def detect_faces(image: np.ndarray, *, min_side: int = 28, backend: str | None =
     found = yunet_onnx_detect(img, session) if session is not None else yunet_library_detect(img)
     h, w = img.shape[:2]
     sides = np.minimum(found[:, 2] - found[:, 0], found[:, 3] - found[:, 1])
-    return np.clip(found[sides >= min_side, :4], 0, [w, h, w, h])
+    boxes = np.clip(found[:, :4], 0, [w, h, w, h])
+    big = (boxes[:, 2] - boxes[:, 0]) * (boxes[:, 3] - boxes[:, 1]) > BIG_FACE_SHARE * w * h
+    return boxes[(sides >= min_side) & (~big | (found[:, 4] >= BIG_FACE_SCORE))]
