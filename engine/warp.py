@@ -284,7 +284,8 @@ def check(system: WarpSystem, sol: WarpSolution, cfg: WarpConfig) -> str | None:
     after = system.energy(sol.z, "composition")
     if before <= 0 or after > (1.0 - cfg.min_gain) * before:
         gained = 0.0 if before <= 0 else 1.0 - after / before
-        return (f"the bounded warp would remove only {gained:.0%} of the composition energy the crop leaves "
+        share = "under 1%" if gained < 0.005 else f"only {gained:.0%}"  # not "only -0%" when it gains nothing
+        return (f"the bounded warp would remove {share} of the composition energy the crop leaves "
                 f"(under {cfg.min_gain:.0%}); the crop is shown alone")
     return None
 

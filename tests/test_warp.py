@@ -233,6 +233,17 @@ def test_a_shown_warp_brings_the_elements_closer(warps):
     assert np.median(ratios) < 0.95, np.median(ratios)
 
 
+def test_a_warp_with_nothing_to_gain_says_so_without_a_negative_share():
+    """A horizon already on the upper thirds line leaves the warp nothing to remove: the
+    crop is shown alone, and the reason gives the share as "under 1%" (rounding a share
+    at or under zero gave "only 0%" or "only -0%")."""
+    W, H = 640, 480
+    el = Elements(W, H, lines=(FeatureLine.from_points((0, H / 3), (W, H / 3), 1.0),))
+    r = WarpSolver().update(el, (W, H))
+    assert r.fallback is not None and "crop is shown alone" in r.fallback
+    assert "remove under 1% of the composition energy" in r.fallback and "-0%" not in r.fallback
+
+
 def test_the_solve_lowers_its_energy(warps):
     """Keeping I_S's aspect the uniform scaling is feasible, so the bounded optimum's
     energy (eq. 11) is at most the unwarped one's."""
