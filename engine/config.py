@@ -88,6 +88,12 @@ class HeadShouldersConfig:
         The head is the face box widened by this many ``w`` on each side; in [0, 2].
     head_top : float
         ... from this many ``h`` above the box (hair, the top of the head); in [0, 2] ...
+        A face detector's box runs from about the brows to the chin, some 13 cm of an
+        adult's 23 cm from chin to crown, so the crown lies about 0.75 of the box above
+        it, and hair a little higher. On the marked photos the tops of the heads lie
+        0.25 (a man of two_people_grey), 0.44 (the astronaut) and 0.75 (the cameraman,
+        turned, so YuNet's box is shorter) of the element stage's face box above it; at
+        0.4 every crop of the cameraman cut his hair.
     chin : float
         ... to this many ``h`` below it (the chin); in [0, 1].
     neck : float
@@ -103,7 +109,7 @@ class HeadShouldersConfig:
     """
 
     head_side: float = 0.25
-    head_top: float = 0.4
+    head_top: float = 0.8
     chin: float = 0.15
     neck: float = 0.25
     shoulder_drop: float = 0.3

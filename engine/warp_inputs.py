@@ -97,7 +97,7 @@ def head_box(face_box, shape: HeadShouldersConfig = HEAD_SHOULDERS) -> tuple[flo
     Examples
     --------
     >>> head_box((100, 60, 140, 110))
-    (90.0, 40.0, 150.0, 117.5)
+    (90.0, 20.0, 150.0, 117.5)
     """
     x0, y0, x1, y1 = (float(v) for v in face_box)
     w, h = x1 - x0, y1 - y0

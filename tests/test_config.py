@@ -34,7 +34,7 @@ DEFAULTS = {
         energy_floor=2e-3, edge_touch=0.01, step_back=1.2, searches=3, block_frames=15, block_share=0.05,
         unblock_move=0.03, top_k=2, unseen_share=0.15, cut_frames=3),
     HeadShouldersConfig: dict(
-        head_side=0.25, head_top=0.4, chin=0.15, neck=0.25, shoulder_drop=0.3, shoulder_side=1.5, body_depth=1.5),
+        head_side=0.25, head_top=0.8, chin=0.15, neck=0.25, shoulder_drop=0.3, shoulder_side=1.5, body_depth=1.5),
 }
 
 NAN, INF = float("nan"), float("inf")

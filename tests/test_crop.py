@@ -417,6 +417,28 @@ def test_the_crop_holds_a_face_with_its_head_and_shoulders():
     assert not inside(w0)  # the face alone lets the window cut the shoulders
 
 
+def test_the_crop_of_the_cameraman_holds_the_top_of_his_head():
+    """The cameraman's face is turned, so YuNet's box is short and his crown lies 0.75 of
+    it above the box. The crop of the detected elements holds his head up to the crown,
+    as hand-marked in sample_frames/labels.json (y = 63); with the head estimated 0.4 of
+    the box above it (``HeadShouldersConfig.head_top`` before), the window began at y = 74
+    and cut his hair."""
+    import json
+
+    import cv2
+
+    from conftest import SAMPLES
+    from engine import ElementDetector
+
+    top = json.loads((SAMPLES / "labels.json").read_text())["pictures"]["sample_frames/cameraman.png"]
+    crown = top["subjects"][0]["box"][1]
+    el = ElementDetector().detect(cv2.imread(str(SAMPLES / "cameraman.png"))).elements
+    if not any(o.extra.get("face") for o in el.objects):
+        pytest.skip("no face found here (the cascades, not YuNet)")
+    win = CropSolver().update(el).window
+    assert win.y <= crown + 1.0, (win, crown)
+
+
 # ----------------------------------------------------------------------------------
 # Windows scored as the pictures they make (CropConfig.view_width)
 # ----------------------------------------------------------------------------------
