@@ -240,6 +240,31 @@ def _exclusion_weight(elements: Elements, config: CropConfig) -> float:
     return float(config.exclusion) * (L / s) ** 2
 
 
+#: A window of at least this share of the widest one's area is no crop at all (issue 11):
+#: when the objects it keeps leave no smaller window, the result's ``reason`` says so.
+NEAR_FULL = 0.95
+
+
+def _spanning_reason(sc: _Scene, z: np.ndarray, n_objects: int, exclusion: bool) -> str | None:
+    """Why the window ``z`` is about the whole frame, when the objects it keeps leave no
+    smaller window (their union box needs :data:`NEAR_FULL` of the widest window or more);
+    else None: a large window the energy chose among smaller ones says nothing.
+    ``n_objects`` is how many the frame has, ``exclusion`` whether any may be left out."""
+    if not sc.n_objects or (float(z[2]) / sc.w_max) ** 2 < NEAR_FULL:
+        return None
+    x0, y0, x1, y1 = sc.bbox
+    share = min(1.0, max(x1 - x0, (y1 - y0) / sc.aspect, sc.w_min) / sc.w_max) ** 2
+    if share < NEAR_FULL:
+        return None
+    names = ", ".join(str(i) for i in sc.kept[:-1]) + (" and " if len(sc.kept) > 1 else "") + str(sc.kept[-1])
+    what = f"object {names} spans" if len(sc.kept) == 1 else f"objects {names} span"
+    why = (f"{what} the frame: no window under {share:.0%} of it holds {'it' if len(sc.kept) == 1 else 'them'} "
+           "whole")
+    if exclusion and n_objects > 1:
+        why += ", and no window leaving some of them out does better" if len(sc.kept) > 1 else ""
+    return why + "; the picture is kept about as it is"
+
+
 #: At most this many groups of objects are decided on (2^12 kept sets); the lightest
 #: groups beyond them are always kept.
 MAX_DECIDED_GROUPS = 12
@@ -928,6 +953,7 @@ class CropSolver:
             assignment=best.assignment,
             terms={name: float(v[ranked[0]]) * s2 for name, v in terms.items()},
             stats=dict(stats), kept=best.kept, left_out=tuple(i for i in range(n) if i not in best.kept),
+            reason=_spanning_reason(found[ranked[0]][0], Z[ranked[0]], n, cfg.exclusion is not None),
         )
 
     def _search(self, sc: _Scene, reg: _Regions, A: np.ndarray, cfg: CropConfig, found: list,

@@ -439,6 +439,28 @@ def test_the_crop_of_the_cameraman_holds_the_top_of_his_head():
     assert win.y <= crown + 1.0, (win, crown)
 
 
+def test_a_crop_held_at_the_full_frame_by_its_objects_says_so():
+    """A window of 95 % of the frame or more is no crop: when the objects it keeps leave no
+    smaller window, ``reason`` names them and the share the least window needs (worked out
+    here from the boxes); a small object gives no reason."""
+    W, H = 640, 480
+    wide = Elements(W, H, objects=(SalientObject.from_bbox((5, 100, 635, 300), 1.0),))
+    res = CropSolver().update(wide)
+    need = (630 / 640) ** 2  # the box's width sets the least window of the frame's aspect
+    assert res.ok and res.window.w * res.window.h >= 0.95 * W * H
+    assert res.reason is not None and res.reason.startswith("object 0 spans the frame")
+    assert f"no window under {need:.0%} of it holds it whole" in res.reason
+
+    corners = Elements(W, H, objects=(SalientObject.from_bbox((2, 2, 60, 60), 1.0),
+                                      SalientObject.from_bbox((580, 420, 638, 478), 1.0)))
+    kept_all = CropSolver(CropConfig(exclusion=None)).update(corners)
+    assert kept_all.reason is not None and kept_all.reason.startswith("objects 0 and 1 span the frame")
+    assert "leaving some of them out" not in kept_all.reason  # the paper's crop may not leave any out
+
+    small = Elements(W, H, objects=(SalientObject.from_bbox((300, 200, 340, 240), 1.0),))
+    assert CropSolver().update(small).reason is None
+
+
 # ----------------------------------------------------------------------------------
 # Windows scored as the pictures they make (CropConfig.view_width)
 # ----------------------------------------------------------------------------------
