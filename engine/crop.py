@@ -354,6 +354,8 @@ def _leave_out_options(elements: Elements, config: CropConfig, within=None):
         (kx0, ky0), (kx1, ky1) = k0[m], k1[m]
         if config.keep_margin > 0:
             kx0, ky0, kx1, ky1 = np.clip([kx0, ky0, kx1, ky1], 0.0, [Wn, Hn, Wn, Hn])
+        if kx1 - kx0 > w_max + _FEAS_TOL or ky1 - ky0 > R * w_max + _FEAS_TOL:
+            continue  # no window holds them (CropSolver.update's own test, before any work)
         w_need = max(w_min, kx1 - kx0, (ky1 - ky0) / R)
         rects, sides = frame, [()]
         for i in np.flatnonzero(~held):
