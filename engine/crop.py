@@ -245,11 +245,11 @@ def _exclusion_weight(elements: Elements, config: CropConfig) -> float:
 NEAR_FULL = 0.95
 
 
-def _spanning_reason(sc: _Scene, z: np.ndarray, n_objects: int, exclusion: bool) -> str | None:
+def _spanning_reason(sc: _Scene, z: np.ndarray, exclusion: bool) -> str | None:
     """Why the window ``z`` is about the whole frame, when the objects it keeps leave no
     smaller window (their union box needs :data:`NEAR_FULL` of the widest window or more);
     else None: a large window the energy chose among smaller ones says nothing.
-    ``n_objects`` is how many the frame has, ``exclusion`` whether any may be left out."""
+    ``exclusion``: whether objects may be left out."""
     if not sc.n_objects or (float(z[2]) / sc.w_max) ** 2 < NEAR_FULL:
         return None
     x0, y0, x1, y1 = sc.bbox
@@ -260,8 +260,8 @@ def _spanning_reason(sc: _Scene, z: np.ndarray, n_objects: int, exclusion: bool)
     what = f"object {names} spans" if len(sc.kept) == 1 else f"objects {names} span"
     why = (f"{what} the frame: no window under {share:.0%} of it holds {'it' if len(sc.kept) == 1 else 'them'} "
            "whole")
-    if exclusion and n_objects > 1:
-        why += ", and no window leaving some of them out does better" if len(sc.kept) > 1 else ""
+    if exclusion and len(sc.kept) > 1:
+        why += ", and no window leaving some of them out does better"
     return why + "; the picture is kept about as it is"
 
 
@@ -955,7 +955,7 @@ class CropSolver:
             assignment=best.assignment,
             terms={name: float(v[ranked[0]]) * s2 for name, v in terms.items()},
             stats=dict(stats), kept=best.kept, left_out=tuple(i for i in range(n) if i not in best.kept),
-            reason=_spanning_reason(found[ranked[0]][0], Z[ranked[0]], n, cfg.exclusion is not None),
+            reason=_spanning_reason(found[ranked[0]][0], Z[ranked[0]], cfg.exclusion is not None),
         )
 
     def _search(self, sc: _Scene, reg: _Regions, A: np.ndarray, cfg: CropConfig, found: list,
