@@ -313,8 +313,8 @@ def _leave_out_options(elements: Elements, config: CropConfig, within=None):
     choice in ``sides``: a tuple of side numbers 0–3 per left-out object); the window
     must lie in one of them and hold the kept objects' box. Rectangles that cannot hold
     that box at ``min_scale``, or that lie inside another, are dropped: the union of
-    what remains is the feasible set exactly. A kept set with no rectangle left is
-    not yielded. The rectangles are worked out only for the sets a caller asks for.
+    what remains is the feasible set exactly. A kept set whose box no window of the
+    target aspect holds, or with no rectangle left, is not yielded. The rectangles are worked out only for the sets a caller asks for.
 
     E_ex = ω_ex · Σ_{o left out} σ̄_o / Σ_o σ̄_o, with σ̄ = saliency × area as in eq. 1.
     At least one object is kept; with ``exclusion`` None, all are.
@@ -328,14 +328,26 @@ def _leave_out_options(elements: Elements, config: CropConfig, within=None):
         frame = np.array([[max(0.0, within[0]), max(0.0, within[1]), min(W, within[2]), min(H, within[3])]]) / max(W, H)
         if frame[0, 2] < frame[0, 0] or frame[0, 3] < frame[0, 1]:
             return
-    if config.exclusion is None or n <= 1:
-        yield tuple(range(n)), 0.0, frame, [()]
-        return
     R = (config.aspect_wh[1] / config.aspect_wh[0]) if config.aspect_wh else H / W
     w_max = config.max_scale * min(Wn, Hn / R)
+    boxes = _object_boxes(elements, config)
+
+    def held_box(held):
+        """The kept objects' box (within the frame, with a margin), or None when no
+        window holds it."""
+        k0, k1 = boxes[held, :2].min(0), boxes[held, 2:].max(0)
+        if config.keep_margin > 0:
+            k0, k1 = np.clip(k0, 0.0, [Wn, Hn]), np.clip(k1, 0.0, [Wn, Hn])
+        if k1[0] - k0[0] > w_max + _FEAS_TOL or k1[1] - k0[1] > R * w_max + _FEAS_TOL:
+            return None
+        return k0, k1
+
+    if config.exclusion is None or n <= 1:
+        if not n or held_box(np.ones(n, bool)) is not None:
+            yield tuple(range(n)), 0.0, frame, [()]
+        return
     min_scale = effective_min_scale(elements, config)
     w_min = min(min_scale * min(Wn, Hn / R), w_max)
-    boxes = _object_boxes(elements, config)
     sbar = np.array([o.saliency * o.area for o in objs], dtype=np.float64)
     share = sbar / sbar.sum() if sbar.sum() > 0 else np.full(n, 1.0 / n)
     bits = kept_sets(boxes, share)
@@ -351,11 +363,10 @@ def _leave_out_options(elements: Elements, config: CropConfig, within=None):
         if not separable[m]:
             continue
         held = held_all[m]
-        (kx0, ky0), (kx1, ky1) = k0[m], k1[m]
-        if config.keep_margin > 0:
-            kx0, ky0, kx1, ky1 = np.clip([kx0, ky0, kx1, ky1], 0.0, [Wn, Hn, Wn, Hn])
-        if kx1 - kx0 > w_max + _FEAS_TOL or ky1 - ky0 > R * w_max + _FEAS_TOL:
-            continue  # no window holds them (CropSolver.update's own test, before any work)
+        box = held_box(held)
+        if box is None:
+            continue  # no window holds them: before any work
+        (kx0, ky0), (kx1, ky1) = box
         w_need = max(w_min, kx1 - kx0, (ky1 - ky0) / R)
         rects, sides = frame, [()]
         for i in np.flatnonzero(~held):
@@ -919,9 +930,6 @@ class CropSolver:
             if penalty >= threshold * (1 + 1e-12):
                 break  # the options come cheapest first: no later one can beat what was found
             sc = crop_scene(elements, cfg, kept, penalty, rects, sides)
-            x0, y0, x1, y1 = sc.bbox
-            if sc.n_objects and (x1 - x0 > sc.w_max + _FEAS_TOL or y1 - y0 > sc.aspect * sc.w_max + _FEAS_TOL):
-                continue
             reg = crop_regions(sc)
             stats["kept_sets"] += 1
             stats["regions"] += int(np.prod(reg.shape)) * len(rects)
